@@ -4,8 +4,12 @@
  * Coulomb limit), mirroring src/particles/dem.rs expression for expression and in
  * the same accumulation order; and the one-way `drag_force` (src/particles/drag.rs).
  *
- * `dem_step` runs in ONE block (the particle counts of the cases are small and the
- * sub-steps are sequential), phases separated by __syncthreads(). Deterministic:
+ * The same code runs on a "team" of threads whose phases are separated by the
+ * team's barrier: `dem_step` is ONE block (__syncthreads, cheap; the particle
+ * counts of the paper's cases are small and the sub-steps sequential) and
+ * `dem_step_grid` is a cooperative grid (every block resident, a grid barrier
+ * of our own: the pip nvcc has no libcu++ headers for cooperative_groups) for
+ * thousands of particles. Both give the same bits. Deterministic:
  * integer atomics only for counts and bin filling, every list whose filling order
  * is not deterministic is sorted before use, and each particle sums its pair
  * forces in pair-list order (pairs (i, p), i < p, then (p, j), then the walls),
@@ -53,6 +57,9 @@ struct DemArgs {
   long long *ctl;   /* [0] current buffer, [1] pairs, [2] built, [3] rebuilds, [4] overflow,
                        [5] pending history triples (-1 none) */
   const double *pending; /* 3 per triple: i, j, xi */
+  unsigned long long *red; /* grid team: 3 slots of max reductions (bits of doubles >= 0) */
+  unsigned *part;          /* grid team: gridDim.x + 1 partial sums of a scan */
+  unsigned *bar;           /* grid team: barrier [arrived, generation], arrived 0 between uses */
   /* scalars */
   double nx, ny, skin, stiffness, cg, kt, mu, gx, gy, wbx, wby;
   long long n, cap, nbx, nby, substeps, periodic, walls, contacts, buoyancy;
@@ -92,14 +99,61 @@ __device__ __forceinline__ double tangential_force(double kt, double mu, double 
   return ft;
 }
 
-/* Block-wide inclusive->exclusive scan of cnt[0..m) into off[0..m], off[m] = total. */
-__device__ void block_scan(const unsigned *cnt, unsigned *off, long long m, unsigned *sh) {
+/* ---- teams: the threads that run one DEM step, and their barrier ---- */
+
+/* One block. */
+struct BlockTeam {
+  __device__ long long rank() const { return threadIdx.x; }
+  __device__ long long size() const { return blockDim.x; }
+  __device__ bool leader() const { return threadIdx.x == 0; }
+  __device__ void sync() const { __syncthreads(); }
+};
+
+/* Barrier of all blocks of a grid whose blocks are all resident: the block's
+ * thread 0 publishes the block's writes (fence), arrives, and the last block to
+ * arrive resets the count and bumps the generation the others spin on. */
+__device__ void grid_barrier(unsigned *bar) {
+  __syncthreads();
+  if (threadIdx.x == 0) {
+    volatile unsigned *gen = bar + 1;
+    const unsigned g = *gen;
+    __threadfence();
+    if (atomicAdd(bar, 1u) == gridDim.x - 1) {
+      bar[0] = 0u;
+      __threadfence();
+      atomicAdd(bar + 1, 1u);
+    } else {
+      while (*gen == g) {
+#if __CUDA_ARCH__ >= 700
+        __nanosleep(20);
+#endif
+      }
+    }
+    __threadfence();
+  }
+  __syncthreads();
+}
+
+/* A cooperative grid (launched with cuLaunchCooperativeKernel, so every block is resident). */
+struct GridTeam {
+  unsigned long long *red;
+  unsigned *part;
+  unsigned *bar;
+  int k; /* max reductions done so far (the same in every thread) */
+  __device__ long long rank() const { return (long long)blockIdx.x * blockDim.x + threadIdx.x; }
+  __device__ long long size() const { return (long long)gridDim.x * blockDim.x; }
+  __device__ bool leader() const { return blockIdx.x == 0 && threadIdx.x == 0; }
+  __device__ void sync() const { grid_barrier(bar); }
+};
+
+/* Exclusive scan of cnt[lo..hi) into off[lo..hi) by one block; returns the total. */
+__device__ unsigned block_scan_range(const unsigned *cnt, unsigned *off, long long lo, long long hi, unsigned *sh) {
   __shared__ unsigned carry;
   if (threadIdx.x == 0) carry = 0;
   __syncthreads();
-  for (long long base = 0; base < m; base += blockDim.x) {
+  for (long long base = lo; base < hi; base += blockDim.x) {
     const long long k = base + threadIdx.x;
-    const unsigned v = k < m ? cnt[k] : 0u;
+    const unsigned v = k < hi ? cnt[k] : 0u;
     sh[threadIdx.x] = v;
     __syncthreads();
     for (unsigned s = 1; s < blockDim.x; s <<= 1) {
@@ -108,27 +162,44 @@ __device__ void block_scan(const unsigned *cnt, unsigned *off, long long m, unsi
       sh[threadIdx.x] += t;
       __syncthreads();
     }
-    if (k < m) off[k] = carry + sh[threadIdx.x] - v;
+    if (k < hi) off[k] = carry + sh[threadIdx.x] - v;
     __syncthreads();
     if (threadIdx.x == blockDim.x - 1) carry += sh[threadIdx.x];
     __syncthreads();
   }
-  if (threadIdx.x == 0) off[m] = carry;
+  const unsigned total = carry;
+  __syncthreads();
+  return total;
+}
+
+/* Team-wide exclusive scan of cnt[0..m) into off[0..m], off[m] = total. */
+__device__ void team_scan(BlockTeam &, const unsigned *cnt, unsigned *off, long long m, unsigned *sh) {
+  const unsigned total = block_scan_range(cnt, off, 0, m, sh);
+  if (threadIdx.x == 0) off[m] = total;
   __syncthreads();
 }
 
-/* Largest squared displacement since the build (NaN: infinite), block-wide. */
-__device__ double max_disp2(const DemArgs &a, double *shd) {
-  double m = 0.0;
-  for (long long i = threadIdx.x; i < a.n; i += blockDim.x) {
-    const double dx = min_image(a.x[2 * i] - a.xb[2 * i], a);
-    const double dy = a.x[2 * i + 1] - a.xb[2 * i + 1];
-    const double d2 = dx * dx + dy * dy;
-    if (isnan(d2))
-      m = INFINITY;
-    else if (d2 > m)
-      m = d2;
+/* Grid version: each block scans its segment, then adds the totals of the blocks before it. */
+__device__ void team_scan(GridTeam &t, const unsigned *cnt, unsigned *off, long long m, unsigned *sh) {
+  const long long seg = (m + gridDim.x - 1) / gridDim.x;
+  const long long lo = min(m, seg * (long long)blockIdx.x), hi = min(m, lo + seg);
+  const unsigned total = block_scan_range(cnt, off, lo, hi, sh);
+  if (threadIdx.x == 0) t.part[blockIdx.x] = total;
+  t.sync();
+  __shared__ unsigned before;
+  if (threadIdx.x == 0) {
+    unsigned b = 0;
+    for (unsigned q = 0; q < blockIdx.x; q++) b += ((volatile unsigned *)t.part)[q];
+    before = b;
+    if (blockIdx.x == gridDim.x - 1) off[m] = b + total;
   }
+  __syncthreads();
+  for (long long k = lo + threadIdx.x; k < hi; k += blockDim.x) off[k] += before;
+  t.sync();
+}
+
+/* Largest value of the block's threads' `m` (shared-memory tree). */
+__device__ double block_max(double m, double *shd) {
   shd[threadIdx.x] = m;
   __syncthreads();
   for (unsigned s = blockDim.x / 2; s > 0; s >>= 1) {
@@ -138,6 +209,37 @@ __device__ double max_disp2(const DemArgs &a, double *shd) {
   const double r = shd[0];
   __syncthreads();
   return r;
+}
+
+__device__ double team_max(BlockTeam &, double m, double *shd) { return block_max(m, shd); }
+
+/* Grid version: block maxima combined with an integer atomicMax on the bits (the
+ * order of non-negative doubles, +inf included, is that of their bits). Slot k % 3;
+ * slot k + 1 is cleared here, its last reader having passed an earlier barrier. */
+__device__ double team_max(GridTeam &t, double m, double *shd) {
+  const double r = block_max(m, shd);
+  unsigned long long *slot = t.red + t.k % 3;
+  if (t.leader()) t.red[(t.k + 1) % 3] = 0ull;
+  if (threadIdx.x == 0) atomicMax(slot, (unsigned long long)__double_as_longlong(r));
+  t.sync();
+  t.k++;
+  return __longlong_as_double((long long)*(volatile unsigned long long *)slot);
+}
+
+/* Largest squared displacement since the build (NaN: infinite), team-wide. */
+template <class Team>
+__device__ double max_disp2(const DemArgs &a, Team &t, double *shd) {
+  double m = 0.0;
+  for (long long i = t.rank(); i < a.n; i += t.size()) {
+    const double dx = min_image(a.x[2 * i] - a.xb[2 * i], a);
+    const double dy = a.x[2 * i + 1] - a.xb[2 * i + 1];
+    const double d2 = dx * dx + dy * dy;
+    if (isnan(d2))
+      m = INFINITY;
+    else if (d2 > m)
+      m = d2;
+  }
+  return team_max(t, m, shd);
 }
 
 __device__ __forceinline__ bool pair_in_reach(const DemArgs &a, long long i, long long j) {
@@ -178,13 +280,15 @@ __device__ __forceinline__ void for_neighbours(const DemArgs &a, long long i, F 
 
 /* Rebuilds the pair list into buffer `nb` from the positions; histories of pairs
  * that persist are carried over from buffer `ob` (merge by binary search). */
-__device__ void rebuild(const DemArgs &a, int nb, int ob, unsigned *shu) {
+template <class Team>
+__device__ void rebuild(const DemArgs &a, Team &t, int nb, int ob, unsigned *shu) {
   const long long n = a.n, nbins = a.nbx * a.nby;
   const long long np_old = ctl(a, 1);
   const bool had_old = ctl(a, 2) != 0;
-  for (long long b = threadIdx.x; b < nbins; b += blockDim.x) a.bcount[b] = 0;
-  __syncthreads();
-  for (long long i = threadIdx.x; i < n; i += blockDim.x) {
+  const long long r0 = t.rank(), rs = t.size();
+  for (long long b = r0; b < nbins; b += rs) a.bcount[b] = 0;
+  t.sync();
+  for (long long i = r0; i < n; i += rs) {
     const double xw = dem_wrap_x(a.x[2 * i], a);
     /* `as usize` saturates negative values and NaN to 0 */
     double fx = floor(xw / a.wbx), fy = floor(a.x[2 * i + 1] / a.wby);
@@ -196,36 +300,37 @@ __device__ void rebuild(const DemArgs &a, int nb, int ob, unsigned *shu) {
     a.bin_of[i] = b;
     atomicAdd(&a.bcount[b], 1u);
   }
-  __syncthreads();
-  block_scan(a.bcount, a.bstart, nbins, shu);
-  for (long long b = threadIdx.x; b < nbins; b += blockDim.x) a.bcount[b] = 0;
-  __syncthreads();
-  for (long long i = threadIdx.x; i < n; i += blockDim.x) {
+  t.sync();
+  team_scan(t, a.bcount, a.bstart, nbins, shu);
+  for (long long b = r0; b < nbins; b += rs) a.bcount[b] = 0;
+  t.sync();
+  for (long long i = r0; i < n; i += rs) {
     const unsigned b = a.bin_of[i];
     const unsigned k = atomicAdd(&a.bcount[b], 1u);
     a.bitems[a.bstart[b] + k] = unsigned(i);
   }
-  __syncthreads();
+  t.sync();
   /* count, scan, write, sort per particle */
-  for (long long i = threadIdx.x; i < n; i += blockDim.x) {
+  for (long long i = r0; i < n; i += rs) {
     unsigned c = 0;
     for_neighbours(a, i, [&](long long) { c++; });
     a.cnt[i] = c;
   }
-  __syncthreads();
-  block_scan(a.cnt, a.off, n, shu);
-  const long long total = a.off[n];
+  t.sync();
+  team_scan(t, a.cnt, a.off, n, shu);
+  const long long total = ((volatile unsigned *)a.off)[n];
   if (total > a.cap) {
-    if (threadIdx.x == 0) {
+    t.sync();
+    if (t.leader()) {
       a.ctl[4] = total;
       a.ctl[1] = 0;
     }
-    __syncthreads();
+    t.sync();
     return;
   }
   unsigned *pi = a.pi[nb], *pj = a.pj[nb];
   double *hist = a.hist[nb];
-  for (long long i = threadIdx.x; i < n; i += blockDim.x) {
+  for (long long i = r0; i < n; i += rs) {
     unsigned w = a.off[i];
     for_neighbours(a, i, [&](long long j) {
       pi[w] = unsigned(i);
@@ -243,11 +348,11 @@ __device__ void rebuild(const DemArgs &a, int nb, int ob, unsigned *shu) {
       pj[q] = v;
     }
   }
-  __syncthreads();
+  t.sync();
   /* histories carried over */
   const unsigned *opi = a.pi[ob], *opj = a.pj[ob];
   const double *oh = a.hist[ob];
-  for (long long k = threadIdx.x; k < total; k += blockDim.x) {
+  for (long long k = r0; k < total; k += rs) {
     double h = 0.0;
     if (had_old && np_old > 0) {
       const unsigned ki = pi[k], kj = pj[k];
@@ -265,20 +370,20 @@ __device__ void rebuild(const DemArgs &a, int nb, int ob, unsigned *shu) {
     hist[k] = h;
   }
   /* per-particle lists of the pairs (i, p), ascending */
-  for (long long i = threadIdx.x; i < n; i += blockDim.x) a.jcnt[i] = 0;
-  __syncthreads();
-  for (long long k = threadIdx.x; k < total; k += blockDim.x) atomicAdd(&a.jcnt[pj[k]], 1u);
-  __syncthreads();
-  block_scan(a.jcnt, a.joff, n, shu);
-  for (long long i = threadIdx.x; i < n; i += blockDim.x) a.jcnt[i] = 0;
-  __syncthreads();
-  for (long long k = threadIdx.x; k < total; k += blockDim.x) {
+  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
+  t.sync();
+  for (long long k = r0; k < total; k += rs) atomicAdd(&a.jcnt[pj[k]], 1u);
+  t.sync();
+  team_scan(t, a.jcnt, a.joff, n, shu);
+  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
+  t.sync();
+  for (long long k = r0; k < total; k += rs) {
     const unsigned p = pj[k];
     const unsigned w = atomicAdd(&a.jcnt[p], 1u);
     a.jlist[a.joff[p] + w] = unsigned(k);
   }
-  __syncthreads();
-  for (long long i = threadIdx.x; i < n; i += blockDim.x) {
+  t.sync();
+  for (long long i = r0; i < n; i += rs) {
     const unsigned s0 = a.joff[i], s1 = a.joff[i + 1];
     for (unsigned p = s0 + 1; p < s1; p++) {
       const unsigned v = a.jlist[p];
@@ -292,34 +397,65 @@ __device__ void rebuild(const DemArgs &a, int nb, int ob, unsigned *shu) {
     a.xb[2 * i] = a.x[2 * i];
     a.xb[2 * i + 1] = a.x[2 * i + 1];
   }
-  __syncthreads();
-  if (threadIdx.x == 0) {
+  t.sync();
+  if (t.leader()) {
     a.ctl[0] = nb;
     a.ctl[1] = total;
     a.ctl[2] = 1;
     a.ctl[3] = ctl(a, 3) + 1;
   }
-  __syncthreads();
+  t.sync();
 }
 
 /* PairList::update: rebuild when not built or some particle moved more than skin / 2. */
-__device__ void update(const DemArgs &a, unsigned *shu, double *shd) {
+template <class Team>
+__device__ void update(const DemArgs &a, Team &t, unsigned *shu, double *shd) {
   const bool built = ctl(a, 2) != 0;
   bool need = !built;
   if (built) {
     const double h = 0.5 * a.skin;
-    need = !(max_disp2(a, shd) <= h * h);
+    need = !(max_disp2(a, t, shd) <= h * h);
   }
   if (need) {
     const int cur = int(ctl(a, 0));
-    __syncthreads();
-    rebuild(a, built ? 1 - cur : cur, built ? cur : 1 - cur, shu);
+    t.sync();
+    rebuild(a, t, built ? 1 - cur : cur, built ? cur : 1 - cur, shu);
   }
 }
 
+/* Dem::kick */
+__device__ __forceinline__ void kick(const DemArgs &a, long long i, double h) {
+  const double r = a.rad[i];
+  const double m = mass(a, i);
+  const double inertia = 0.5 * m * r * r;
+  const long long mo = a.motion[i];
+  if (mo == DEM_ROTATING) {
+    a.om[i] += h * (a.ct[i] + a.htorque[i]) / inertia;
+    return;
+  }
+  if (mo != DEM_FREE) return;
+  const double body = a.buoyancy ? (a.dens[i] - 1.0) * M_PI * r * r : m;
+  const double fx = a.cf[2 * i] + a.hforce[2 * i] + body * a.gx;
+  const double fy = a.cf[2 * i + 1] + a.hforce[2 * i + 1] + body * a.gy;
+  a.v[2 * i] += h * fx / m;
+  a.v[2 * i + 1] += h * fy / m;
+  a.om[i] += h * (a.ct[i] + a.htorque[i]) / inertia;
+}
+
+/* Half kick, then the drift over a full sub-step (Dem::step_with's first half). */
+__device__ __forceinline__ void kick_drift(const DemArgs &a, long long i, double dt) {
+  kick(a, i, 0.5 * dt);
+  const long long mo = a.motion[i];
+  if (mo == DEM_FIXED || mo == DEM_ROTATING) return;
+  a.x[2 * i] = dem_wrap_x(a.x[2 * i] + dt * a.v[2 * i], a);
+  a.x[2 * i + 1] += dt * a.v[2 * i + 1];
+}
+
 /* Dem::compute_forces: pair forces in parallel, then each particle sums its own in
- * list order, then its walls. */
-__device__ void compute_forces(const DemArgs &a, double dt) {
+ * list order, then its walls, then `after(p)` (its kicks and drift: they touch
+ * only particle p, so they need no barrier of their own). */
+template <class Team, typename After>
+__device__ void compute_forces(const DemArgs &a, Team &t, double dt, After after) {
   const long long n = a.n;
   const int cur = int(ctl(a, 0));
   const long long np = ctl(a, 1);
@@ -327,7 +463,7 @@ __device__ void compute_forces(const DemArgs &a, double dt) {
   double *hist = a.hist[cur];
   const double k = a.stiffness;
   if (a.contacts) {
-    for (long long q = threadIdx.x; q < np; q += blockDim.x) {
+    for (long long q = t.rank(); q < np; q += t.size()) {
       const long long i = pi[q], j = pj[q];
       const double sx = min_image(a.x[2 * j] - a.x[2 * i], a), sy = a.x[2 * j + 1] - a.x[2 * i + 1];
       const double d2 = sx * sx + sy * sy;
@@ -363,9 +499,9 @@ __device__ void compute_forces(const DemArgs &a, double dt) {
       a.pf[4 * q + 2] = f_t;
       a.pf[4 * q + 3] = 1.0;
     }
+    t.sync();
   }
-  __syncthreads();
-  for (long long p = threadIdx.x; p < n; p += blockDim.x) {
+  for (long long p = t.rank(); p < n; p += t.size()) {
     double cfx = 0.0, cfy = 0.0, ct = 0.0;
     const double r = a.rad[p];
     if (a.contacts) {
@@ -407,38 +543,21 @@ __device__ void compute_forces(const DemArgs &a, double dt) {
     a.cf[2 * p] = cfx;
     a.cf[2 * p + 1] = cfy;
     a.ct[p] = ct;
+    after(p);
   }
-  __syncthreads();
+  t.sync();
 }
 
-/* Dem::kick */
-__device__ __forceinline__ void kick(const DemArgs &a, long long i, double h) {
-  const double r = a.rad[i];
-  const double m = mass(a, i);
-  const double inertia = 0.5 * m * r * r;
-  const long long mo = a.motion[i];
-  if (mo == DEM_ROTATING) {
-    a.om[i] += h * (a.ct[i] + a.htorque[i]) / inertia;
-    return;
-  }
-  if (mo != DEM_FREE) return;
-  const double body = a.buoyancy ? (a.dens[i] - 1.0) * M_PI * r * r : m;
-  const double fx = a.cf[2 * i] + a.hforce[2 * i] + body * a.gx;
-  const double fy = a.cf[2 * i + 1] + a.hforce[2 * i + 1] + body * a.gy;
-  a.v[2 * i] += h * fx / m;
-  a.v[2 * i + 1] += h * fy / m;
-  a.om[i] += h * (a.ct[i] + a.htorque[i]) / inertia;
-}
-
-__device__ void apply_pending(const DemArgs &a) {
+template <class Team>
+__device__ void apply_pending(const DemArgs &a, Team &t) {
   const long long np = ctl(a, 5);
   if (np < 0) return;
   const int cur = int(ctl(a, 0));
   const long long npairs = ctl(a, 1);
   const unsigned *pi = a.pi[cur], *pj = a.pj[cur];
   double *hist = a.hist[cur];
-  for (long long t = threadIdx.x; t < np; t += blockDim.x) {
-    const unsigned ki = unsigned(a.pending[3 * t]), kj = unsigned(a.pending[3 * t + 1]);
+  for (long long q = t.rank(); q < np; q += t.size()) {
+    const unsigned ki = unsigned(a.pending[3 * q]), kj = unsigned(a.pending[3 * q + 1]);
     long long lo = 0, hi = npairs;
     while (lo < hi) {
       const long long mid = (lo + hi) / 2;
@@ -447,23 +566,28 @@ __device__ void apply_pending(const DemArgs &a) {
       else
         hi = mid;
     }
-    if (lo < npairs && pi[lo] == ki && pj[lo] == kj) hist[lo] = a.pending[3 * t + 2];
+    if (lo < npairs && pi[lo] == ki && pj[lo] == kj) hist[lo] = a.pending[3 * q + 2];
   }
-  __syncthreads();
-  if (threadIdx.x == 0) a.ctl[5] = -1;
-  __syncthreads();
+  t.sync();
+  if (t.leader()) a.ctl[5] = -1;
+  t.sync();
 }
 
 #define DEM_THREADS 512
+/* Threads per block of dem_step_grid (src/cuda/dem.rs GRID_THREADS). */
+#define DEM_GRID_THREADS 256
 /* Largest particle count whose per-particle arrays the kernel stages in shared
  * memory (18 words each, dynamic shared memory below 48 KB with the static part). */
 #define DEM_STAGE_MAX 240
 
-__device__ void dem_body(const DemArgs &a, unsigned *shu, double *shd) {
+/* One LBM step: velocity-Verlet sub-steps (Dem::step_with). The half kick ending
+ * sub-step s and the half kick and drift starting s + 1 run in the force pass. */
+template <class Team>
+__device__ void dem_body(const DemArgs &a, Team &t, unsigned *shu, double *shd) {
   const long long n = a.n;
   const long long ns = a.substeps > 0 ? a.substeps : 1;
   const double dt = 1.0 / double(ns);
-  for (long long i = threadIdx.x; i < n; i += blockDim.x) {
+  for (long long i = t.rank(); i < n; i += t.size()) {
     const long long mo = a.motion[i];
     if (mo == DEM_FIXED) {
       a.v[2 * i] = 0.0;
@@ -479,25 +603,33 @@ __device__ void dem_body(const DemArgs &a, unsigned *shu, double *shd) {
     }
     a.x[2 * i] = dem_wrap_x(a.x[2 * i], a);
   }
-  __syncthreads();
-  update(a, shu, shd);
+  if (t.leader() && a.red) a.red[0] = 0ull;
+  t.sync();
+  update(a, t, shu, shd);
   if (ctl(a, 4) != 0) return;
-  apply_pending(a);
-  compute_forces(a, 0.0);
+  apply_pending(a, t);
+  compute_forces(a, t, 0.0, [&](long long p) { kick_drift(a, p, dt); });
   for (long long s = 0; s < ns; s++) {
-    for (long long i = threadIdx.x; i < n; i += blockDim.x) {
-      kick(a, i, 0.5 * dt);
-      const long long mo = a.motion[i];
-      if (mo == DEM_FIXED || mo == DEM_ROTATING) continue;
-      a.x[2 * i] = dem_wrap_x(a.x[2 * i] + dt * a.v[2 * i], a);
-      a.x[2 * i + 1] += dt * a.v[2 * i + 1];
-    }
-    __syncthreads();
-    update(a, shu, shd);
+    update(a, t, shu, shd);
     if (ctl(a, 4) != 0) return;
-    compute_forces(a, dt);
-    for (long long i = threadIdx.x; i < n; i += blockDim.x) kick(a, i, 0.5 * dt);
-    __syncthreads();
+    const bool more = s + 1 < ns;
+    compute_forces(a, t, dt, [&](long long p) {
+      kick(a, p, 0.5 * dt);
+      if (more) kick_drift(a, p, dt);
+    });
+  }
+}
+
+__device__ void write_states(const DemArgs &a, long long r0, long long rs) {
+  for (long long i = r0; i < a.n; i += rs) {
+    ParticleState st;
+    st.x = a.x[2 * i];
+    st.y = a.x[2 * i + 1];
+    st.vx = a.v[2 * i];
+    st.vy = a.v[2 * i + 1];
+    st.omega = a.om[i];
+    st.radius = a.rad[i];
+    a.state[i] = st;
   }
 }
 
@@ -507,14 +639,15 @@ __device__ __forceinline__ void copy_words(W *dst, const W *src, long long len) 
   for (long long k = threadIdx.x; k < len; k += blockDim.x) dst[k] = src[k];
 }
 
-/* One LBM step of DEM sub-steps. With `stage` (n <= DEM_STAGE_MAX, dynamic shared
- * memory of 18 n words), the per-particle arrays live in shared memory during
- * the step (the same code runs on them through generic pointers), which removes
- * the L2 round trips between the phases. */
+/* One LBM step of DEM sub-steps in one block. With `stage` (n <= DEM_STAGE_MAX,
+ * dynamic shared memory of 18 n words), the per-particle arrays live in shared
+ * memory during the step (the same code runs on them through generic pointers),
+ * which removes the L2 round trips between the phases. */
 extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemArgs a, int stage) {
   __shared__ unsigned shu[DEM_THREADS];
   __shared__ double shd[DEM_THREADS];
   extern __shared__ double dyn[];
+  BlockTeam t;
   const long long n = a.n;
   if (stage && n <= DEM_STAGE_MAX) {
     DemArgs b = a;
@@ -548,7 +681,8 @@ extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemA
     b.ct = ct;
     b.wall_hist = wh;
     b.xb = xb;
-    dem_body(b, shu, shd);
+    b.red = nullptr;
+    dem_body(b, t, shu, shd);
     __syncthreads();
     copy_words(a.x, x, 2 * n);
     copy_words(a.v, v, 2 * n);
@@ -558,19 +692,23 @@ extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemA
     copy_words(a.wall_hist, wh, 2 * n);
     copy_words(a.xb, xb, 2 * n);
   } else {
-    dem_body(a, shu, shd);
+    DemArgs b = a;
+    b.red = nullptr;
+    dem_body(b, t, shu, shd);
   }
   __syncthreads();
-  for (long long i = threadIdx.x; i < n; i += blockDim.x) {
-    ParticleState st;
-    st.x = a.x[2 * i];
-    st.y = a.x[2 * i + 1];
-    st.vx = a.v[2 * i];
-    st.vy = a.v[2 * i + 1];
-    st.omega = a.om[i];
-    st.radius = a.rad[i];
-    a.state[i] = st;
-  }
+  write_states(a, threadIdx.x, blockDim.x);
+}
+
+/* The same step on a cooperative grid of DEM_GRID_THREADS-thread blocks, all
+ * resident (the host sizes the grid from the occupancy). */
+extern "C" __global__ void __launch_bounds__(DEM_GRID_THREADS) dem_step_grid(const DemArgs a) {
+  __shared__ unsigned shu[DEM_GRID_THREADS];
+  __shared__ double shd[DEM_GRID_THREADS];
+  GridTeam t{a.red, a.part, a.bar, 0};
+  dem_body(a, t, shu, shd);
+  t.sync();
+  write_states(a, t.rank(), t.size());
 }
 
 /* ---- one-way drag (src/particles/drag.rs) ---- */

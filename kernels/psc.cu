@@ -1,9 +1,12 @@
 /* Partially saturated cells (Noble & Torczynski 1998) on the GPU; CPU twins in
  * src/cpu/psc.rs and src/particles/geometry.rs.
  *
- * Mapping, in four launches, one block per particle over its bounding box:
- *   psc_clear           zeroes the counts of the previous mapping's boxes;
- *   map_solid_fraction  solid fraction of each box cell (exact, polygon or
+ * Mapping, one block per particle over its bounding box:
+ *   psc_clear           zeroes the raw counts of the previous mapping's boxes,
+ *                       only when no reduce_particle_forces did since (which
+ *                       zeroes them as it goes: one launch less per step);
+ *   map_solid_fraction  zeroes the final counts of the particle's previous box,
+ *                       then the solid fraction of each box cell (exact, polygon or
  *                       supersample, as geometry::FractionEval::fraction) and a raw
  *                       slot claimed with an integer atomicAdd (order of arrival is
  *                       not deterministic; a third particle goes to an overflow list);
@@ -166,23 +169,27 @@ __device__ double supersample_rect_area(double cx, double cy, double r, unsigned
  * it) is therefore clipped by the half-planes of the edges whose sectors its
  * corners span (one more on each side for round-off; extra polygon half-planes
  * change nothing), a few 4-8 vertex passes instead of clipping the whole polygon
- * four times. Equal to clipped_polygon_area up to round-off. */
+ * four times. Equal to clipped_polygon_area up to round-off. The sector indices
+ * come from single-precision angles: their error (~1e-7 rad) is far inside the
+ * one-sector margin (2 pi / nv), and the clipping itself is double. */
 __device__ double clipped_polygon_area_fast(const double2 *verts, int nv, double x0, double y0, double x1,
                                             double y1) {
   if (x0 <= 0.0 && x1 >= 0.0 && y0 <= 0.0 && y1 >= 0.0) return clipped_polygon_area(verts, nv, x0, y0, x1, y1);
-  const double dphi = 2.0 * M_PI / double(nv);
-  const double tc = atan2(0.5 * (y0 + y1), 0.5 * (x0 + x1));
-  double lo = 0.0, hi = 0.0;
+  const float pi = 3.14159265358979f;
+  const float dphi = 2.0f * pi / float(nv);
+  const float tc = atan2f(float(0.5 * (y0 + y1)), float(0.5 * (x0 + x1)));
+  float lo = 0.0f, hi = 0.0f;
   const double cxs[4] = {x0, x1, x1, x0}, cys[4] = {y0, y0, y1, y1};
+#pragma unroll
   for (int c = 0; c < 4; c++) {
-    double d = atan2(cys[c], cxs[c]) - tc;
-    if (d > M_PI) d -= 2.0 * M_PI;
-    if (d < -M_PI) d += 2.0 * M_PI;
-    lo = fmin(lo, d);
-    hi = fmax(hi, d);
+    float d = atan2f(float(cys[c]), float(cxs[c])) - tc;
+    if (d > pi) d -= 2.0f * pi;
+    if (d < -pi) d += 2.0f * pi;
+    lo = fminf(lo, d);
+    hi = fmaxf(hi, d);
   }
-  long long k0 = (long long)floor((tc + lo) / dphi) - 1;
-  long long k1 = (long long)floor((tc + hi) / dphi) + 1;
+  long long k0 = (long long)floorf((tc + lo) / dphi) - 1;
+  long long k1 = (long long)floorf((tc + hi) / dphi) + 1;
   /* at most 10 half-planes: at most 14 vertices in the 16-entry buffers */
   if (k1 - k0 + 1 >= nv || k1 - k0 + 1 > 10) return clipped_polygon_area(verts, nv, x0, y0, x1, y1);
   double2 a[16], b[16];
@@ -292,12 +299,17 @@ extern "C" __global__ void psc_clear(const int4 *__restrict__ box, int np, int n
 
 template <typename T>
 __device__ void map_solid_fraction_impl(const ParticleState *__restrict__ st, int np, int method, unsigned arg,
-                                        int nx, int ny, int periodic, int4 *box, unsigned *raw_count,
-                                        unsigned *raw_pid, T *raw_eps, unsigned *ovf_n, unsigned ovf_cap,
-                                        unsigned *ovf_cell, unsigned *ovf_pid, T *ovf_eps) {
+                                        int nx, int ny, int periodic, int4 *box, unsigned char *count,
+                                        unsigned *raw_count, unsigned *raw_pid, T *raw_eps, unsigned *ovf_n,
+                                        unsigned ovf_cap, unsigned *ovf_cell, unsigned *ovf_pid, T *ovf_eps) {
   __shared__ double2 verts[PSC_MAX_SIDES];
   const int p = blockIdx.x;
   if (p >= np) return;
+  /* the final counts of the previous box (only psc_finalize, next, writes them) */
+  const int4 ob = box[p];
+  for (int k = threadIdx.x; k < ob.z * ob.w; k += blockDim.x)
+    count[size_t(ob.y + k / ob.z) * nx + wrap_x(ob.x + k % ob.z, nx)] = 0;
+  __syncthreads();
   const ParticleState s = st[p];
   const int4 b = disk_box(s, nx, ny, periodic);
   if (threadIdx.x == 0) box[p] = b;
@@ -521,21 +533,29 @@ __device__ void psc_collide_impl(const LbmParams &prm, const T *__restrict__ f, 
 
 /* ---- per-particle sums ---- */
 
+/* at most REDUCE_THREADS threads per block, a power of two (the tree below) */
 #define REDUCE_THREADS 256
 template <typename T>
 __device__ void reduce_particle_forces_impl(const int4 *__restrict__ box, int np, int nx,
                                             const unsigned char *__restrict__ count, const unsigned *__restrict__ pid,
-                                            const T *__restrict__ slot_force, double *force, double *torque) {
+                                            const T *__restrict__ slot_force, double *force, double *torque,
+                                            unsigned *raw_count, unsigned *ovf_n) {
   __shared__ double sh[3][REDUCE_THREADS];
   const int q = blockIdx.x;
   if (q >= np) return;
   const int4 b = box[q];
   const int cells = b.z * b.w;
+  /* the raw slots were consumed by psc_finalize: clear them for the next mapping */
+  if (q == 0 && threadIdx.x == 0) {
+    ovf_n[1] = ovf_n[0]; /* kept for the host's overflow check */
+    ovf_n[0] = 0;
+  }
   double fx = 0.0, fy = 0.0, t = 0.0;
-  for (int k = threadIdx.x; k < cells; k += REDUCE_THREADS) {
+  for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const int y = b.y + k / b.z;
     const int x = wrap_x(b.x + k % b.z, nx);
     const size_t c = size_t(y) * nx + x;
+    raw_count[c] = 0;
     const int kc = count[c];
     for (int s = 0; s < kc; s++) {
       if (pid[PSC_SLOTS * c + s] == unsigned(q)) {
@@ -550,7 +570,7 @@ __device__ void reduce_particle_forces_impl(const int4 *__restrict__ box, int np
   sh[1][threadIdx.x] = fy;
   sh[2][threadIdx.x] = t;
   __syncthreads();
-  for (int w = REDUCE_THREADS / 2; w > 0; w >>= 1) {
+  for (int w = blockDim.x / 2; w > 0; w >>= 1) {
     if (threadIdx.x < w) {
       sh[0][threadIdx.x] += sh[0][threadIdx.x + w];
       sh[1][threadIdx.x] += sh[1][threadIdx.x + w];
@@ -568,10 +588,10 @@ __device__ void reduce_particle_forces_impl(const int4 *__restrict__ box, int np
 #define PSC_KERNELS(SUF, T)                                                                                      \
   extern "C" __global__ void map_solid_fraction_##SUF(                                                          \
       const ParticleState *st, int np, int method, unsigned arg, int nx, int ny, int periodic, int4 *box,       \
-      unsigned *raw_count, unsigned *raw_pid, T *raw_eps, unsigned *ovf_n, unsigned ovf_cap, unsigned *ovf_cell, \
-      unsigned *ovf_pid, T *ovf_eps) {                                                                           \
-    map_solid_fraction_impl<T>(st, np, method, arg, nx, ny, periodic, box, raw_count, raw_pid, raw_eps, ovf_n,   \
-                               ovf_cap, ovf_cell, ovf_pid, ovf_eps);                                             \
+      unsigned char *count, unsigned *raw_count, unsigned *raw_pid, T *raw_eps, unsigned *ovf_n, unsigned ovf_cap, \
+      unsigned *ovf_cell, unsigned *ovf_pid, T *ovf_eps) {                                                       \
+    map_solid_fraction_impl<T>(st, np, method, arg, nx, ny, periodic, box, count, raw_count, raw_pid, raw_eps,   \
+                               ovf_n, ovf_cap, ovf_cell, ovf_pid, ovf_eps);                                      \
   }                                                                                                              \
   extern "C" __global__ void psc_finalize_##SUF(const int4 *box, int np, int nx, const unsigned *raw_count,     \
                                                 const unsigned *raw_pid, const T *raw_eps, const unsigned *ovf_n, \
@@ -588,8 +608,9 @@ __device__ void reduce_particle_forces_impl(const int4 *__restrict__ box, int np
   }                                                                                                              \
   extern "C" __global__ void __launch_bounds__(REDUCE_THREADS)                                                  \
       reduce_particle_forces_##SUF(const int4 *box, int np, int nx, const unsigned char *count,                 \
-                                   const unsigned *pid, const T *slot_force, double *force, double *torque) {     \
-    reduce_particle_forces_impl<T>(box, np, nx, count, pid, slot_force, force, torque);                         \
+                                   const unsigned *pid, const T *slot_force, double *force, double *torque,       \
+                                   unsigned *raw_count, unsigned *ovf_n) {                                        \
+    reduce_particle_forces_impl<T>(box, np, nx, count, pid, slot_force, force, torque, raw_count, ovf_n);       \
   }
 PSC_KERNELS(f32, float)
 PSC_KERNELS(f64, double)

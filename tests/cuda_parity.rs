@@ -816,6 +816,89 @@ fn gpu_dem_matches_cpu_dem() {
     }
 }
 
+/// The cooperative-grid DEM (`dem_step_grid`, several blocks and a grid
+/// barrier) against the one-block DEM (same bits expected: the same operations
+/// in the same order) and against particles::dem::Dem, on 720 settling disks
+/// (3 blocks of 256 threads) with rebuilds of the pair list.
+#[test]
+fn gpu_dem_grid_matches_block_and_cpu() {
+    let Some(_g) = gpu() else { return };
+    let (nx, ny) = (300, 160);
+    let p = params(
+        nx,
+        ny,
+        COLLISION_BGK,
+        BOUNDARY_X_PERIODIC,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    let mut placed = Vec::new();
+    let mut r = Rng(7);
+    for k in 0..720 {
+        let (cx, cy) = (
+            4.0 + 7.4 * (k % 40) as f64 + r.next(),
+            4.0 + 8.4 * (k / 40) as f64 + r.next(),
+        );
+        placed.push((
+            [cx, cy],
+            [0.05 * (r.next() - 0.5), 0.05 * (r.next() - 0.5)],
+            0.01 * (r.next() - 0.5),
+            2.5 + r.next(),
+        ));
+    }
+    let mut pi = particle_init(p, SolidFractionMethod::Exact, Coupling::FourWay, &placed);
+    pi.dem.gravity = [0.0, -5e-4];
+    pi.dem.stiffness = 0.2;
+    pi.dem.skin = 1.0;
+    let f = vec![0.0; Q * (nx * ny) as usize];
+    let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
+    let mk = |grid: &str| {
+        std::env::set_var("PSC_LBM_DEM_GRID", grid);
+        let e = CudaEngine::<f64>::new_with(init(p, f.clone(), Some(pi.clone())), 0, gpu_dem())
+            .unwrap();
+        std::env::remove_var("PSC_LBM_DEM_GRID");
+        e
+    };
+    let (mut block, mut grid) = (mk("0"), mk("1"));
+    let steps = 300;
+    let mut worst: f64 = 0.0;
+    for s in 0..steps {
+        cpu.dem_step(true).unwrap();
+        block.dem_step(true).unwrap();
+        grid.dem_step(true).unwrap();
+        if s % 50 == 49 || s + 1 == steps {
+            let a = cpu.particles().unwrap().unwrap();
+            let b = block.particles().unwrap().unwrap();
+            let c = grid.particles().unwrap().unwrap();
+            assert_eq!(b.x, c.x, "grid and block DEM differ at step {s}");
+            assert_eq!(b.v, c.v, "grid and block DEM differ at step {s}");
+            assert_eq!(b.omega, c.omega, "grid and block DEM differ at step {s}");
+            worst = worst.max(max_dist(&a.x, &c.x));
+        }
+    }
+    let (hc, hb, hg) = (
+        cpu.dem_history().unwrap(),
+        block.dem_history().unwrap(),
+        grid.dem_history().unwrap(),
+    );
+    assert_eq!(hb, hg, "tangential histories of grid and block DEM differ");
+    let moved = {
+        let a = cpu.particles().unwrap().unwrap();
+        max_dist(&a.x, &pi.particles.x)
+    };
+    eprintln!(
+        "gpu dem grid: 720 disks, {steps} steps: grid == block bit for bit; max position difference to the CPU {worst:.2e} cells (largest move {moved:.2} cells); tangential histories {} (cpu) {} (gpu)",
+        hc[0], hg[0]
+    );
+    // f64 against f64 with the same operation order; 1e-6 cells leaves room for
+    // the chaotic growth of round-off differences (sqrt, division) over 300 steps
+    assert!(worst < 1e-6, "{worst}");
+    assert!(
+        moved > 1.0,
+        "the disks should settle by more than a cell: {moved}"
+    );
+}
+
 /// Four-way run on the GPU stopped, restarted from (f, particles, DEM history)
 /// and continued equals the uninterrupted run bit for bit.
 #[test]

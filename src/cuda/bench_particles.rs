@@ -36,15 +36,27 @@ fn ms_per_step(
     Ok(t.elapsed().as_secs_f64() * 1e3 / steps as f64)
 }
 
-/// Device time per phase of a four-way step (us), CUDA events around each.
-fn breakdown(e: &mut CudaEngine<f32>, steps: u64) -> Result<[f64; 4]> {
-    let stream = e.stream().clone();
-    let mut acc = [0.0; 4];
+/// Device time of each phase of a four-way step alone (us): both streams idle
+/// before it, CUDA events around it on its stream. Their sum is the step time
+/// without the overlap of the two streams.
+fn breakdown(e: &mut CudaEngine<f32>, steps: u64) -> Result<[f64; 5]> {
+    let fluid = e.stream().clone();
+    let parts = e.particle_stream().clone();
+    let mut acc = [0.0; 5];
+    let alone = |e: &mut CudaEngine<f32>,
+                 stream: &std::sync::Arc<cudarc::driver::CudaStream>,
+                 f: &mut dyn FnMut(&mut CudaEngine<f32>) -> Result<()>|
+     -> Result<f64> {
+        e.synchronize()?;
+        super::bench::time_ms(stream, || f(e))
+    };
     for _ in 0..steps {
-        acc[0] += super::bench::time_ms(&stream, || e.map_solid_fraction())?;
-        acc[1] += super::bench::time_ms(&stream, || e.stream_collide(false))?;
-        acc[2] += super::bench::time_ms(&stream, || e.reduce_particle_forces())?;
-        acc[3] += super::bench::time_ms(&stream, || e.dem_step(true))?;
+        acc[0] += alone(e, &parts, &mut |e| e.map_solid_fraction())?;
+        acc[1] += alone(e, &fluid, &mut |e| e.launch_stream_collide(false))?;
+        acc[2] += alone(e, &fluid, &mut |e| e.psc_collide(false))?;
+        e.swap();
+        acc[3] += alone(e, &parts, &mut |e| e.reduce_particle_forces())?;
+        acc[4] += alone(e, &parts, &mut |e| e.dem_step(true))?;
     }
     Ok(acc.map(|t| t * 1e3 / steps as f64))
 }
@@ -52,14 +64,20 @@ fn breakdown(e: &mut CudaEngine<f32>, steps: u64) -> Result<[f64; 4]> {
 pub fn run(steps: u64, ordinal: usize) -> Result<()> {
     let (nx, ny, d) = (4000usize, 1000usize, 5.0);
     let dense = (0.10 * (nx * ny) as f64 / (std::f64::consts::PI * 0.25 * d * d)).round() as usize;
-    for (label, count, host_dem) in [
-        ("paper four-way", 64usize, false),
-        ("paper four-way (host DEM)", 64, true),
-        ("dense four-way", dense, false),
+    for (label, count, host_dem, grid) in [
+        ("paper four-way", 64usize, false, None),
+        ("paper four-way (host DEM)", 64, true, None),
+        ("dense four-way", dense, false, None),
+        ("dense four-way (one-block DEM)", dense, false, Some("0")),
     ] {
         let init = paper_init(count)?;
         let opts = super::CudaOptions { host_dem };
-        let mut e = CudaEngine::<f32>::new_with(init, ordinal, opts)?;
+        if let Some(g) = grid {
+            std::env::set_var("PSC_LBM_DEM_GRID", g);
+        }
+        let e = CudaEngine::<f32>::new_with(init, ordinal, opts);
+        std::env::remove_var("PSC_LBM_DEM_GRID");
+        let mut e = e?;
         let fluid = ms_per_step(&mut e, steps, |e| e.stream_collide(false))?;
         let four = ms_per_step(&mut e, steps, |e| {
             e.map_solid_fraction()?;
@@ -76,8 +94,8 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
         if !host_dem {
             let b = breakdown(&mut e, steps.min(20))?;
             println!(
-                "  per step (events): map {:.1} us, stream_collide+psc_collide {:.1} us, reduce {:.1} us, dem_step {:.1} us",
-                b[0], b[1], b[2], b[3]
+                "  each phase alone (events): map {:.1} us, stream_collide {:.1} us, psc_collide {:.1} us, reduce {:.1} us, dem_step {:.1} us (sum {:.1} us; the particle stream's map, reduce and DEM overlap the next stream_collide)",
+                b[0], b[1], b[2], b[3], b[4], b.iter().sum::<f64>()
             );
         }
     }

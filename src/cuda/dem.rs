@@ -1,6 +1,6 @@
 //! Host side of the GPU DEM (kernels/dem.cu): the particle state and the pair
-//! list on the device, `dem_step` (one block, all sub-steps of one LBM step) and
-//! `drag_force` (one-way). Mirrors `particles::dem::Dem`; its checkpoint history
+//! list on the device, `dem_step` (all sub-steps of one LBM step: one block, or a
+//! cooperative grid for many particles) and `drag_force` (one-way). Mirrors `particles::dem::Dem`; its checkpoint history
 //! has the same format as `Dem::history`.
 use super::engine::Ctx;
 use crate::engine::ParticleInit;
@@ -14,6 +14,13 @@ use std::sync::Arc;
 
 /// kernels/dem.cu DEM_STAGE_MAX.
 const STAGE_MAX: i64 = 240;
+/// kernels/dem.cu DEM_GRID_THREADS.
+const GRID_THREADS: u32 = 256;
+/// Most blocks of the cooperative grid (size of the scan's partial sums).
+const GRID_MAX_BLOCKS: usize = 4096;
+/// From this many particles the DEM runs on a cooperative grid (`dem_step_grid`)
+/// instead of one block, unless PSC_LBM_DEM_GRID=0 (never) or =1 (always).
+const GRID_MIN_PARTICLES: i64 = 1024;
 
 /// Mirror of `struct DemArgs` in kernels/dem.cu: every field 8 bytes wide, in
 /// declaration order, so `#[repr(C)]` has no padding on either side.
@@ -49,6 +56,9 @@ struct DemArgs {
     bitems: u64,
     ctl: u64,
     pending: u64,
+    red: u64,
+    part: u64,
+    bar: u64,
     nx: f64,
     ny: f64,
     skin: f64,
@@ -95,7 +105,14 @@ pub(crate) struct GpuDem {
     _xb: CudaSlice<f64>,
     ctl: CudaSlice<i64>,
     _pending: CudaSlice<f64>,
+    _red: CudaSlice<u64>,
+    _part: CudaSlice<u32>,
+    _bar: CudaSlice<u32>,
     args: DemArgs,
+    /// Run on the cooperative grid (`dem_step_grid`).
+    pub grid: bool,
+    /// Blocks of the cooperative grid (sized at the first step from the occupancy).
+    grid_blocks: u32,
     threads: u32,
     /// Stage the per-particle arrays in shared memory (n <= STAGE_MAX).
     pub stage: bool,
@@ -211,7 +228,16 @@ impl GpuDem {
             _xb: z64(2 * n)?,
             ctl,
             _pending: up(&pending)?,
+            _red: stream.alloc_zeros::<u64>(3).cx("DEM")?,
+            _part: z32(GRID_MAX_BLOCKS + 1)?,
+            _bar: z32(2)?,
             args: DemArgs::default(),
+            grid: match std::env::var("PSC_LBM_DEM_GRID").as_deref() {
+                Ok("0") => false,
+                Ok("1") => true,
+                _ => p.len() as i64 >= GRID_MIN_PARTICLES,
+            },
+            grid_blocks: 0,
             threads: (p.len().max(64).next_power_of_two() as u32).min(512),
             stage: std::env::var("PSC_LBM_DEM_STAGE").map_or(true, |v| v != "0"),
             frozen: match frozen {
@@ -251,6 +277,9 @@ impl GpuDem {
             bitems: ptr(&g._scratch[8], s),
             ctl: ptr(&g.ctl, s),
             pending: ptr(&g._pending, s),
+            red: ptr(&g._red, s),
+            part: ptr(&g._part, s),
+            bar: ptr(&g._bar, s),
             nx: d.nx,
             ny: d.ny,
             skin: dp.skin.max(0.0),
@@ -275,11 +304,12 @@ impl GpuDem {
         Ok(g)
     }
 
-    /// `dem_step` kernel: one LBM step of sub-steps; writes `state` for the PSC.
+    /// `dem_step` (one block) or `dem_step_grid` (cooperative grid) kernel: one
+    /// LBM step of sub-steps; writes `state` for the PSC.
     pub fn dem_step(
         &mut self,
         stream: &Arc<CudaStream>,
-        func: &CudaFunction,
+        funcs: (&CudaFunction, &CudaFunction),
         state: &mut CudaSlice<ParticleState>,
         contacts: bool,
     ) -> Result<()> {
@@ -289,14 +319,50 @@ impl GpuDem {
         let mut a = self.args;
         a.state = ptr(state, stream);
         a.contacts = contacts as i64;
+        if self.grid {
+            if self.grid_blocks == 0 {
+                let per_sm = funcs
+                    .1
+                    .occupancy_max_active_blocks_per_multiprocessor(GRID_THREADS, 0, None)
+                    .cx("DEM grid occupancy")?;
+                let sms = stream
+                    .context()
+                    .attribute(
+                        cudarc::driver::sys::CUdevice_attribute::CU_DEVICE_ATTRIBUTE_MULTIPROCESSOR_COUNT,
+                    )
+                    .cx("DEM grid: multiprocessors")?;
+                let resident = (per_sm as usize * sms.max(1) as usize).clamp(1, GRID_MAX_BLOCKS);
+                let want = (a.n as usize).div_ceil(GRID_THREADS as usize);
+                self.grid_blocks = want.clamp(1, resident) as u32;
+            }
+            let cfg = LaunchConfig {
+                grid_dim: (self.grid_blocks, 1, 1),
+                block_dim: (GRID_THREADS, 1, 1),
+                shared_mem_bytes: 0,
+            };
+            unsafe {
+                stream
+                    .launch_builder(funcs.1)
+                    .arg(&a)
+                    .launch_cooperative(cfg)
+            }
+            .cx("launching dem_step_grid")?;
+            return Ok(());
+        }
         let stage = (self.stage && a.n <= STAGE_MAX) as i32;
         let cfg = LaunchConfig {
             grid_dim: (1, 1, 1),
             block_dim: (self.threads, 1, 1),
             shared_mem_bytes: if stage != 0 { 18 * 8 * a.n as u32 } else { 0 },
         };
-        unsafe { stream.launch_builder(func).arg(&a).arg(&stage).launch(cfg) }
-            .cx("launching dem_step")?;
+        unsafe {
+            stream
+                .launch_builder(funcs.0)
+                .arg(&a)
+                .arg(&stage)
+                .launch(cfg)
+        }
+        .cx("launching dem_step")?;
         Ok(())
     }
 

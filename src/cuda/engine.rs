@@ -1,5 +1,10 @@
-//! `CudaEngine`: the lattice on the device, one stream, kernels launched in the
-//! order `cpu::CpuEngine` runs its functions.
+//! `CudaEngine`: the lattice on the device, kernels launched in the order
+//! `cpu::CpuEngine` runs its functions, on two streams: the fluid (`stream`:
+//! `stream_collide`, `psc_collide`) and the particles (`pstream`, higher priority:
+//! mapping, force reduction, DEM, drag). Two events order them: `psc_collide` waits
+//! for the mapping of the same step, the reduction for `psc_collide`. So the
+//! `stream_collide` of step n + 1, which needs only the populations, runs while the
+//! particles of step n are reduced, moved and mapped again (docs/GPU_NOTES.md).
 use super::particles::GpuParticles;
 use super::{context, Real, FATBIN, GIB};
 use crate::engine::{Engine, EngineInit, Unstable};
@@ -8,7 +13,8 @@ use crate::params::LbmParams;
 use crate::particles::dem::Particles;
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use cudarc::driver::{
-    CudaContext, CudaFunction, CudaModule, CudaSlice, CudaStream, LaunchConfig, PushKernelArg,
+    CudaContext, CudaEvent, CudaFunction, CudaModule, CudaSlice, CudaStream, LaunchConfig,
+    PushKernelArg,
 };
 use cudarc::nvrtc::Ptx;
 use std::sync::Arc;
@@ -37,6 +43,7 @@ pub(crate) struct Kernels {
     pub psc_collide: CudaFunction,
     pub reduce_particle_forces: CudaFunction,
     pub dem_step: CudaFunction,
+    pub dem_step_grid: CudaFunction,
     pub drag_force_f64: CudaFunction,
     pub drag_force: CudaFunction,
     _module: Arc<CudaModule>,
@@ -71,6 +78,7 @@ impl Kernels {
             psc_collide: get(&format!("psc_collide_{t}"))?,
             reduce_particle_forces: get(&format!("reduce_particle_forces_{t}"))?,
             dem_step: get("dem_step")?,
+            dem_step_grid: get("dem_step_grid")?,
             drag_force_f64: get("drag_force_f64")?,
             drag_force: get(&format!("drag_force_{t}"))?,
             _module: module,
@@ -81,7 +89,15 @@ impl Kernels {
 /// The CUDA engine of precision `T`.
 pub struct CudaEngine<T: Real> {
     pub(crate) ctx: Arc<CudaContext>,
+    /// The fluid stream.
     pub(crate) stream: Arc<CudaStream>,
+    /// The particle stream (higher priority than `stream`).
+    pub(crate) pstream: Arc<CudaStream>,
+    /// Recorded on `pstream` after a mapping; `psc_collide` waits for it.
+    pub(crate) ev_mapped: CudaEvent,
+    /// Recorded on `stream` after `psc_collide` (or before one-way drag); the
+    /// particle stream waits for it before reading the fluid's results.
+    pub(crate) ev_fluid: CudaEvent,
     pub(crate) k: Kernels,
     device: String,
     pub(crate) params: LbmParams,
@@ -195,7 +211,14 @@ impl<T: Real> CudaEngine<T> {
         ensure!(nx >= 3 && ny >= 1, "lattice too small: {nx} x {ny}");
         let n = nx * ny;
         let ctx = context(ordinal)?;
-        let stream = ctx.default_stream();
+        let stream = ctx.new_stream().cx("creating the fluid stream")?;
+        let (_, greatest) =
+            cudarc::driver::result::stream::get_priority_range().cx("stream priorities")?;
+        let pstream = ctx
+            .new_stream_with_priority(greatest)
+            .cx("creating the particle stream")?;
+        let ev_mapped = ctx.new_event(None).cx("creating an event")?;
+        let ev_fluid = ctx.new_event(None).cx("creating an event")?;
         let k = Kernels::load::<T>(&ctx)?;
         let name = ctx.name().cx("device name")?;
         let (ma, mi) = ctx.compute_capability().cx("compute capability")?;
@@ -226,6 +249,9 @@ impl<T: Real> CudaEngine<T> {
             device: format!("{name}, sm_{ma}{mi}"),
             ctx,
             stream,
+            pstream,
+            ev_mapped,
+            ev_fluid,
             k,
             params: p,
             n,
@@ -257,16 +283,24 @@ impl<T: Real> CudaEngine<T> {
     /// After a launch: with PSC_LBM_CUDA_SYNC=1, wait and report a fault here.
     pub(crate) fn launched(&self, name: &str) -> Result<()> {
         if self.sync_each {
-            self.stream
-                .synchronize()
-                .map_err(|e| anyhow!("kernel {name} failed: {e:?}"))?;
+            self.synchronize()
+                .map_err(|e| anyhow!("kernel {name} failed: {e}"))?;
         }
         Ok(())
     }
 
-    /// Waits for the queued work, reporting an asynchronous kernel fault.
+    /// Waits for the queued work of both streams, reporting an asynchronous kernel fault.
     pub fn synchronize(&self) -> Result<()> {
+        self.pstream.synchronize().cx("CUDA particle stream")?;
         self.stream.synchronize().cx("CUDA stream")
+    }
+
+    /// The particle stream waits for the work queued so far on the fluid stream.
+    pub(crate) fn particles_wait_fluid(&self) -> Result<()> {
+        self.ev_fluid
+            .record(&self.stream)
+            .cx("recording an event")?;
+        self.pstream.wait(&self.ev_fluid).cx("waiting for an event")
     }
 
     pub(crate) fn download(&self, buf: &CudaSlice<T>) -> Result<Vec<f64>> {
@@ -321,9 +355,14 @@ impl<T: Real> CudaEngine<T> {
         &self.ctx
     }
 
-    /// The engine's stream (benchmarks).
+    /// The engine's fluid stream (benchmarks).
     pub fn stream(&self) -> &Arc<CudaStream> {
         &self.stream
+    }
+
+    /// The engine's particle stream (benchmarks).
+    pub fn particle_stream(&self) -> &Arc<CudaStream> {
+        &self.pstream
     }
 
     /// `check_stability` kernel: the first bad cell, or None.
@@ -361,6 +400,15 @@ impl<T: Real> CudaEngine<T> {
             .cx("copying from the device")?;
         self.stream.synchronize().cx("copying from the device")?;
         Ok(v[0].into())
+    }
+}
+
+impl<T: Real> Drop for CudaEngine<T> {
+    /// The buffers are freed on the fluid stream: let the particle stream finish
+    /// with them first (cudarc's per-buffer event tracking is off).
+    fn drop(&mut self) {
+        let _ = self.pstream.synchronize();
+        let _ = self.stream.synchronize();
     }
 }
 
@@ -402,7 +450,7 @@ impl<T: Real> Engine for CudaEngine<T> {
 
     fn check_stability(&mut self, range: [f64; 2]) -> Result<Option<Unstable>> {
         if let Some(cp) = &self.parts {
-            cp.check(&self.stream)?;
+            cp.check(&self.pstream)?;
         }
         let Some(c) = self.check_stability_cell(range)? else {
             return Ok(None);

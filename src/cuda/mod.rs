@@ -99,7 +99,7 @@ pub(crate) fn guarded<R>(what: &str, f: impl FnOnce() -> Result<R>) -> Result<R>
 }
 
 /// A context on device `ordinal`, with cudarc's per-buffer event tracking off
-/// (the engine uses one stream, in order).
+/// (the engine orders its two streams with events itself).
 pub(crate) fn context(ordinal: usize) -> Result<Arc<CudaContext>> {
     guarded("opening the CUDA device", || {
         let count = CudaContext::device_count().map_err(|e| anyhow!("{e:?}"))?;
@@ -110,7 +110,8 @@ pub(crate) fn context(ordinal: usize) -> Result<Arc<CudaContext>> {
             bail!("CUDA device {ordinal} requested, the driver reports {count}");
         }
         let ctx = CudaContext::new(ordinal).map_err(|e| anyhow!("{e:?}"))?;
-        // SAFETY: every buffer of the engine lives on its one stream.
+        // SAFETY: the engine orders its fluid and particle streams with explicit
+        // events and synchronises both before freeing (CudaEngine's Drop).
         unsafe { ctx.disable_event_tracking() };
         Ok(ctx)
     })

@@ -23,8 +23,18 @@ const SLOTS: usize = PSC_SLOTS as usize;
 const OVERFLOW_CAP: usize = 1 << 16;
 /// Largest polygon the kernels clip (kernels/psc.cu PSC_MAX_SIDES).
 const MAX_SIDES: u32 = 128;
-/// Threads per block of the per-particle kernels (reduce: kernels/psc.cu REDUCE_THREADS).
+/// Most threads per block of the per-particle kernels (kernels/psc.cu REDUCE_THREADS).
 const PART_THREADS: u32 = 256;
+
+/// Threads per block of the per-particle kernels (one block per particle, one
+/// thread per cell of its box): the box of the largest particle, as a power of
+/// two from 32 to PART_THREADS (larger boxes loop). A 5-cell disk's box has at
+/// most 7 x 7 cells: 64 threads, not 256 idle ones.
+fn part_threads(p: &Particles) -> u32 {
+    let rmax = p.radius.iter().copied().fold(0.0f64, f64::max);
+    let side = (2.0 * rmax).ceil().min(1e4) as u32 + 2;
+    (side * side).next_power_of_two().clamp(32, PART_THREADS)
+}
 
 pub(crate) struct GpuParticles<T: Real> {
     pub particles: Particles,
@@ -49,7 +59,12 @@ pub(crate) struct GpuParticles<T: Real> {
     force: CudaSlice<f64>,
     torque: CudaSlice<f64>,
     method: (i32, u32),
+    /// Threads per block of the per-particle kernels (`part_threads`).
+    threads: u32,
     mapped: bool,
+    /// The raw slots are all clear (reduce_particle_forces cleared them after the
+    /// last mapping, or none was done): the next mapping needs no psc_clear.
+    raw_clean: bool,
     /// The DEM on the device (None: on the host).
     gpu: Option<GpuDem>,
     /// The host copy of the particles is older than the device state.
@@ -88,6 +103,7 @@ impl<T: Real> GpuParticles<T> {
             SolidFractionMethod::Supersample { n } => (2, n),
         };
         let np = pi.particles.len().max(1);
+        let threads = part_threads(&pi.particles);
         let mut dem = Dem::new(pi.dem);
         if !pi.dem_history.is_empty() {
             dem.set_history(&pi.dem_history);
@@ -115,7 +131,8 @@ impl<T: Real> GpuParticles<T> {
             raw_count: z(n, "PSC map")?,
             raw_pid: z(SLOTS * n, "PSC map")?,
             raw_eps: stream.alloc_zeros::<T>(SLOTS * n).cx("PSC map")?,
-            ovf_n: z(1, "PSC map")?,
+            // [0]: entries of the current mapping; [1]: of the last one reduced
+            ovf_n: z(2, "PSC map")?,
             ovf_cell: z(OVERFLOW_CAP, "PSC map")?,
             ovf_pid: z(OVERFLOW_CAP, "PSC map")?,
             ovf_eps: stream.alloc_zeros::<T>(OVERFLOW_CAP).cx("PSC map")?,
@@ -131,7 +148,9 @@ impl<T: Real> GpuParticles<T> {
             frozen_u: pi.frozen_u,
             frozen_rho: pi.frozen_rho,
             method,
+            threads,
             mapped: false,
+            raw_clean: true,
             gpu,
             host_stale: false,
         })
@@ -146,10 +165,10 @@ impl<T: Real> GpuParticles<T> {
     }
 }
 
-fn per_particle(np: usize) -> LaunchConfig {
+fn per_particle(np: usize, threads: u32) -> LaunchConfig {
     LaunchConfig {
         grid_dim: (np as u32, 1, 1),
-        block_dim: (PART_THREADS, 1, 1),
+        block_dim: (threads, 1, 1),
         shared_mem_bytes: 0,
     }
 }
@@ -179,27 +198,31 @@ impl<T: Real> CudaEngine<T> {
         }
         if cp.gpu.is_none() {
             particle_states(&cp.particles, &mut cp.states);
-            self.stream
+            self.pstream
                 .memcpy_htod(&cp.states, &mut cp.state)
                 .cx("uploading particle states")?;
         }
-        let cfg = per_particle(np);
+        let cfg = per_particle(np, cp.threads);
         let npi = np as i32;
-        unsafe {
-            self.stream
-                .launch_builder(&self.k.psc_clear)
-                .arg(&cp.bbox)
-                .arg(&npi)
-                .arg(&nx)
-                .arg(&mut cp.raw_count)
-                .arg(&mut cp.count)
-                .arg(&mut cp.ovf_n)
-                .launch(cfg)
+        if !cp.raw_clean {
+            // no reduce_particle_forces since the last mapping cleared the raw slots
+            unsafe {
+                self.pstream
+                    .launch_builder(&self.k.psc_clear)
+                    .arg(&cp.bbox)
+                    .arg(&npi)
+                    .arg(&nx)
+                    .arg(&mut cp.raw_count)
+                    .arg(&mut cp.count)
+                    .arg(&mut cp.ovf_n)
+                    .launch(cfg)
+            }
+            .cx("launching psc_clear")?;
         }
-        .cx("launching psc_clear")?;
+        cp.raw_clean = false;
         let cap = OVERFLOW_CAP as u32;
         unsafe {
-            self.stream
+            self.pstream
                 .launch_builder(&self.k.map_solid_fraction)
                 .arg(&cp.state)
                 .arg(&npi)
@@ -209,6 +232,7 @@ impl<T: Real> CudaEngine<T> {
                 .arg(&ny)
                 .arg(&periodic)
                 .arg(&mut cp.bbox)
+                .arg(&mut cp.count)
                 .arg(&mut cp.raw_count)
                 .arg(&mut cp.raw_pid)
                 .arg(&mut cp.raw_eps)
@@ -221,7 +245,7 @@ impl<T: Real> CudaEngine<T> {
         }
         .cx("launching map_solid_fraction")?;
         unsafe {
-            self.stream
+            self.pstream
                 .launch_builder(&self.k.psc_finalize)
                 .arg(&cp.bbox)
                 .arg(&npi)
@@ -257,6 +281,12 @@ impl<T: Real> CudaEngine<T> {
             return Ok(());
         }
         let npi = np as i32;
+        self.ev_mapped
+            .record(&self.pstream)
+            .cx("recording an event")?;
+        self.stream
+            .wait(&self.ev_mapped)
+            .cx("waiting for an event")?;
         unsafe {
             self.stream
                 .launch_builder(&self.k.psc_collide)
@@ -271,7 +301,7 @@ impl<T: Real> CudaEngine<T> {
                 .arg(&cp.pid)
                 .arg(&cp.eps)
                 .arg(&mut cp.slot_force)
-                .launch(per_particle(np))
+                .launch(per_particle(np, cp.threads))
         }
         .cx("launching psc_collide")?;
         // rho and u of the covered cells: stream_collide wrote them from the same
@@ -290,12 +320,19 @@ impl<T: Real> CudaEngine<T> {
             return Ok(());
         }
         let npi = np as i32;
+        // the slot forces of this step's psc_collide
+        self.ev_fluid
+            .record(&self.stream)
+            .cx("recording an event")?;
+        self.pstream
+            .wait(&self.ev_fluid)
+            .cx("waiting for an event")?;
         let (force, torque) = match cp.gpu.as_mut() {
             Some(g) => (&mut g.hforce, &mut g.htorque),
             None => (&mut cp.force, &mut cp.torque),
         };
         unsafe {
-            self.stream
+            self.pstream
                 .launch_builder(&self.k.reduce_particle_forces)
                 .arg(&cp.bbox)
                 .arg(&npi)
@@ -305,16 +342,19 @@ impl<T: Real> CudaEngine<T> {
                 .arg(&cp.slot_force)
                 .arg(force)
                 .arg(torque)
-                .launch(per_particle(np))
+                .arg(&mut cp.raw_count)
+                .arg(&mut cp.ovf_n)
+                .launch(per_particle(np, cp.threads))
         }
         .cx("launching reduce_particle_forces")?;
+        cp.raw_clean = true;
         if cp.gpu.is_some() {
             cp.host_stale = true;
             return self.launched("reduce_particle_forces");
         }
-        let f: Vec<f64> = self.stream.clone_dtoh(&cp.force).cx("particle forces")?;
-        let t: Vec<f64> = self.stream.clone_dtoh(&cp.torque).cx("particle forces")?;
-        self.stream.synchronize().cx("reduce_particle_forces")?;
+        let f: Vec<f64> = self.pstream.clone_dtoh(&cp.force).cx("particle forces")?;
+        let t: Vec<f64> = self.pstream.clone_dtoh(&cp.torque).cx("particle forces")?;
+        self.pstream.synchronize().cx("reduce_particle_forces")?;
         for k in 0..np {
             cp.particles.force[k] = [f[2 * k], f[2 * k + 1]];
             cp.particles.torque[k] = t[k];
@@ -332,6 +372,8 @@ impl<T: Real> CudaEngine<T> {
         if self.parts.is_none() {
             return Ok(());
         }
+        // the live fields (when not frozen) of the fluid stream
+        self.particles_wait_fluid()?;
         if let Some(cp) = self.parts.as_mut().filter(|cp| cp.gpu.is_some()) {
             let m = cp.model;
             let law = match m.drag {
@@ -341,7 +383,7 @@ impl<T: Real> CudaEngine<T> {
             };
             let g = cp.gpu.as_mut().expect("gpu dem");
             g.drag_force::<T>(
-                &self.stream,
+                &self.pstream,
                 &self.k.drag_force_f64,
                 &self.k.drag_force,
                 (&self.rho, &self.u),
@@ -385,7 +427,12 @@ impl<T: Real> CudaEngine<T> {
         };
         match cp.gpu.as_mut() {
             Some(g) => {
-                g.dem_step(&self.stream, &self.k.dem_step, &mut cp.state, contacts)?;
+                g.dem_step(
+                    &self.pstream,
+                    (&self.k.dem_step, &self.k.dem_step_grid),
+                    &mut cp.state,
+                    contacts,
+                )?;
                 cp.host_stale = true;
                 self.launched("dem_step")
             }
@@ -404,15 +451,15 @@ impl<T: Real> CudaEngine<T> {
         if !cp.mapped || cp.particles.is_empty() {
             return Ok(vec![0.0; n]);
         }
-        let count: Vec<u8> = self.stream.clone_dtoh(&cp.count).cx("solid fraction")?;
-        let eps: Vec<T> = self.stream.clone_dtoh(&cp.eps).cx("solid fraction")?;
-        let ovf: Vec<u32> = self.stream.clone_dtoh(&cp.ovf_n).cx("solid fraction")?;
-        self.stream.synchronize().cx("solid fraction")?;
-        if ovf[0] as usize > OVERFLOW_CAP {
+        let count: Vec<u8> = self.pstream.clone_dtoh(&cp.count).cx("solid fraction")?;
+        let eps: Vec<T> = self.pstream.clone_dtoh(&cp.eps).cx("solid fraction")?;
+        let ovf: Vec<u32> = self.pstream.clone_dtoh(&cp.ovf_n).cx("solid fraction")?;
+        self.pstream.synchronize().cx("solid fraction")?;
+        let entries = ovf[if cp.raw_clean { 1 } else { 0 }] as usize;
+        if entries > OVERFLOW_CAP {
             bail!(
-                "{} cells were reached by a third particle, more than the CUDA engine's list holds ({OVERFLOW_CAP}): \
-                 the mapping may differ from the CPU's",
-                ovf[0]
+                "{entries} cells were reached by a third particle, more than the CUDA engine's list holds ({OVERFLOW_CAP}): \
+                 the mapping may differ from the CPU's"
             );
         }
         Ok((0..n)
@@ -431,7 +478,7 @@ impl<T: Real> CudaEngine<T> {
         };
         if cp.host_stale {
             if let Some(g) = &cp.gpu {
-                g.download(&self.stream, &mut cp.particles)?;
+                g.download(&self.pstream, &mut cp.particles)?;
             }
             cp.host_stale = false;
         }
@@ -443,7 +490,7 @@ impl<T: Real> CudaEngine<T> {
             return Ok(Vec::new());
         };
         match &cp.gpu {
-            Some(g) => g.history(&self.stream),
+            Some(g) => g.history(&self.pstream),
             None => Ok(cp.dem.history()),
         }
     }
