@@ -958,3 +958,44 @@ fn particle_restart_on_the_gpu_is_bit_identical() {
         assert!(same_f && same_x);
     }
 }
+
+// ---- the CPU validation tests of the particle issue, on the GPU ----
+// (tests/particles_common/{momentum,cylinder,collision}.rs: same checks, same
+// tolerances; momentum in f64, where round-off is what the 1e-12 bound is about,
+// the cylinder drag and the collision in f32, the production precision)
+
+#[path = "particles_common/mod.rs"]
+mod particles_common;
+use particles_common::{collision, cylinder, momentum, Backend};
+
+#[test]
+fn gpu_fluid_plus_particle_momentum_is_conserved_to_round_off() {
+    let Some(_g) = gpu() else { return };
+    momentum::fluid_plus_particle_momentum_is_conserved_to_round_off(Backend::Cuda("f64"));
+}
+
+#[test]
+fn gpu_body_force_adds_exactly_f_times_the_fluid_fraction_per_step() {
+    let Some(_g) = gpu() else { return };
+    momentum::body_force_adds_exactly_f_times_the_fluid_fraction_per_step(Backend::Cuda("f64"));
+}
+
+#[test]
+fn gpu_fixed_cylinder_drag_at_10_cells_per_diameter() {
+    let Some(_g) = gpu() else { return };
+    cylinder::fixed_cylinder_drag_at_10_cells_per_diameter(Backend::Cuda("f32"));
+}
+
+#[test]
+fn gpu_four_way_collision_matches_the_spring_dashpot() {
+    let Some(_g) = gpu() else { return };
+    collision::four_way_collision_through_the_engine_matches_the_spring_dashpot(Backend::Cuda(
+        "f32",
+    ));
+}
+
+#[test]
+fn gpu_two_way_coupling_has_no_particle_contacts() {
+    let Some(_g) = gpu() else { return };
+    collision::two_way_coupling_has_no_particle_contacts(Backend::Cuda("f32"));
+}

@@ -1,130 +1,15 @@
-//! Acceptance item 1: total momentum of fluid plus particles is conserved.
-//!
-//! Fully periodic box (no walls, no body force, no inlet): the only momentum
-//! exchanges are streaming (a permutation), the fluid collision (conserves
-//! momentum exactly without a force), the PSC operator (whatever it gives the
-//! fluid in a covered cell, F_s = -sum_i B_s Omega_s,i c_i, is what the particle
-//! is given, docs/DESIGN.md) and the DEM contacts (equal and opposite). So
-//! P = sum_cells sum_i c_i f*_i + sum_p m_p v_p is a constant of the discrete
-//! scheme; only floating-point round-off may change it.
+//! Acceptance item 1: total momentum of fluid plus particles is conserved
+//! (the checks and their tolerances: tests/particles_common/momentum.rs).
 
 mod particles_common;
-use particles_common::{particle_momentum, Sim};
-use psc_lbm::engine::Engine;
-
-const CASE: &str = include_str!("../cases/validation/momentum_periodic.toml");
+use particles_common::{momentum, Backend};
 
 #[test]
 fn fluid_plus_particle_momentum_is_conserved_to_round_off() {
-    let mut sim = Sim::from_text(CASE);
-    let p0 = sim.particles();
-    let (m0, j0) = sim.fluid_moments();
-    let start = particle_momentum(&p0);
-    let total0 = [j0[0] + start[0], j0[1] + start[1]];
-    let scale = total0[0].hypot(total0[1]);
-    assert!(
-        scale > 1.0,
-        "the test needs a sizeable initial momentum: {total0:?}"
-    );
-    let mut worst: f64 = 0.0;
-    let mut worst_mass: f64 = 0.0;
-    let mut min_gap = f64::INFINITY;
-    let mut max_fluid: f64 = 0.0;
-    for s in 1..=sim.units.steps {
-        sim.step(s % 50 == 0);
-        let p = sim.particles();
-        let (m, j) = sim.fluid_moments();
-        let pp = particle_momentum(&p);
-        let err = (j[0] + pp[0] - total0[0]).hypot(j[1] + pp[1] - total0[1]) / scale;
-        worst = worst.max(err);
-        worst_mass = worst_mass.max(((m - m0) / m0).abs());
-        max_fluid = max_fluid.max(j[0].hypot(j[1]) / scale);
-        let d = (p.x[1][0] - p.x[0][0]).hypot(p.x[1][1] - p.x[0][1]);
-        min_gap = min_gap.min(d - p.radius[0] - p.radius[1]);
-    }
-    let p = sim.particles();
-    eprintln!(
-        "momentum: P0 = {total0:?}, worst |dP|/|P0| = {worst:.2e}, worst |dM|/M = {worst_mass:.2e}, \
-         max |P_fluid|/|P0| = {max_fluid:.3}, min gap {min_gap:.3} cells, final v {:?}",
-        p.v
-    );
-    // The exchange must really have happened (else the test proves nothing): the
-    // fluid carries a good part of the momentum, and disks 0 and 1 touched.
-    assert!(
-        max_fluid > 0.2,
-        "fluid took only {max_fluid} of the momentum"
-    );
-    assert!(min_gap < 0.0, "disks 0 and 1 never touched (gap {min_gap})");
-    // Tolerance 1e-12 relative to |P0| (measured: 2.5e-14 after 300 steps). The
-    // scheme conserves momentum exactly in exact arithmetic, so only round-off
-    // remains: about one ulp (1e-16 of |f| < 0.5) per population and cell per
-    // step. In the quiescent part of the box every cell rounds alike, so the
-    // error grows linearly, ~1e-16 |P0| per step here, 3e-14 after 300 steps;
-    // 1e-12 leaves a factor 30 while any real mismatch of the exchange (a
-    // missing Guo half-force, the force of the wrong step, a sign) would be of
-    // the order of the per-step PSC force, ~1e-3 of |P0| at the first steps.
-    assert!(worst < 1e-12, "momentum drifts: {worst:e} of |P0|");
-    // Mass: streaming, collision and Omega_s (sum_i Omega_s,i = 0) all conserve
-    // sum_i f_i exactly; the same round-off argument (measured 1.9e-14).
-    assert!(worst_mass < 1e-12, "mass drifts: {worst_mass:e}");
+    momentum::fluid_plus_particle_momentum_is_conserved_to_round_off(Backend::Cpu);
 }
 
-/// The same box with a uniform body force F on the fluid (set in lattice units
-/// on the engine's parameters: the case layer allows a body force only with
-/// walls). docs/DESIGN.md: a covered cell collides as
-/// f* = f + (1 - B) [fluid collision incl. Guo forcing] + sum_s B_s Omega_s, and
-/// the Omega_s use the Guo-shifted velocity u = (j + F/2) / rho. The fluid
-/// collision adds exactly F to a cell's momentum, Omega_s moves momentum between
-/// fluid and particle only, so the total must grow by exactly
-/// F sum_cells (1 - B_cell) per step: the body force acts on the fluid
-/// fraction of every cell, and nothing of it reaches the particles directly
-/// (the half-force shift inside Omega_s is given back to the fluid by the
-/// particle, not created). Disks apart (no shared cells), so B_cell =
-/// B(eps_cell) with the Noble-Torczynski weighting and eps from the engine.
 #[test]
 fn body_force_adds_exactly_f_times_the_fluid_fraction_per_step() {
-    let mut case = psc_lbm::case::Case::parse(CASE).unwrap();
-    let spec = case.particles.as_mut().unwrap();
-    spec.coupling = psc_lbm::case::Coupling::TwoWay;
-    spec.placed.truncate(2);
-    spec.placed[1].x = [0.065, 0.040]; // 23 cells from disk 0: no shared cell
-    let force = [2.0e-5, -1.0e-5];
-    let mut sim = Sim::with_init(case, |init| {
-        init.params.force_x = force[0];
-        init.params.force_y = force[1];
-    });
-    let tau = sim.params().tau;
-    let weight = |eps: f64| eps * (tau - 0.5) / ((1.0 - eps) + (tau - 0.5));
-    let total = |sim: &mut Sim| {
-        let (_, j) = sim.fluid_moments();
-        let pp = particle_momentum(&sim.particles());
-        [j[0] + pp[0], j[1] + pp[1]]
-    };
-    let mut before = total(&mut sim);
-    let mut worst: f64 = 0.0;
-    let mut fluid_cells = 0.0;
-    for _ in 0..100 {
-        sim.step(false);
-        let eps = sim.engine.solid_fraction().unwrap();
-        fluid_cells = eps.iter().map(|&e| 1.0 - weight(e)).sum::<f64>();
-        let after = total(&mut sim);
-        for d in 0..2 {
-            let want = force[d] * fluid_cells;
-            worst =
-                worst.max(((after[d] - before[d]) - want).abs() / (force[d].abs() * fluid_cells));
-        }
-        before = after;
-    }
-    let n = (sim.units.nx * sim.units.ny) as f64;
-    eprintln!(
-        "body force: per-step momentum gain matches F sum(1 - B) to {worst:.2e} (relative); \
-         sum(1 - B) = {fluid_cells:.3} of {n} cells"
-    );
-    // Tolerance 1e-8 relative to the per-step gain |F| sum(1 - B) ~ 0.1 (measured
-    // 2.6e-12): the
-    // gain is the difference of two totals of size ~18 (|P| read to ~1e-15
-    // relative, see above), so round-off alone allows ~2e-14 / 0.1 ~ 1e-13 per
-    // step; the alternatives it tells apart differ by F sum B ~ 2 % of the gain
-    // (force on all cells) or F/2 per covered cell (~1 %).
-    assert!(worst < 1e-8, "per-step momentum gain off by {worst:e}");
+    momentum::body_force_adds_exactly_f_times_the_fluid_fraction_per_step(Backend::Cpu);
 }

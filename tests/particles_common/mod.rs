@@ -1,9 +1,18 @@
 //! Shared driver of the particle validation tests (tests/particles_*.rs): a case
-//! from TOML text, the CPU engine, and one step exactly as `sim::run` strings the
-//! engine methods together (map_solid_fraction -> stream_collide (with
-//! psc_collide) -> reduce_particle_forces or drag_force -> dem_step), without the
-//! output. Particles are inserted at step 0 (`insert_after` is not used here).
+//! from TOML text, an engine (the CPU reference, or the CUDA engine for
+//! tests/cuda_parity.rs), and one step exactly as `sim::run` strings the engine
+//! methods together (map_solid_fraction -> stream_collide (with psc_collide) ->
+//! reduce_particle_forces or drag_force -> dem_step), without the output.
+//! Particles are inserted at step 0 (`insert_after` is not used here).
+//!
+//! The checks that run on both engines live in the submodules (momentum,
+//! cylinder, collision), with their tolerances and the reasons for them; the
+//! CPU test files and tests/cuda_parity.rs call them with their backend.
 #![allow(dead_code)]
+
+pub mod collision;
+pub mod cylinder;
+pub mod momentum;
 
 use psc_lbm::case::{Case, Coupling};
 use psc_lbm::cpu::CpuEngine;
@@ -12,10 +21,19 @@ use psc_lbm::lattice::{CX, CY, Q};
 use psc_lbm::particles::dem::Particles;
 use psc_lbm::units::Units;
 
+/// Which engine a check runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// `cpu::CpuEngine` (f64).
+    Cpu,
+    /// The CUDA engine on device 0 in this precision ("f32" or "f64").
+    Cuda(&'static str),
+}
+
 pub struct Sim {
     pub case: Case,
     pub units: Units,
-    pub engine: CpuEngine,
+    pub engine: Box<dyn Engine>,
     pub steps: u64,
 }
 
@@ -32,11 +50,21 @@ impl Sim {
 
     /// As [`Sim::new`], with a last change to the engine's start (lattice units).
     pub fn with_init(case: Case, edit: impl FnOnce(&mut EngineInit)) -> Self {
+        Self::on(Backend::Cpu, case, edit)
+    }
+
+    /// As [`Sim::with_init`], on `backend`.
+    pub fn on(backend: Backend, case: Case, edit: impl FnOnce(&mut EngineInit)) -> Self {
         case.validate().expect("case validates");
         let units = Units::new(&case).expect("units");
         let mut init = psc_lbm::model::engine_init(&case, &units).expect("engine init");
         edit(&mut init);
-        let engine = CpuEngine::new(init).expect("engine");
+        let engine: Box<dyn Engine> = match backend {
+            Backend::Cpu => Box::new(CpuEngine::new(init).expect("engine")),
+            Backend::Cuda(precision) => {
+                psc_lbm::cuda::open(init, 0, precision).expect("CUDA engine")
+            }
+        };
         Self {
             case,
             units,
