@@ -14,6 +14,8 @@
 #
 # With the device tool of this workplace: after `scripts/gpu.sh build`, call
 #   run(command: "bash carry/gpu.sh run", carry: ["carry"], timeout_s: 600)
+# or, to get the parity tests, the bench and the paper study from one call,
+#   run(command: "DEVICE_LIMIT=580 bash carry/gpu_session.sh", carry: ["carry"], timeout_s: 600)
 # The machine there has the driver but no Rust toolchain: everything it runs is
 # built here. Extra arguments of `run` are passed to the bench (e.g. `--steps 50`).
 # Environment: PSC_LBM_CUDA_ARCHS (e.g. sm_90) restricts the GPU targets of the
@@ -43,7 +45,7 @@ for l in sys.stdin:
   mkdir -p carry
   objcopy --strip-debug target/release/psc-lbm carry/psc-lbm
   for t in $tests; do objcopy --strip-debug "$t" carry/cuda_parity; done
-  cp scripts/gpu.sh carry/gpu.sh
+  cp scripts/gpu.sh scripts/gpu_session.sh carry/
   chmod +x carry/*
   du -sh carry/* >&2
   echo 'run(command: "bash carry/gpu.sh run", carry: ["carry"], timeout_s: 600)'

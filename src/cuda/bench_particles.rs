@@ -64,19 +64,33 @@ fn breakdown(e: &mut CudaEngine<f32>, steps: u64) -> Result<[f64; 5]> {
 pub fn run(steps: u64, ordinal: usize) -> Result<()> {
     let (nx, ny, d) = (4000usize, 1000usize, 5.0);
     let dense = (0.10 * (nx * ny) as f64 / (std::f64::consts::PI * 0.25 * d * d)).round() as usize;
-    for (label, count, host_dem, grid) in [
+    // (label, particles, host DEM, an environment switch read when the engine starts)
+    for (label, count, host_dem, env) in [
         ("paper four-way", 64usize, false, None),
+        (
+            "paper four-way (one stream, no overlap)",
+            64,
+            false,
+            Some("PSC_LBM_CUDA_ONE_STREAM"),
+        ),
         ("paper four-way (host DEM)", 64, true, None),
         ("dense four-way", dense, false, None),
-        ("dense four-way (one-block DEM)", dense, false, Some("0")),
+        (
+            "dense four-way (one stream, no overlap)",
+            dense,
+            false,
+            Some("PSC_LBM_CUDA_ONE_STREAM"),
+        ),
     ] {
         let init = paper_init(count)?;
         let opts = super::CudaOptions { host_dem };
-        if let Some(g) = grid {
-            std::env::set_var("PSC_LBM_DEM_GRID", g);
+        if let Some(k) = env {
+            std::env::set_var(k, "1");
         }
         let e = CudaEngine::<f32>::new_with(init, ordinal, opts);
-        std::env::remove_var("PSC_LBM_DEM_GRID");
+        if let Some(k) = env {
+            std::env::remove_var(k);
+        }
         let mut e = e?;
         let fluid = ms_per_step(&mut e, steps, |e| e.stream_collide(false))?;
         let four = ms_per_step(&mut e, steps, |e| {

@@ -212,11 +212,16 @@ impl<T: Real> CudaEngine<T> {
         let n = nx * ny;
         let ctx = context(ordinal)?;
         let stream = ctx.new_stream().cx("creating the fluid stream")?;
-        let (_, greatest) =
-            cudarc::driver::result::stream::get_priority_range().cx("stream priorities")?;
-        let pstream = ctx
-            .new_stream_with_priority(greatest)
-            .cx("creating the particle stream")?;
+        // PSC_LBM_CUDA_ONE_STREAM=1: the particle work on the fluid stream (no
+        // overlap; the events then order nothing the stream does not already)
+        let pstream = if std::env::var("PSC_LBM_CUDA_ONE_STREAM").is_ok_and(|v| v == "1") {
+            stream.clone()
+        } else {
+            let (_, greatest) =
+                cudarc::driver::result::stream::get_priority_range().cx("stream priorities")?;
+            ctx.new_stream_with_priority(greatest)
+                .cx("creating the particle stream")?
+        };
         let ev_mapped = ctx.new_event(None).cx("creating an event")?;
         let ev_fluid = ctx.new_event(None).cx("creating an event")?;
         let k = Kernels::load::<T>(&ctx)?;

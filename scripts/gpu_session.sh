@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# One GPU-machine call that does the most with scarce device time: the parity
+# tests, the bench, then the paper study (scripts/paper_gpu.sh) in the time
+# left, all within DEVICE_LIMIT seconds (default 580). The paper runs only if
+# every parity test passed. Results under $OUT: parity.txt (and gpu.sh's other
+# logs), bench.txt, paper.tgz.
+#   here:  scripts/gpu.sh build
+#   then:  run(command: "DEVICE_LIMIT=580 bash carry/gpu_session.sh [PHASES...]",
+#              carry: ["carry"], timeout_s: 600)
+# PHASES: paper phases (default: main sweep res); "none" skips the paper.
+set -uo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+t0=$(date +%s)
+limit=${DEVICE_LIMIT:-580}
+out="${OUT:-$PWD/gpu-logs}"
+mkdir -p "$out"
+el() { echo $(($(date +%s) - t0)); }
+phases=("$@")
+[ ${#phases[@]} -eq 0 ] && phases=(main sweep res)
+PSC_LBM_SKIP_CLI=1 PSC_LBM_SKIP_BENCH=1 timeout 150 bash "$here/carry/gpu.sh" run > "$out/gpu_run.txt" 2>&1
+st=$?
+echo "parity: exit $st at $(el) s"
+grep -E "FAILED|panicked|test result" "$out/parity.txt" | head -20
+timeout 90 "$here/carry/psc-lbm" bench --backend cuda --steps 100 > "$out/bench.txt" 2>&1
+echo "bench: exit $? at $(el) s"
+grep -E "^device|copy bandwidth|four-way|each phase|^  [0-9]+x" "$out/bench.txt"
+if [ "$st" != 0 ] || [ "${phases[0]}" = none ]; then
+  echo "paper: not run (parity exit $st)"
+  exit "$st"
+fi
+left=$((limit - $(el)))
+[ "$left" -gt 60 ] || { echo "paper: no time left"; exit 0; }
+timeout "$left" bash "$here/scripts/paper_gpu.sh" "${phases[@]}" > "$out/paper_log.txt" 2>&1
+echo "paper: exit $? at $(el) s"
+cat /tmp/paper/phases.txt 2>/dev/null
