@@ -356,14 +356,17 @@ __device__ void map_solid_fraction_impl(const ParticleState *__restrict__ st, in
 template <typename T>
 __device__ void psc_finalize_impl(const int4 *__restrict__ box, int np, int nx, const unsigned *__restrict__ raw_count,
                                   const unsigned *__restrict__ raw_pid, const T *__restrict__ raw_eps,
-                                  const unsigned *__restrict__ ovf_n, unsigned ovf_cap,
+                                  unsigned *ovf_n, unsigned ovf_cap,
                                   const unsigned *__restrict__ ovf_cell, const unsigned *__restrict__ ovf_pid,
                                   const T *__restrict__ ovf_eps, unsigned char *count, unsigned *pid, T *eps) {
   const int p = blockIdx.x;
   if (p >= np) return;
   const int4 b = box[p];
   const int cells = b.z * b.w;
-  const unsigned no = min(*ovf_n, ovf_cap);
+  const unsigned no = min(ovf_n[0], ovf_cap);
+  /* the entry count of this mapping, for the host's overflow check (ovf_n[0] is
+   * zeroed by the reduction or psc_clear before the next mapping) */
+  if (p == 0 && threadIdx.x == 0) ovf_n[1] = ovf_n[0];
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const int y = b.y + k / b.z;
     const int x = wrap_x(b.x + k % b.z, nx);
@@ -546,10 +549,7 @@ __device__ void reduce_particle_forces_impl(const int4 *__restrict__ box, int np
   const int4 b = box[q];
   const int cells = b.z * b.w;
   /* the raw slots were consumed by psc_finalize: clear them for the next mapping */
-  if (q == 0 && threadIdx.x == 0) {
-    ovf_n[1] = ovf_n[0]; /* kept for the host's overflow check */
-    ovf_n[0] = 0;
-  }
+  if (q == 0 && threadIdx.x == 0) ovf_n[0] = 0; /* psc_finalize published it in ovf_n[1] */
   double fx = 0.0, fy = 0.0, t = 0.0;
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const int y = b.y + k / b.z;
@@ -594,7 +594,7 @@ __device__ void reduce_particle_forces_impl(const int4 *__restrict__ box, int np
                                ovf_n, ovf_cap, ovf_cell, ovf_pid, ovf_eps);                                      \
   }                                                                                                              \
   extern "C" __global__ void psc_finalize_##SUF(const int4 *box, int np, int nx, const unsigned *raw_count,     \
-                                                const unsigned *raw_pid, const T *raw_eps, const unsigned *ovf_n, \
+                                                const unsigned *raw_pid, const T *raw_eps, unsigned *ovf_n,       \
                                                 unsigned ovf_cap, const unsigned *ovf_cell,                       \
                                                 const unsigned *ovf_pid, const T *ovf_eps, unsigned char *count, \
                                                 unsigned *pid, T *eps) {                                          \

@@ -116,6 +116,9 @@ pub struct CudaEngine<T: Real> {
     /// Synchronise after every launch (PSC_LBM_CUDA_SYNC=1), for debugging.
     sync_each: bool,
     pub(crate) parts: Option<GpuParticles<T>>,
+    /// A one-way drag on the particle stream read rho and u since the last
+    /// `stream_collide`, which must wait for it before rewriting them.
+    pub(crate) drag_pending: bool,
 }
 
 /// Default threads per block of `stream_collide` (docs/GPU_NOTES.md).
@@ -271,6 +274,7 @@ impl<T: Real> CudaEngine<T> {
                 .map_or(DEFAULT_STREAMING, |v| v == "1"),
             sync_each: std::env::var("PSC_LBM_CUDA_SYNC").is_ok_and(|v| v == "1"),
             parts: None,
+            drag_pending: false,
         })
     }
 
@@ -325,6 +329,15 @@ impl<T: Real> CudaEngine<T> {
             block_dim: (self.block, 1, 1),
             shared_mem_bytes: 0,
         };
+        if self.drag_pending {
+            self.ev_mapped
+                .record(&self.pstream)
+                .cx("recording an event")?;
+            self.stream
+                .wait(&self.ev_mapped)
+                .cx("waiting for an event")?;
+            self.drag_pending = false;
+        }
         let func = match (self.wide, self.streaming) {
             (false, false) => &self.k.stream_collide,
             (true, false) => &self.k.stream_collide_wide,

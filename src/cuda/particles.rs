@@ -131,7 +131,7 @@ impl<T: Real> GpuParticles<T> {
             raw_count: z(n, "PSC map")?,
             raw_pid: z(SLOTS * n, "PSC map")?,
             raw_eps: stream.alloc_zeros::<T>(SLOTS * n).cx("PSC map")?,
-            // [0]: entries of the current mapping; [1]: of the last one reduced
+            // [0]: entries of the mapping being built; [1]: of the last finished one
             ovf_n: z(2, "PSC map")?,
             ovf_cell: z(OVERFLOW_CAP, "PSC map")?,
             ovf_pid: z(OVERFLOW_CAP, "PSC map")?,
@@ -188,6 +188,13 @@ impl<T: Real> CudaEngine<T> {
     pub(crate) fn map_solid_fraction_impl(&mut self) -> Result<()> {
         let (nx, ny) = (self.params.nx, self.params.ny);
         let periodic = self.periodic_x() as i32;
+        if self.parts.is_none() {
+            return Ok(());
+        }
+        // psc_collide (fluid stream) reads the mapping and the states this rewrites;
+        // in the time loop the reduction has waited for it already, so this costs
+        // no overlap
+        self.particles_wait_fluid()?;
         let Some(cp) = self.parts.as_mut() else {
             return Ok(());
         };
@@ -253,7 +260,7 @@ impl<T: Real> CudaEngine<T> {
                 .arg(&cp.raw_count)
                 .arg(&cp.raw_pid)
                 .arg(&cp.raw_eps)
-                .arg(&cp.ovf_n)
+                .arg(&mut cp.ovf_n)
                 .arg(&cap)
                 .arg(&cp.ovf_cell)
                 .arg(&cp.ovf_pid)
@@ -395,6 +402,9 @@ impl<T: Real> CudaEngine<T> {
                 m.nu_lb,
             )?;
             cp.host_stale = true;
+            // it read the live rho and u (unless frozen): the next stream_collide,
+            // which rewrites them, waits for it
+            self.drag_pending = true;
             return self.launched("drag_force");
         }
         let need_fields = self
@@ -422,6 +432,10 @@ impl<T: Real> CudaEngine<T> {
     /// DEM sub-steps on the host copy of the particles.
     pub(crate) fn dem_step_impl(&mut self, contacts: bool) -> Result<()> {
         let d = self.domain();
+        if self.parts.as_ref().is_some_and(|cp| cp.gpu.is_some()) {
+            // the DEM rewrites the states psc_collide (fluid stream) reads
+            self.particles_wait_fluid()?;
+        }
         let Some(cp) = self.parts.as_mut() else {
             return Ok(());
         };
@@ -455,7 +469,8 @@ impl<T: Real> CudaEngine<T> {
         let eps: Vec<T> = self.pstream.clone_dtoh(&cp.eps).cx("solid fraction")?;
         let ovf: Vec<u32> = self.pstream.clone_dtoh(&cp.ovf_n).cx("solid fraction")?;
         self.pstream.synchronize().cx("solid fraction")?;
-        let entries = ovf[if cp.raw_clean { 1 } else { 0 }] as usize;
+        // ovf_n[1]: the entries of the last mapping, published by psc_finalize
+        let entries = ovf[1] as usize;
         if entries > OVERFLOW_CAP {
             bail!(
                 "{entries} cells were reached by a third particle, more than the CUDA engine's list holds ({OVERFLOW_CAP}): \
