@@ -744,6 +744,32 @@ fn coupled_runs_follow_the_cpu() {
     }
 }
 
+/// `count` disks in rows of `per_row` at `pitch` from (4, 4), jittered by up to a
+/// cell, radii 2.5-3.5, random velocities up to `speed` / 2 and spins (seeded).
+fn disk_rows(
+    seed: u64,
+    count: usize,
+    per_row: usize,
+    pitch: [f64; 2],
+    speed: f64,
+) -> Vec<([f64; 2], [f64; 2], f64, f64)> {
+    let mut r = Rng(seed);
+    (0..count)
+        .map(|k| {
+            let (cx, cy) = (
+                4.0 + pitch[0] * (k % per_row) as f64 + r.next(),
+                4.0 + pitch[1] * (k / per_row) as f64 + r.next(),
+            );
+            (
+                [cx, cy],
+                [speed * (r.next() - 0.5), speed * (r.next() - 0.5)],
+                0.01 * (r.next() - 0.5),
+                2.5 + r.next(),
+            )
+        })
+        .collect()
+}
+
 /// The GPU DEM alone against particles::dem::Dem: settling disks under gravity
 /// in a box with walls, dashpot, tangential springs and held forces.
 #[test]
@@ -763,20 +789,7 @@ fn gpu_dem_matches_cpu_dem() {
             BOUNDARY_Y_WALLS,
             false,
         );
-        let mut placed = Vec::new();
-        let mut r = Rng(99);
-        for k in 0..40 {
-            let (cx, cy) = (
-                4.0 + 7.5 * (k % 8) as f64 + r.next(),
-                4.0 + 8.0 * (k / 8) as f64 + r.next(),
-            );
-            placed.push((
-                [cx, cy],
-                [0.02 * (r.next() - 0.5), 0.02 * (r.next() - 0.5)],
-                0.01 * (r.next() - 0.5),
-                2.5 + r.next(),
-            ));
-        }
+        let placed = disk_rows(99, 40, 8, [7.5, 8.0], 0.02);
         let mut pi = particle_init(p, SolidFractionMethod::Exact, Coupling::FourWay, &placed);
         pi.dem.gravity = [0.0, -2e-4];
         pi.dem.stiffness = 0.2;
@@ -832,20 +845,7 @@ fn gpu_dem_grid_matches_block_and_cpu() {
         BOUNDARY_Y_WALLS,
         false,
     );
-    let mut placed = Vec::new();
-    let mut r = Rng(7);
-    for k in 0..720 {
-        let (cx, cy) = (
-            4.0 + 7.4 * (k % 40) as f64 + r.next(),
-            4.0 + 8.4 * (k / 40) as f64 + r.next(),
-        );
-        placed.push((
-            [cx, cy],
-            [0.05 * (r.next() - 0.5), 0.05 * (r.next() - 0.5)],
-            0.01 * (r.next() - 0.5),
-            2.5 + r.next(),
-        ));
-    }
+    let placed = disk_rows(7, 720, 40, [7.4, 8.4], 0.05);
     let mut pi = particle_init(p, SolidFractionMethod::Exact, Coupling::FourWay, &placed);
     pi.dem.gravity = [0.0, -5e-4];
     pi.dem.stiffness = 0.2;

@@ -1,7 +1,8 @@
 //! Host side of the GPU DEM (kernels/dem.cu): the particle state and the pair
 //! list on the device, `dem_step` (all sub-steps of one LBM step: one block, or a
-//! cooperative grid for many particles) and `drag_force` (one-way). Mirrors `particles::dem::Dem`; its checkpoint history
-//! has the same format as `Dem::history`.
+//! cooperative grid for many particles) and `drag_force` (one-way). Mirrors
+//! `particles::dem::Dem`; its checkpoint history has the same format as
+//! `Dem::history`.
 use super::engine::Ctx;
 use crate::engine::ParticleInit;
 use crate::params::ParticleState;

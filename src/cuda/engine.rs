@@ -119,6 +119,8 @@ pub struct CudaEngine<T: Real> {
     /// A one-way drag on the particle stream read rho and u since the last
     /// `stream_collide`, which must wait for it before rewriting them.
     pub(crate) drag_pending: bool,
+    /// A `psc_collide` was queued that the particle stream has not waited for.
+    pub(crate) psc_unseen: bool,
 }
 
 /// Default threads per block of `stream_collide` (docs/GPU_NOTES.md).
@@ -275,6 +277,7 @@ impl<T: Real> CudaEngine<T> {
             sync_each: std::env::var("PSC_LBM_CUDA_SYNC").is_ok_and(|v| v == "1"),
             parts: None,
             drag_pending: false,
+            psc_unseen: false,
         })
     }
 
@@ -305,11 +308,33 @@ impl<T: Real> CudaEngine<T> {
     }
 
     /// The particle stream waits for the work queued so far on the fluid stream.
-    pub(crate) fn particles_wait_fluid(&self) -> Result<()> {
+    pub(crate) fn particles_wait_fluid(&mut self) -> Result<()> {
         self.ev_fluid
             .record(&self.stream)
             .cx("recording an event")?;
-        self.pstream.wait(&self.ev_fluid).cx("waiting for an event")
+        self.pstream
+            .wait(&self.ev_fluid)
+            .cx("waiting for an event")?;
+        self.psc_unseen = false;
+        Ok(())
+    }
+
+    /// The particle stream waits for the last `psc_collide`, unless it already
+    /// did (in the time loop the reduction waits; the DEM and the next mapping,
+    /// which rewrite what psc_collide read, then need no wait of their own).
+    pub(crate) fn particles_wait_psc(&mut self) -> Result<()> {
+        if self.psc_unseen {
+            self.particles_wait_fluid()?;
+        }
+        Ok(())
+    }
+
+    /// The fluid stream waits for the work queued so far on the particle stream.
+    pub(crate) fn fluid_wait_particles(&self) -> Result<()> {
+        self.ev_mapped
+            .record(&self.pstream)
+            .cx("recording an event")?;
+        self.stream.wait(&self.ev_mapped).cx("waiting for an event")
     }
 
     pub(crate) fn download(&self, buf: &CudaSlice<T>) -> Result<Vec<f64>> {
@@ -330,12 +355,7 @@ impl<T: Real> CudaEngine<T> {
             shared_mem_bytes: 0,
         };
         if self.drag_pending {
-            self.ev_mapped
-                .record(&self.pstream)
-                .cx("recording an event")?;
-            self.stream
-                .wait(&self.ev_mapped)
-                .cx("waiting for an event")?;
+            self.fluid_wait_particles()?;
             self.drag_pending = false;
         }
         let func = match (self.wide, self.streaming) {

@@ -191,10 +191,8 @@ impl<T: Real> CudaEngine<T> {
         if self.parts.is_none() {
             return Ok(());
         }
-        // psc_collide (fluid stream) reads the mapping and the states this rewrites;
-        // in the time loop the reduction has waited for it already, so this costs
-        // no overlap
-        self.particles_wait_fluid()?;
+        // psc_collide (fluid stream) reads the mapping and the states this rewrites
+        self.particles_wait_psc()?;
         let Some(cp) = self.parts.as_mut() else {
             return Ok(());
         };
@@ -280,20 +278,19 @@ impl<T: Real> CudaEngine<T> {
         let mut p = self.params;
         p.write_macro = write_macro as i32;
         let periodic = self.periodic_x() as i32;
-        let Some(cp) = self.parts.as_mut().filter(|cp| cp.mapped) else {
-            return Ok(());
-        };
-        let np = cp.particles.len();
-        if np == 0 {
+        if !self
+            .parts
+            .as_ref()
+            .is_some_and(|cp| cp.mapped && !cp.particles.is_empty())
+        {
             return Ok(());
         }
+        // the mapping of this step (particle stream)
+        self.fluid_wait_particles()?;
+        self.psc_unseen = true;
+        let cp = self.parts.as_mut().expect("particles");
+        let np = cp.particles.len();
         let npi = np as i32;
-        self.ev_mapped
-            .record(&self.pstream)
-            .cx("recording an event")?;
-        self.stream
-            .wait(&self.ev_mapped)
-            .cx("waiting for an event")?;
         unsafe {
             self.stream
                 .launch_builder(&self.k.psc_collide)
@@ -319,21 +316,18 @@ impl<T: Real> CudaEngine<T> {
     /// `reduce_particle_forces` kernel, then the forces to the host particles.
     pub(crate) fn reduce_particle_forces_impl(&mut self) -> Result<()> {
         let nx = self.params.nx;
-        let Some(cp) = self.parts.as_mut().filter(|cp| cp.mapped) else {
-            return Ok(());
-        };
-        let np = cp.particles.len();
-        if np == 0 {
+        if !self
+            .parts
+            .as_ref()
+            .is_some_and(|cp| cp.mapped && !cp.particles.is_empty())
+        {
             return Ok(());
         }
-        let npi = np as i32;
         // the slot forces of this step's psc_collide
-        self.ev_fluid
-            .record(&self.stream)
-            .cx("recording an event")?;
-        self.pstream
-            .wait(&self.ev_fluid)
-            .cx("waiting for an event")?;
+        self.particles_wait_psc()?;
+        let cp = self.parts.as_mut().expect("particles");
+        let np = cp.particles.len();
+        let npi = np as i32;
         let (force, torque) = match cp.gpu.as_mut() {
             Some(g) => (&mut g.hforce, &mut g.htorque),
             None => (&mut cp.force, &mut cp.torque),
@@ -434,7 +428,7 @@ impl<T: Real> CudaEngine<T> {
         let d = self.domain();
         if self.parts.as_ref().is_some_and(|cp| cp.gpu.is_some()) {
             // the DEM rewrites the states psc_collide (fluid stream) reads
-            self.particles_wait_fluid()?;
+            self.particles_wait_psc()?;
         }
         let Some(cp) = self.parts.as_mut() else {
             return Ok(());
