@@ -7,7 +7,7 @@
 #   here:  scripts/gpu.sh build
 #   then:  run(command: "DEVICE_LIMIT=580 bash carry/gpu_session.sh [PHASES...]",
 #              carry: ["carry"], timeout_s: 600)
-# PHASES: paper phases (default: main sweep res); "none" skips the paper.
+# PHASES: paper phases (default: main sweep res5 res10 res20); "none" skips the paper.
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 t0=$(date +%s)
@@ -16,7 +16,7 @@ out="${OUT:-$PWD/gpu-logs}"
 mkdir -p "$out"
 el() { echo $(($(date +%s) - t0)); }
 phases=("$@")
-[ ${#phases[@]} -eq 0 ] && phases=(main sweep res)
+[ ${#phases[@]} -eq 0 ] && phases=(main sweep res5 res10 res20)
 PSC_LBM_SKIP_CLI=1 PSC_LBM_SKIP_BENCH=1 timeout 150 bash "$here/carry/gpu.sh" run > "$out/gpu_run.txt" 2>&1
 st=$?
 echo "parity: exit $st at $(el) s"

@@ -99,6 +99,7 @@ if has res; then
   # has its own one-way run and fluid-only reference.
   cells="5 10 20"; base=1000; t=0.25e-3
   if [ "$quick" = 1 ]; then cells="5 10"; base=200; t=0.05e-3; fi
+  cells="${PAPER_RES_CELLS:-$cells}"  # e.g. PAPER_RES_CELLS=20: one resolution only
   for c in $cells; do
     across=$((base * c / 5))
     dev=$((4000 * c / 5))

@@ -3,7 +3,8 @@
 # runs the phases in order of importance and, after each, packs the report, the
 # figures, the CSV files, the generated cases and the run logs into
 # $OUT/paper.tgz, so a call cut short still brings back what it finished.
-#   bash scripts/paper_gpu.sh [PHASES...]   (default: main sweep res)
+#   bash scripts/paper_gpu.sh [PHASES...]   (default: main sweep res5 res10 res20;
+#   resN runs the resolution check at N cells per diameter, res all three)
 # Expects the CUDA-enabled binary at carry/psc-lbm (scripts/gpu.sh build).
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -11,10 +12,13 @@ work=/tmp/paper
 mkdir -p "$work" "${OUT:=$here/out}"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$work/gpu.txt" 2>&1
 phases=("$@")
-[ ${#phases[@]} -eq 0 ] && phases=(main sweep res)
+[ ${#phases[@]} -eq 0 ] && phases=(main sweep res5 res10 res20)
 for ph in "${phases[@]}"; do
   start=$(date +%s)
-  bash "$here/scripts/paper.sh" --bin "$here/carry/psc-lbm" --backend cuda --out "$work" --doc "$work/doc" --parts "$ph,report" > "$work/phase_$ph.log" 2>&1
+  # resN: the resolution check at N cells per diameter alone (res: 5, 10 and 20)
+  part=$ph; cells=""
+  if [[ "$ph" =~ ^res([0-9]+)$ ]]; then part=res; cells="${BASH_REMATCH[1]}"; fi
+  PAPER_RES_CELLS="$cells" bash "$here/scripts/paper.sh" --bin "$here/carry/psc-lbm" --backend cuda --out "$work" --doc "$work/doc" --parts "$part,report" > "$work/phase_$ph.log" 2>&1
   echo "phase $ph: exit $? in $(( $(date +%s) - start )) s" | tee -a "$work/phases.txt"
   (cd "$work" && tar czf "$OUT/paper.tgz" doc cases gpu.txt phases.txt phase_*.log */run.log 2>/dev/null)
 done
