@@ -193,9 +193,7 @@ impl<T: Real> CudaEngine<T> {
         }
         // psc_collide (fluid stream) reads the mapping and the states this rewrites
         self.particles_wait_psc()?;
-        let Some(cp) = self.parts.as_mut() else {
-            return Ok(());
-        };
+        let cp = self.parts.as_mut().expect("particles");
         let np = cp.particles.len();
         if np == 0 {
             cp.mapped = true;
