@@ -21,7 +21,17 @@ PSC_LBM_SKIP_CLI=1 PSC_LBM_SKIP_BENCH=1 timeout 150 bash "$here/carry/gpu.sh" ru
 st=$?
 echo "parity: exit $st at $(el) s"
 grep -E "FAILED|panicked|test result" "$out/parity.txt" | head -20
-timeout 90 "$here/carry/psc-lbm" bench --backend cuda --steps 100 > "$out/bench.txt" 2>&1
+if [ "$st" != 0 ]; then
+  # the v1 schedule (one stream, one-block DEM): if it passes, the paper runs on it
+  mv "$out/parity.txt" "$out/parity_v2.txt"
+  export PSC_LBM_CUDA_ONE_STREAM=1 PSC_LBM_DEM_GRID=0
+  PSC_LBM_SKIP_CLI=1 PSC_LBM_SKIP_BENCH=1 timeout 150 bash "$here/carry/gpu.sh" run >> "$out/gpu_run.txt" 2>&1
+  st=$?
+  echo "parity with PSC_LBM_CUDA_ONE_STREAM=1 PSC_LBM_DEM_GRID=0: exit $st at $(el) s"
+  mkdir -p /tmp/paper && echo "export PSC_LBM_CUDA_ONE_STREAM=1 PSC_LBM_DEM_GRID=0" > /tmp/paper/engine_env
+  grep -E "FAILED|panicked|test result" "$out/parity.txt" | head -20
+fi
+env -u PSC_LBM_CUDA_ONE_STREAM -u PSC_LBM_DEM_GRID timeout 120 "$here/carry/psc-lbm" bench --backend cuda --steps 100 > "$out/bench.txt" 2>&1
 echo "bench: exit $? at $(el) s"
 grep -E "^device|copy bandwidth|four-way|each phase|^  [0-9]+x" "$out/bench.txt"
 if [ "$st" != 0 ] || [ "${phases[0]}" = none ]; then

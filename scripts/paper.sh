@@ -5,7 +5,8 @@
 # (scripts/paper_report.py).
 #
 #   scripts/paper.sh [--bin PATH] [--backend cuda|cpu|auto] [--out DIR] [--doc DIR]
-#                    [--parts main,sweep,res,report] [--quick]   (main64: the 64-particle part of main)
+#                    [--parts main,sweep,res,report] [--quick]   (main64 / main800: the reference,
+#                    one-way and four-way of the 64-particle / 800 ppm case)
 #
 # Full size needs the CUDA engine (about a minute per four-way run on an H100);
 # --quick runs a 0.2 mm x 0.8 mm section of the channel (same dx, Re and particle
@@ -67,10 +68,14 @@ scale() { # particle count scaled to the quick section's area (1/25)
 # (acoustic oscillations of the inlet/outlet channel cancel in the difference)
 fluid_only() { sed '/^\[particles\]/,/^\[output\]/{/^\[output\]/!d}' "$1"; }
 
-if has main || has main64; then
-  # main64: only the reference, one-way and four-way of the 64-particle case
+if has main || has main64 || has main800; then
+  # main64 / main800: only the reference, one-way and four-way of one loading
   tags="64 800ppm"; models="oneway twoway fourway"
-  has main || { tags=64; models="oneway fourway"; }
+  if ! has main; then
+    models="oneway fourway"; tags=""
+    has main64 && tags="64"
+    has main800 && tags="$tags 800ppm"
+  fi
   variant "$here/cases/paper/fourway_64.toml" "$out/cases/fluid_ref.toml"
   fluid_only "$out/cases/fluid_ref.toml" > "$out/cases/fluid_ref.tmp" && mv "$out/cases/fluid_ref.tmp" "$out/cases/fluid_ref.toml"
   run_case fluid_ref "$out/cases/fluid_ref.toml"

@@ -5,6 +5,8 @@
 # $OUT/paper.tgz, so a call cut short still brings back what it finished.
 #   bash scripts/paper_gpu.sh [PHASES...]   (default: main sweep res5 res10 res20;
 #   resN runs the resolution check at N cells per diameter, res all three)
+# Phases that phases.txt shows finished (exit 0) are skipped, so a second call
+# on the same machine goes on where the first stopped.
 # Expects the CUDA-enabled binary at carry/psc-lbm (scripts/gpu.sh build).
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -13,7 +15,11 @@ mkdir -p "$work" "${OUT:=$here/out}"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$work/gpu.txt" 2>&1
 phases=("$@")
 [ ${#phases[@]} -eq 0 ] && phases=(main sweep res5 res10 res20)
+# the engine switches gpu_session.sh chose (the v1 schedule if v2 failed parity)
+[ -f "$work/engine_env" ] && . "$work/engine_env"
 for ph in "${phases[@]}"; do
+  # a phase that already finished on this machine (an earlier call) is not rerun
+  grep -qx "phase $ph: exit 0 in [0-9]* s" "$work/phases.txt" 2>/dev/null && continue
   start=$(date +%s)
   # resN: the resolution check at N cells per diameter alone (res: 5, 10 and 20)
   part=$ph; cells=""

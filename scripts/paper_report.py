@@ -6,6 +6,7 @@ fields_*.h5 frames and run.log) and writes into DOC:
 
   fig5.png / fig5_*.csv   |u| over the channel with the particles, one-way above four-way
   fig6.png / fig6.csv     u(y) at cross-sections, one-way vs four-way vs analytic Poiseuille
+                          (64 particles; the 800 ppm case as fig5_800ppm.png, fig6_800ppm.*)
   sweep.png / sweep.csv   centre-velocity and pressure-drop change against volume fraction
   resolution.csv          four-way result at 5, 10, 20 cells per particle diameter
   report.md               the numbers, with what agrees with the paper and what does not
@@ -221,10 +222,10 @@ def main():
             if r:
                 lines.append(f"- {name}: {r['engine']}, wall time {r['wall_s']:.1f} s, {r['mlups']:.0f} MLUPS")
         lines.append("")
-        if tag == "64":
-            fig5(one, four, os.path.join(doc, "fig5.png"))
-            fig6(one, four, xs, os.path.join(doc, "fig6.png"), os.path.join(doc, "fig6.csv"))
-            lines += ["![Fig. 5 analogue](fig5.png)", "", "![Fig. 6 analogue](fig6.png)", ""]
+        sfx = "" if tag == "64" else f"_{tag}"  # fig5.png for 64 particles, fig5_800ppm.png
+        fig5(one, four, os.path.join(doc, f"fig5{sfx}.png"))
+        fig6(one, four, xs, os.path.join(doc, f"fig6{sfx}.png"), os.path.join(doc, f"fig6{sfx}.csv"))
+        lines += [f"![Fig. 5 analogue](fig5{sfx}.png)", "", f"![Fig. 6 analogue](fig6{sfx}.png)", ""]
     sections = [("main", lines)]
     # loading sweep
     lines = []

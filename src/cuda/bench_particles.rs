@@ -64,31 +64,44 @@ fn breakdown(e: &mut CudaEngine<f32>, steps: u64) -> Result<[f64; 5]> {
 pub fn run(steps: u64, ordinal: usize) -> Result<()> {
     let (nx, ny, d) = (4000usize, 1000usize, 5.0);
     let dense = (0.10 * (nx * ny) as f64 / (std::f64::consts::PI * 0.25 * d * d)).round() as usize;
-    // (label, particles, host DEM, an environment switch read when the engine starts)
+    // (label, particles, host DEM, environment switches read when the engine starts)
+    let one_stream = [("PSC_LBM_CUDA_ONE_STREAM", "1")];
     for (label, count, host_dem, env) in [
-        ("paper four-way", 64usize, false, None),
+        ("paper four-way", 64usize, false, &[][..]),
         (
             "paper four-way (one stream, no overlap)",
             64,
             false,
-            Some("PSC_LBM_CUDA_ONE_STREAM"),
+            &one_stream[..],
         ),
-        ("paper four-way (host DEM)", 64, true, None),
-        ("dense four-way", dense, false, None),
+        (
+            "paper four-way (grid DEM)",
+            64,
+            false,
+            &[("PSC_LBM_DEM_GRID", "1")][..],
+        ),
+        ("paper four-way (host DEM)", 64, true, &[][..]),
+        ("dense four-way", dense, false, &[][..]),
         (
             "dense four-way (one stream, no overlap)",
             dense,
             false,
-            Some("PSC_LBM_CUDA_ONE_STREAM"),
+            &one_stream[..],
+        ),
+        (
+            "dense four-way (one-block DEM)",
+            dense,
+            false,
+            &[("PSC_LBM_DEM_GRID", "0")][..],
         ),
     ] {
         let init = paper_init(count)?;
         let opts = super::CudaOptions { host_dem };
-        if let Some(k) = env {
-            std::env::set_var(k, "1");
+        for (k, v) in env {
+            std::env::set_var(k, v);
         }
         let e = CudaEngine::<f32>::new_with(init, ordinal, opts);
-        if let Some(k) = env {
+        for (k, _) in env {
             std::env::remove_var(k);
         }
         let mut e = e?;
