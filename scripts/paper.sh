@@ -68,14 +68,12 @@ scale() { # particle count scaled to the quick section's area (1/25)
 # (acoustic oscillations of the inlet/outlet channel cancel in the difference)
 fluid_only() { sed '/^\[particles\]/,/^\[output\]/{/^\[output\]/!d}' "$1"; }
 
-if has main || has main64 || has main800; then
-  # main64 / main800: only the reference, one-way and four-way of one loading
-  tags="64 800ppm"; models="oneway twoway fourway"
-  if ! has main; then
-    models="oneway fourway"; tags=""
-    has main64 && tags="64"
-    has main800 && tags="$tags 800ppm"
-  fi
+# main: both loadings, three models; main64 / main800: one loading, one- and four-way
+tags=""; models="oneway fourway"
+has main64 && tags="64"
+has main800 && tags="$tags 800ppm"
+has main && { tags="64 800ppm"; models="oneway twoway fourway"; }
+if [ -n "$tags" ]; then
   variant "$here/cases/paper/fourway_64.toml" "$out/cases/fluid_ref.toml"
   fluid_only "$out/cases/fluid_ref.toml" > "$out/cases/fluid_ref.tmp" && mv "$out/cases/fluid_ref.tmp" "$out/cases/fluid_ref.toml"
   run_case fluid_ref "$out/cases/fluid_ref.toml"
