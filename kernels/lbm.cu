@@ -1,7 +1,8 @@
 /* Fluid kernels: the fused pull stream-collide step `stream_collide` (CPU twin:
- * cpu::fluid::stream_collide), the stability scan `check_stability` and the
- * equilibrium fill used by the benchmark. Layout: f[i * n + cell], cell = y * nx + x,
- * f holds post-collision values (docs/DESIGN.md).
+ * cpu::fluid::stream_collide), the stability scan `check_stability`, the probe
+ * gather `sample_macro` and the equilibrium fill used by the benchmark.
+ * Layout: f[i * n + cell], cell = y * nx + x, f holds post-collision values
+ * (docs/DESIGN.md).
  *
  * One thread per cell, threads along x (coalesced), one row per block in y.
  * Cells away from the four sides take a branch-free pull; the side cells take the
@@ -243,6 +244,27 @@ extern "C" __global__ void check_stability_f32(const float *rho, const float *u,
 extern "C" __global__ void check_stability_f64(const double *rho, const double *u, uint64_t n, double lo, double hi,
                                                unsigned long long *result) {
   check_stability_impl<double>(rho, u, n, lo, hi, result);
+}
+
+/* (rho, ux, uy) of cells[k] into out[3k..3k+3], as double: what the probes read
+ * (probes.csv) without copying the whole fields. CPU twin: engine::sample_fields. */
+template <typename T>
+__device__ __forceinline__ void sample_macro_impl(const T *__restrict__ rho, const T *__restrict__ u,
+                                                  const uint64_t *__restrict__ cells, uint64_t m, double *out) {
+  const uint64_t k = uint64_t(blockIdx.x) * blockDim.x + threadIdx.x;
+  if (k >= m) return;
+  const uint64_t c = cells[k];
+  out[3 * k] = double(rho[c]);
+  out[3 * k + 1] = double(u[2 * c]);
+  out[3 * k + 2] = double(u[2 * c + 1]);
+}
+extern "C" __global__ void sample_macro_f32(const float *rho, const float *u, const uint64_t *cells, uint64_t m,
+                                            double *out) {
+  sample_macro_impl<float>(rho, u, cells, m, out);
+}
+extern "C" __global__ void sample_macro_f64(const double *rho, const double *u, const uint64_t *cells, uint64_t m,
+                                            double *out) {
+  sample_macro_impl<double>(rho, u, cells, m, out);
 }
 
 /* f = feq(rho0, u(y), 0) with u(y) the inlet profile of p (benchmark start). */

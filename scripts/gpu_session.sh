@@ -5,7 +5,7 @@
 # every parity test passed. Results under $OUT: parity.txt (and gpu.sh's other
 # logs), bench.txt, paper.tgz.
 #   here:  scripts/gpu.sh build
-#   then:  run(command: "DEVICE_LIMIT=580 bash carry/gpu_session.sh [PHASES...]",
+#   then:  run(command: "[BENCH=0] DEVICE_LIMIT=580 bash carry/gpu_session.sh [PHASES...]",
 #              carry: ["carry"], timeout_s: 600)
 # PHASES: paper phases (default: main sweep res5 res10 res20); "none" skips the paper.
 set -uo pipefail
@@ -31,9 +31,11 @@ if [ "$st" != 0 ]; then
   mkdir -p /tmp/paper && echo "export PSC_LBM_CUDA_ONE_STREAM=1 PSC_LBM_DEM_GRID=0" > /tmp/paper/engine_env
   grep -E "FAILED|panicked|test result" "$out/parity.txt" | head -20
 fi
-env -u PSC_LBM_CUDA_ONE_STREAM -u PSC_LBM_DEM_GRID timeout 120 "$here/carry/psc-lbm" bench --backend cuda --steps 100 > "$out/bench.txt" 2>&1
-echo "bench: exit $? at $(el) s"
-grep -E "^device|copy bandwidth|four-way|each phase|^  [0-9]+x" "$out/bench.txt"
+if [ "${BENCH:-1}" = 1 ]; then  # BENCH=0: no bench (measured already on this card)
+  env -u PSC_LBM_CUDA_ONE_STREAM -u PSC_LBM_DEM_GRID timeout 120 "$here/carry/psc-lbm" bench --backend cuda --steps 100 > "$out/bench.txt" 2>&1
+  echo "bench: exit $? at $(el) s"
+  grep -E "^device|copy bandwidth|four-way|each phase|^  [0-9]+x" "$out/bench.txt"
+fi
 if [ "$st" != 0 ] || [ "${phases[0]}" = none ]; then
   echo "paper: not run (parity exit $st)"
   exit "$st"

@@ -89,9 +89,20 @@ fi
 if has sweep; then
   # 1 particle = 4.9 ppm on this lattice: below that the one-way model is exact by
   # construction (no particle); the sweep spans 4.9 ppm to about 3000 ppm.
+  # Two flow-throughs after insertion, so the ringing the insertion kicks up
+  # (strong at high mass loading) has decayed over the second, which the report
+  # averages; its own fluid-only reference of the same steps; last frame only.
+  long=(-e "s/^steps = 83866/steps = 163732/" -e "s/^every = 20000/every = 0/")
+  [ "$quick" = 1 ] && long=(-e "s/^steps = 3000/steps = 5500/")
+  two_flow_throughs() { sed "${long[@]}" "$1" > "$1.tmp" && mv "$1.tmp" "$1"; }
+  variant "$here/cases/paper/fourway_64.toml" "$out/cases/sweep_fluid.toml"
+  fluid_only "$out/cases/sweep_fluid.toml" > "$out/cases/sweep_fluid.tmp" && mv "$out/cases/sweep_fluid.tmp" "$out/cases/sweep_fluid.toml"
+  two_flow_throughs "$out/cases/sweep_fluid.toml"
+  run_case sweep_fluid "$out/cases/sweep_fluid.toml"
   for n in 1 5 20 163 600; do
     for m in oneway fourway; do
       variant "$here/cases/paper/${m}_64.toml" "$out/cases/sweep_${m}_$n.toml" "s/^count = 64/count = $(scale $n)/"
+      two_flow_throughs "$out/cases/sweep_${m}_$n.toml"
       run_case "sweep_${m}_$n" "$out/cases/sweep_${m}_$n.toml"
     done
   done
@@ -101,9 +112,11 @@ if has res; then
   # Particles of 5, 10 and 20 cells (dx = 1, 0.5, 0.25 um), same physics (Re,
   # Mach, particle size and density, spring in SI-consistent lattice units: k is
   # unchanged under the acoustic scaling dx/dt = const): the same development
-  # time (4000 steps at 5 cells), then 0.25 ms with particles; each resolution
-  # has its own one-way run and fluid-only reference.
-  cells="5 10 20"; base=1000; t=0.25e-3
+  # time (4000 steps at 5 cells), then PAPER_RES_TIME seconds with particles
+  # (default one flow-through, 2.9 ms, as the main runs; 0.25 ms was the short
+  # window of earlier runs); each resolution has its own one-way run and
+  # fluid-only reference.
+  cells="5 10 20"; base=1000; t="${PAPER_RES_TIME:-2.9e-3}"
   if [ "$quick" = 1 ]; then cells="5 10"; base=200; t=0.05e-3; fi
   cells="${PAPER_RES_CELLS:-$cells}"  # e.g. PAPER_RES_CELLS=20: one resolution only
   for c in $cells; do

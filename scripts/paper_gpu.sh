@@ -26,7 +26,7 @@ for ph in "${phases[@]}"; do
   if [[ "$ph" =~ ^res([0-9]+)$ ]]; then part=res; cells="${BASH_REMATCH[1]}"; fi
   PAPER_RES_CELLS="$cells" bash "$here/scripts/paper.sh" --bin "$here/carry/psc-lbm" --backend cuda --out "$work" --doc "$work/doc" --parts "$part,report" > "$work/phase_$ph.log" 2>&1
   echo "phase $ph: exit $? in $(( $(date +%s) - start )) s" | tee -a "$work/phases.txt"
-  (cd "$work" && tar czf "$OUT/paper.tgz" doc cases gpu.txt phases.txt phase_*.log */run.log 2>/dev/null)
+  (cd "$work" && tar czf "$OUT/paper.tgz" doc cases gpu.txt phases.txt phase_*.log */run.log */probes.csv 2>/dev/null)
 done
 cat "$work/phases.txt"
 tail -40 "$work/doc/report.md" 2>/dev/null

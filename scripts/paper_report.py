@@ -88,21 +88,76 @@ def pressure_drop(d):
     return (rho[:, 1].mean() - rho[:, -2].mean()) * cs2
 
 
-def dp_mean(d):
-    """Pressure drop (Pa) averaged over the second half of the run after the
-    particles were inserted (probes.csv): the inlet/outlet channel rings with
-    acoustic waves of period 2 L / c_s that a single frame samples at random.
-    Falls back to the last frame without probes."""
-    p = d.get("probes")
-    if p is None or p.size < 4:
-        return pressure_drop(d), 1
-    steps = np.atleast_1d(p["step"])
+def pct(v, digits):
+    """A fraction as a signed percentage, or n/a (too short a window to fit)."""
+    return f"{v * 100:+.{digits}f} %" if np.isfinite(v) else "n/a"
+
+
+def insert_step(d):
     case = d["case"].decode() if isinstance(d["case"], bytes) else str(d["case"])
     m = re.search(r"^insert_after = (\d+)", case, re.M)
-    start = int(m.group(1)) if m else 0
-    half = start + (steps.max() - start) / 2
-    sel = steps >= half
-    return float(np.mean(np.atleast_1d(p["dp"])[sel])), int(sel.sum())
+    return int(m.group(1)) if m else 0
+
+
+def dp_window(d):
+    """(steps, pressure drop) of probes.csv over the second half of the run after
+    the particles were inserted, or None without probes."""
+    p = d.get("probes")
+    if p is None or p.size < 4:
+        return None
+    steps = np.atleast_1d(p["step"]).astype(float)
+    start = insert_step(d)
+    sel = steps >= start + (steps.max() - start) / 2
+    return steps[sel], np.atleast_1d(p["dp"])[sel]
+
+
+def dp_mean(d):
+    """Pressure drop (Pa) averaged over the second half of the run after the
+    particles were inserted (probes.csv). The channel rings: the velocity inlet
+    is a closed end and the pressure outlet an open one, so its slowest acoustic
+    mode is a quarter wave of period 4 L / c_s (about 28 000 steps at 1000 x 4000),
+    and the particles' insertion kicks it hard at high loading. A window of a
+    non-whole number of periods keeps part of that ringing (see dp_fit).
+    Falls back to the last frame without probes."""
+    w = dp_window(d)
+    if w is None:
+        return pressure_drop(d), 1
+    return float(np.mean(w[1])), len(w[1])
+
+
+def damped_fit(t, y, periods):
+    """Least-squares fit y = c + exp(-k t) (a cos w t + b sin w t) over a grid of
+    periods and decay rates (linear in c, a, b). Returns (c, period, decay time,
+    amplitude, rms residual)."""
+    t = t - t[0]
+    best = None
+    for period in periods:
+        w = 2 * np.pi / period
+        for k in np.concatenate([[0.0], 1.0 / (period * np.geomspace(0.1, 100.0, 40))]):
+            e = np.exp(-k * t)
+            a = np.stack([np.ones_like(t), e * np.cos(w * t), e * np.sin(w * t)], 1)
+            coef = np.linalg.lstsq(a, y, rcond=None)[0]
+            r = float(np.sum((a @ coef - y) ** 2))
+            if best is None or r < best[0]:
+                best = (r, coef, period, k)
+    r, coef, period, k = best
+    return float(coef[0]), period, (1.0 / k if k > 0 else math.inf), float(np.hypot(coef[1], coef[2])), math.sqrt(r / len(t))
+
+
+def dp_fit(d):
+    """Pressure drop (Pa) with the ringing fitted out: the constant of a damped
+    cosine fitted to the same window as dp_mean, over periods from 0.5 to 2.5
+    times the quarter-wave period 4 nx sqrt(3) steps. Needs about one period in
+    the window; returns None without probes or when the window is shorter."""
+    w = dp_window(d)
+    if w is None:
+        return None
+    nx = geometry(d)[0]
+    p0 = 4 * nx * math.sqrt(3)
+    t, y = w
+    if t[-1] - t[0] < 0.8 * p0 or np.ptp(y) < 1e-9 * max(1.0, abs(y).max()):
+        return (float(np.mean(y)), p0, math.inf, 0.0, 0.0) if t[-1] - t[0] >= 0.8 * p0 else None
+    return damped_fit(t, y, np.linspace(0.5 * p0, 2.5 * p0, 81))
 
 
 def fractions(d):
@@ -177,6 +232,31 @@ def fig6(one, four, xs, path, csv_path):
     plt.close(fig)
 
 
+def fig_dp(runs, path):
+    """Pressure drop against time (probes.csv) of the given runs, with the
+    particles' insertion marked: the ringing the time averages must see past."""
+    runs = [r for r in runs if r.get("probes") is not None]
+    if not runs:
+        return
+    fig, ax = plt.subplots(figsize=(8, 3.6), constrained_layout=True)
+    dt = scalar(runs[0], "dt")
+    for r in runs:
+        p = r["probes"]
+        ax.plot(np.atleast_1d(p["step"]) * dt * 1e3, np.atleast_1d(p["dp"]), lw=1, label=os.path.basename(r["dir"]))
+    ax.axvline(insert_step(runs[-1]) * dt * 1e3, color="k", lw=0.5, ls=":")
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel("pressure drop (Pa)")
+    ax.legend(fontsize=7)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    with open(path.replace(".png", ".csv"), "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["run", "step", "dp_pa"])
+        for r in runs:
+            for st, v in zip(np.atleast_1d(r["probes"]["step"]), np.atleast_1d(r["probes"]["dp"])):
+                w.writerow([os.path.basename(r["dir"]), int(st), float(v)])
+
+
 def main():
     out, doc = sys.argv[1], sys.argv[2]
     os.makedirs(doc, exist_ok=True)
@@ -211,8 +291,14 @@ def main():
             (m1, _), (m4, k4), (mr, kr) = dp_mean(one), dp_mean(four), dp_mean(ref)
             rows_ref = compare(ref, four, xs)
             lines += [f"Time-averaged over the second half of the run ({k4} probe rows): one-way {m1:.4f} Pa, fluid-only reference {mr:.4f} Pa, "
-                      f"four-way {m4:.4f} Pa: change against one-way {(m4 - m1) / m1 * 100:+.2f} %, against the fluid-only reference {(m4 - mr) / mr * 100:+.2f} %.",
-                      "Centre-line change against the fluid-only reference at the same instant: "
+                      f"four-way {m4:.4f} Pa: change against one-way {(m4 - m1) / m1 * 100:+.2f} %, against the fluid-only reference {(m4 - mr) / mr * 100:+.2f} %."]
+            f4, fr = dp_fit(four), dp_fit(ref)
+            if f4 and fr:
+                lines += [f"With the ringing fitted out of the same window (damped cosine, `dp_fit`): reference {fr[0]:.4f} Pa "
+                          f"(period {fr[1]:.0f} steps, decay time {fr[2]:.0f}, amplitude {fr[3]:.3f} Pa), four-way {f4[0]:.4f} Pa "
+                          f"(period {f4[1]:.0f}, decay time {f4[2]:.0f}, amplitude {f4[3]:.3f} Pa, rms residual {f4[4]:.4f} Pa): "
+                          f"change {(f4[0] - fr[0]) / fr[0] * 100:+.2f} %."]
+            lines += ["Centre-line change against the fluid-only reference at the same instant: "
                       + ", ".join(f"{r[0] * 1e3:.1f} mm {r[3] * 100:+.2f} %" for r in rows_ref) + "."]
         if two:
             dp2 = pressure_drop(two)
@@ -222,6 +308,9 @@ def main():
             if r:
                 lines.append(f"- {name}: {r['engine']}, wall time {r['wall_s']:.1f} s, {r['mlups']:.0f} MLUPS")
         lines.append("")
+        if tag == "64":
+            fig_dp([r for r in (runs.get("fluid_ref"), runs.get("fourway_64"), runs.get("fourway_800ppm")) if r], os.path.join(doc, "dp_main.png"))
+            lines += ["![pressure drop against time](dp_main.png)", ""]
         sfx = "" if tag == "64" else f"_{tag}"  # fig5.png for 64 particles, fig5_800ppm.png
         fig5(one, four, os.path.join(doc, f"fig5{sfx}.png"))
         fig6(one, four, xs, os.path.join(doc, f"fig6{sfx}.png"), os.path.join(doc, f"fig6{sfx}.csv"))
@@ -237,34 +326,45 @@ def main():
             vf, ml = fractions(r)
             rows = compare(one, r, xs)
             dc = float(np.mean([row[3] for row in rows]))
-            ref = runs.get("fluid_ref")
+            # the sweep's own reference (same steps), else the main one
+            ref = runs.get("sweep_fluid") or runs.get("fluid_ref")
+            dpf = math.nan
             if ref:
                 dc = float(np.mean([row[3] for row in compare(ref, r, xs)]))
                 dp = (dp_mean(r)[0] - dp_mean(ref)[0]) / dp_mean(ref)[0]
+                f4, fr = dp_fit(r), dp_fit(ref)
+                if f4 and fr:
+                    dpf = (f4[0] - fr[0]) / fr[0]
             else:
                 dp = (pressure_drop(r) - pressure_drop(one)) / pressure_drop(one)
-            sweep.append((vf, ml, len(r["pr"]), dc, dp))
+            sweep.append((vf, ml, len(r["pr"]), dc, dp, dpf))
     if sweep:
         sweep.sort()
         with open(os.path.join(doc, "sweep.csv"), "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["volume_fraction", "mass_loading", "particles", "centre_change", "pressure_drop_change"])
+            w.writerow(["volume_fraction", "mass_loading", "particles", "centre_change", "pressure_drop_change", "pressure_drop_change_fit"])
             w.writerows(sweep)
         fig, ax = plt.subplots(figsize=(6.5, 4.2))
         v = np.array(sweep)
         ax.semilogx(v[:, 0] * 1e6, v[:, 3] * 100, "o-", label="centre velocity change")
-        ax.semilogx(v[:, 0] * 1e6, v[:, 4] * 100, "s-", label="pressure drop change")
+        ax.semilogx(v[:, 0] * 1e6, v[:, 4] * 100, "s-", label="pressure drop change (window mean)")
+        if np.isfinite(v[:, 5]).any():
+            ax.semilogx(v[:, 0] * 1e6, v[:, 5] * 100, "^--", label="pressure drop change (ringing fitted out)")
         ax.axhline(0, color="k", lw=0.5)
         ax.set_xlabel("area fraction (ppm)")
-        ax.set_ylabel("four-way vs one-way (%)")
+        ax.set_ylabel("four-way vs fluid-only reference (%)")
         ax.legend()
         fig.tight_layout()
         fig.savefig(os.path.join(doc, "sweep.png"), dpi=110)
         plt.close(fig)
-        lines += ["## Loading sweep", "", "Changes of four-way against the fluid-only reference (centre line at the last frame, mean over the cross-sections; pressure drop time-averaged) when that run exists, else against one-way.", "",
-                  "| area fraction (ppm) | mass loading | particles | centre change | pressure drop change |", "|---|---|---|---|---|"]
-        for vf, ml, n, dc, dp in sweep:
-            lines.append(f"| {vf * 1e6:.1f} | {ml:.4f} | {n} | {dc * 100:+.2f} % | {dp * 100:+.2f} % |")
+        sref = "`sweep_fluid`" if "sweep_fluid" in runs else "`fluid_ref`"
+        lines += ["## Loading sweep", "", f"Changes of four-way against the fluid-only reference {sref} (centre line at the last frame, mean over the cross-sections; "
+                  "pressure drop over the second half of the run after insertion: its mean, and the constant of a damped cosine fitted to it, which removes the ringing).", "",
+                  "| area fraction (ppm) | mass loading | particles | centre change | pressure drop change (mean) | (ringing fitted out) |", "|---|---|---|---|---|---|"]
+        for vf, ml, n, dc, dp, dpf in sweep:
+            lines.append(f"| {vf * 1e6:.1f} | {ml:.4f} | {n} | {dc * 100:+.2f} % | {dp * 100:+.2f} % | {pct(dpf, 2)} |")
+        fig_dp([runs[k] for k in sorted(runs) if k == "sweep_fluid" or k.startswith("sweep_fourway_")], os.path.join(doc, "dp_sweep.png"))
+        lines += ["", "![pressure drop against time, sweep](dp_sweep.png)"]
         lines += ["", "![sweep](sweep.png)", ""]
     sections.append(("sweep", lines))
     # resolution
@@ -275,16 +375,20 @@ def main():
         if m and f"res_{m.group(1)}_fluid" in runs:
             ref = runs[f"res_{m.group(1)}_fluid"]
             rows = compare(ref, r, xs)
-            res.append((int(m.group(1)), float(np.mean([row[3] for row in rows])), (dp_mean(r)[0] - dp_mean(ref)[0]) / dp_mean(ref)[0]))
+            f4, fr = dp_fit(r), dp_fit(ref)
+            dpf = (f4[0] - fr[0]) / fr[0] if f4 and fr else math.nan
+            res.append((int(m.group(1)), float(np.mean([row[3] for row in rows])), (dp_mean(r)[0] - dp_mean(ref)[0]) / dp_mean(ref)[0], dpf))
     if res:
         res.sort()
         with open(os.path.join(doc, "resolution.csv"), "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["cells_per_diameter", "centre_change", "pressure_drop_change"])
+            w.writerow(["cells_per_diameter", "centre_change", "pressure_drop_change", "pressure_drop_change_fit"])
             w.writerows(res)
-        lines += ["## Resolution", "", "Four-way against the fluid-only reference of the same resolution.", "", "| cells per diameter | centre change | pressure drop change |", "|---|---|---|"]
-        for c, dc, dp in res:
-            lines.append(f"| {c} | {dc * 100:+.3f} % | {dp * 100:+.3f} % |")
+        lines += ["## Resolution", "", "Four-way against the fluid-only reference of the same resolution; pressure drop over the second half of the run after insertion "
+                  "(mean, and with the ringing fitted out when the window holds about a period).", "",
+                  "| cells per diameter | centre change | pressure drop change (mean) | (ringing fitted out) |", "|---|---|---|---|"]
+        for c, dc, dp, dpf in res:
+            lines.append(f"| {c} | {dc * 100:+.3f} % | {dp * 100:+.3f} % | {pct(dpf, 3)} |")
         lines.append("")
     sections.append(("res", lines))
     lines = head

@@ -41,6 +41,18 @@ pub struct Unstable {
     pub uy: f64,
 }
 
+/// (rho, ux, uy) at `cells` of host fields (`u` interleaved): the CPU twin of the
+/// `sample_macro` kernel.
+pub fn sample_fields(rho: &[f64], u: &[f64], cells: &[u64]) -> Vec<[f64; 3]> {
+    cells
+        .iter()
+        .map(|&c| {
+            let c = c as usize;
+            [rho[c], u[2 * c], u[2 * c + 1]]
+        })
+        .collect()
+}
+
 pub trait Engine {
     /// Human-readable engine description (backend, device, precision).
     fn describe(&self) -> String;
@@ -61,6 +73,9 @@ pub trait Engine {
 
     /// rho and u (interleaved) of the last step that wrote them, lattice units.
     fn macro_fields(&mut self) -> Result<(Vec<f64>, Vec<f64>)>;
+    /// `sample_macro`: (rho, ux, uy) at the given cells, of the last step that
+    /// wrote them; what the probes read, without copying the whole fields.
+    fn sample(&mut self, cells: &[u64]) -> Result<Vec<[f64; 3]>>;
     /// First cell whose density lies outside `range` or is not finite, in the
     /// fields of the last step that wrote them.
     fn check_stability(&mut self, range: [f64; 2]) -> Result<Option<Unstable>>;

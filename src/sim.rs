@@ -219,6 +219,7 @@ pub fn run(
     let ck_path = prep.out_dir.join("checkpoint.h5");
     let probes_every = case.output.probes_every;
     let mut probes = Probes::open(&prep.out_dir, start_step, &case.output.profiles_at)?;
+    let probe_cells = Probes::cells(u, &case.output.profiles_at);
     let mut frames = Vec::new();
     let bar = opts.progress.then(|| {
         let b = indicatif::ProgressBar::new(end - start_step);
@@ -272,11 +273,11 @@ pub fn run(
             }
         }
         if probe_now {
-            let fields = match (&frozen, one_way && particles_on) {
-                (Some(f), true) => f.clone(),
-                _ => engine.macro_fields()?,
+            let values = match (&frozen, one_way && particles_on) {
+                (Some((rho, vel)), true) => crate::engine::sample_fields(rho, vel, &probe_cells),
+                _ => engine.sample(&probe_cells)?,
             };
-            probes.record(step, u, &fields.0, &fields.1, &case.output.profiles_at);
+            probes.record(step, u, &values);
         }
         if output_now || (probe_now && probes.unsaved() >= 100) {
             probes.save()?;
@@ -464,24 +465,36 @@ impl Probes {
         })
     }
 
-    /// Cross-section mean pressure (Pa, relative to the reference density) next to
-    /// the inlet (x = 1) and the outlet (x = nx - 2), and u on the centre line.
-    fn record(&mut self, step: u64, u: &Units, rho: &[f64], vel: &[f64], xs: &[f64]) {
+    /// The cells a probe row reads: the columns next to the inlet (x = 1) and the
+    /// outlet (x = nx - 2), then the centre-line cell of each cross-section.
+    fn cells(u: &Units, xs: &[f64]) -> Vec<u64> {
         let (nx, ny) = (u.nx, u.ny);
+        let column = |x: usize| (0..ny).map(move |y| (y * nx + x) as u64);
+        let centre = xs.iter().map(|&x| {
+            let col = ((x / u.dx - 0.5).round().max(0.0) as usize).min(nx - 1);
+            ((ny / 2) * nx + col) as u64
+        });
+        column(1.min(nx - 1))
+            .chain(column(nx.saturating_sub(2)))
+            .chain(centre)
+            .collect()
+    }
+
+    /// Cross-section mean pressure (Pa, relative to the reference density) next to
+    /// the inlet and the outlet, and u on the centre line, from the values of
+    /// `cells` (rho, ux, uy).
+    fn record(&mut self, step: u64, u: &Units, values: &[[f64; 3]]) {
+        let ny = u.ny;
         let mean_p =
-            |x: usize| (0..ny).map(|y| u.pressure(rho[y * nx + x])).sum::<f64>() / ny as f64;
-        let (pi, po) = (mean_p(1.min(nx - 1)), mean_p(nx.saturating_sub(2)));
+            |col: &[[f64; 3]]| col.iter().map(|v| u.pressure(v[0])).sum::<f64>() / ny as f64;
+        let (pi, po) = (mean_p(&values[..ny]), mean_p(&values[ny..2 * ny]));
         let mut row = format!(
             "{step},{:e},{pi:e},{po:e},{:e}",
             step as f64 * u.dt,
             pi - po
         );
-        for &x in xs {
-            let col = ((x / u.dx - 0.5).round().max(0.0) as usize).min(nx - 1);
-            row.push_str(&format!(
-                ",{:e}",
-                u.velocity(vel[2 * ((ny / 2) * nx + col)])
-            ));
+        for v in &values[2 * ny..] {
+            row.push_str(&format!(",{:e}", u.velocity(v[1])));
         }
         self.text.push_str(&row);
         self.text.push('\n');

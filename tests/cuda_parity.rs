@@ -145,6 +145,21 @@ fn one_step<T: Real>(p: LbmParams, f: &[f64]) -> [f64; 3] {
     let (rc, uc) = cpu.macro_fields().unwrap();
     let (rg, ug) = gpu.macro_fields().unwrap();
     assert_eq!(rg.len(), n);
+    // the probe gather reads exactly the values of the fields, on both engines
+    let cells: Vec<u64> = [0, 1, p.nx as usize, n / 2, n - 2, n - 1]
+        .iter()
+        .map(|&c| c as u64)
+        .collect();
+    for (e, (r, u)) in [
+        (&mut gpu as &mut dyn Engine, (&rg, &ug)),
+        (&mut cpu as &mut dyn Engine, (&rc, &uc)),
+    ] {
+        let s = e.sample(&cells).unwrap();
+        for (k, &c) in cells.iter().enumerate() {
+            let c = c as usize;
+            assert_eq!(s[k], [r[c], u[2 * c], u[2 * c + 1]], "sample of cell {c}");
+        }
+    }
     [
         rel_l2(&gpu.f().unwrap(), &cpu.f().unwrap()),
         rel_l2(&rg, &rc),

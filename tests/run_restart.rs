@@ -151,6 +151,9 @@ fn restart_equals_uninterrupted_run_bit_for_bit() {
             1 + 300 / 25,
             "{name}: probe rows"
         );
+        if name == "fluid" {
+            probe_row_matches_the_state(&prepare(&text, &d1), &f1, &probes(&d1));
+        }
         // both folders hold the same frames
         for s in [100, 200, 300] {
             let f = format!("fields_{s:09}.h5");
@@ -159,6 +162,36 @@ fn restart_equals_uninterrupted_run_bit_for_bit() {
         let _ = std::fs::remove_dir_all(d1);
         let _ = std::fs::remove_dir_all(d2);
     }
+}
+
+/// The last probe row (step 300) holds the mean pressure of the columns next
+/// to the inlet and the outlet, as the final state gives it (rho = sum of the
+/// post-collision populations: collision conserves mass). Tolerance 1e-9 of the
+/// pressure scale: only the order of the sums differs.
+fn probe_row_matches_the_state(prep: &Prepared, f: &[f64], probes: &str) {
+    let u = &prep.units;
+    let (nx, ny) = (u.nx, u.ny);
+    let n = nx * ny;
+    let rho = |c: usize| (0..9).map(|i| f[i * n + c]).sum::<f64>();
+    let mean_p = |x: usize| (0..ny).map(|y| u.pressure(rho(y * nx + x))).sum::<f64>() / ny as f64;
+    let last: Vec<f64> = probes
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(last[0], 300.0);
+    let scale = u.pressure(2.0);
+    for (k, x) in [(2, 1), (3, nx - 2)] {
+        let want = mean_p(x);
+        assert!(
+            (last[k] - want).abs() < 1e-9 * scale,
+            "probe column {k}: {} against {want} from the state",
+            last[k]
+        );
+    }
+    assert!((last[4] - (last[2] - last[3])).abs() < 1e-12 * scale);
 }
 
 /// A run that goes unstable stops with an error naming the step and the cell,

@@ -188,6 +188,10 @@ impl Engine for CpuEngine {
         Ok((self.rho.clone(), self.u.clone()))
     }
 
+    fn sample(&mut self, cells: &[u64]) -> Result<Vec<[f64; 3]>> {
+        Ok(crate::engine::sample_fields(&self.rho, &self.u, cells))
+    }
+
     fn check_stability(&mut self, range: [f64; 2]) -> Result<Option<Unstable>> {
         Ok(first_unstable(&self.rho, &self.u, range))
     }

@@ -36,6 +36,7 @@ pub(crate) struct Kernels {
     pub stream_collide_cs: CudaFunction,
     pub stream_collide_wide_cs: CudaFunction,
     pub check_stability: CudaFunction,
+    pub sample_macro: CudaFunction,
     pub fill_equilibrium: CudaFunction,
     pub psc_clear: CudaFunction,
     pub map_solid_fraction: CudaFunction,
@@ -71,6 +72,7 @@ impl Kernels {
             stream_collide_cs: get(&format!("stream_collide_cs_{t}"))?,
             stream_collide_wide_cs: get(&format!("stream_collide_wide_cs_{t}"))?,
             check_stability: get(&format!("check_stability_{t}"))?,
+            sample_macro: get(&format!("sample_macro_{t}"))?,
             fill_equilibrium: get(&format!("fill_equilibrium_{t}"))?,
             psc_clear: get("psc_clear")?,
             map_solid_fraction: get(&format!("map_solid_fraction_{t}"))?,
@@ -484,6 +486,37 @@ impl<T: Real> Engine for CudaEngine<T> {
 
     fn macro_fields(&mut self) -> Result<(Vec<f64>, Vec<f64>)> {
         Ok((self.download(&self.rho)?, self.download(&self.u)?))
+    }
+
+    fn sample(&mut self, cells: &[u64]) -> Result<Vec<[f64; 3]>> {
+        if cells.is_empty() {
+            return Ok(vec![]);
+        }
+        let m = cells.len() as u64;
+        let idx = self.stream.clone_htod(cells).cx("sample_macro")?;
+        let mut out = self
+            .stream
+            .alloc_zeros::<f64>(3 * cells.len())
+            .cx("sample_macro")?;
+        let cfg = LaunchConfig {
+            grid_dim: (m.div_ceil(256) as u32, 1, 1),
+            block_dim: (256, 1, 1),
+            shared_mem_bytes: 0,
+        };
+        unsafe {
+            self.stream
+                .launch_builder(&self.k.sample_macro)
+                .arg(&self.rho)
+                .arg(&self.u)
+                .arg(&idx)
+                .arg(&m)
+                .arg(&mut out)
+                .launch(cfg)
+        }
+        .cx("launching sample_macro")?;
+        let v: Vec<f64> = self.stream.clone_dtoh(&out).cx("sample_macro")?;
+        self.stream.synchronize().cx("sample_macro")?;
+        Ok(v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
     }
 
     fn check_stability(&mut self, range: [f64; 2]) -> Result<Option<Unstable>> {
