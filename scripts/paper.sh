@@ -99,7 +99,7 @@ if has sweep; then
   fluid_only "$out/cases/sweep_fluid.toml" > "$out/cases/sweep_fluid.tmp" && mv "$out/cases/sweep_fluid.tmp" "$out/cases/sweep_fluid.toml"
   two_flow_throughs "$out/cases/sweep_fluid.toml"
   run_case sweep_fluid "$out/cases/sweep_fluid.toml"
-  for n in 1 5 20 163 600; do
+  for n in ${PAPER_SWEEP_COUNTS:-1 5 20 163 600}; do  # e.g. PAPER_SWEEP_COUNTS="163 600"
     for m in oneway fourway; do
       variant "$here/cases/paper/${m}_64.toml" "$out/cases/sweep_${m}_$n.toml" "s/^count = 64/count = $(scale $n)/"
       two_flow_throughs "$out/cases/sweep_${m}_$n.toml"

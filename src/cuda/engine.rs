@@ -173,8 +173,7 @@ impl<T: Real> CudaEngine<T> {
             .memcpy_htod(&host, &mut e.f_next)
             .cx("uploading f")?;
         if let Some(pi) = init.particles {
-            let periodic = p.boundary_x == crate::params::BOUNDARY_X_PERIODIC;
-            e.parts = Some(GpuParticles::new(&e.stream, pi, n, p, periodic, opts)?);
+            e.parts = Some(GpuParticles::new(&e.stream, pi, n, p, opts)?);
         }
         e.stream.synchronize().cx("uploading the initial state")?;
         Ok(e)

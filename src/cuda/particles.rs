@@ -84,7 +84,6 @@ impl<T: Real> GpuParticles<T> {
         pi: ParticleInit,
         n: usize,
         p: crate::params::LbmParams,
-        periodic: bool,
         opts: CudaOptions,
     ) -> Result<Self> {
         let method = match pi.model.method {
@@ -120,7 +119,6 @@ impl<T: Real> GpuParticles<T> {
             let frozen = pi.frozen_u.as_deref().zip(pi.frozen_rho.as_deref());
             Some(GpuDem::new(stream, &pi, &d, frozen)?)
         };
-        let _ = periodic;
         let mut states = Vec::with_capacity(np);
         particle_states(&pi.particles, &mut states);
         states.resize(np, ParticleState::default());
