@@ -66,7 +66,9 @@ scale() { # particle count scaled to the quick section's area (1/25)
 
 # the channel without particles, same steps: the reference at the same instant
 # (acoustic oscillations of the inlet/outlet channel cancel in the difference)
-fluid_only() { sed '/^\[particles\]/,/^\[output\]/{/^\[output\]/!d}' "$1"; }
+# edit FILE SED-ARGS...: rewrites a generated case in place
+edit() { local f="$1"; shift; sed "$@" "$f" > "$f.tmp" && mv "$f.tmp" "$f"; }
+fluid_only() { edit "$1" '/^\[particles\]/,/^\[output\]/{/^\[output\]/!d}'; }
 
 # main: both loadings, three models; main64 / main800: one loading, one- and four-way
 tags=""; models="oneway fourway"
@@ -75,7 +77,7 @@ has main800 && tags="$tags 800ppm"
 has main && { tags="64 800ppm"; models="oneway twoway fourway"; }
 if [ -n "$tags" ]; then
   variant "$here/cases/paper/fourway_64.toml" "$out/cases/fluid_ref.toml"
-  fluid_only "$out/cases/fluid_ref.toml" > "$out/cases/fluid_ref.tmp" && mv "$out/cases/fluid_ref.tmp" "$out/cases/fluid_ref.toml"
+  fluid_only "$out/cases/fluid_ref.toml"
   run_case fluid_ref "$out/cases/fluid_ref.toml"
   for tag in $tags; do
     for m in $models; do
@@ -94,9 +96,9 @@ if has sweep; then
   # averages; its own fluid-only reference of the same steps; last frame only.
   long=(-e "s/^steps = 83866/steps = 163732/" -e "s/^every = 20000/every = 0/")
   [ "$quick" = 1 ] && long=(-e "s/^steps = 3000/steps = 5500/")
-  two_flow_throughs() { sed "${long[@]}" "$1" > "$1.tmp" && mv "$1.tmp" "$1"; }
+  two_flow_throughs() { edit "$1" "${long[@]}"; }
   variant "$here/cases/paper/fourway_64.toml" "$out/cases/sweep_fluid.toml"
-  fluid_only "$out/cases/sweep_fluid.toml" > "$out/cases/sweep_fluid.tmp" && mv "$out/cases/sweep_fluid.tmp" "$out/cases/sweep_fluid.toml"
+  fluid_only "$out/cases/sweep_fluid.toml"
   two_flow_throughs "$out/cases/sweep_fluid.toml"
   run_case sweep_fluid "$out/cases/sweep_fluid.toml"
   for n in ${PAPER_SWEEP_COUNTS:-1 5 20 163 600}; do  # e.g. PAPER_SWEEP_COUNTS="163 600"
@@ -131,7 +133,7 @@ if has res; then
         "s/^insert_after = 4000/insert_after = $dev/" "s/^every = 20000/every = 0/" \
         "s/^probes_every = 500/probes_every = $((500 * c / 5))/"
       if [ $m = fluid ]; then
-        fluid_only "$out/cases/res_${c}_$m.toml" > "$out/cases/res.tmp" && mv "$out/cases/res.tmp" "$out/cases/res_${c}_$m.toml"
+        fluid_only "$out/cases/res_${c}_$m.toml"
       fi
       run_case "res_${c}_$m" "$out/cases/res_${c}_$m.toml"
     done

@@ -160,6 +160,15 @@ def dp_fit(d):
     return damped_fit(t, y, np.linspace(0.5 * p0, 2.5 * p0, 81))
 
 
+def dp_change(four, ref):
+    """Relative pressure-drop change of a run against its fluid-only reference:
+    (by the window means, by the fitted constants or nan when either window is
+    too short to fit)."""
+    f4, fr = dp_fit(four), dp_fit(ref)
+    mean = (dp_mean(four)[0] - dp_mean(ref)[0]) / dp_mean(ref)[0]
+    return mean, ((f4[0] - fr[0]) / fr[0] if f4 and fr else math.nan)
+
+
 def fractions(d):
     nx, ny, dx = geometry(d)
     area = nx * ny * dx * dx
@@ -331,10 +340,7 @@ def main():
             dpf = math.nan
             if ref:
                 dc = float(np.mean([row[3] for row in compare(ref, r, xs)]))
-                dp = (dp_mean(r)[0] - dp_mean(ref)[0]) / dp_mean(ref)[0]
-                f4, fr = dp_fit(r), dp_fit(ref)
-                if f4 and fr:
-                    dpf = (f4[0] - fr[0]) / fr[0]
+                dp, dpf = dp_change(r, ref)
             else:
                 dp = (pressure_drop(r) - pressure_drop(one)) / pressure_drop(one)
             sweep.append((vf, ml, len(r["pr"]), dc, dp, dpf))
@@ -375,9 +381,7 @@ def main():
         if m and f"res_{m.group(1)}_fluid" in runs:
             ref = runs[f"res_{m.group(1)}_fluid"]
             rows = compare(ref, r, xs)
-            f4, fr = dp_fit(r), dp_fit(ref)
-            dpf = (f4[0] - fr[0]) / fr[0] if f4 and fr else math.nan
-            res.append((int(m.group(1)), float(np.mean([row[3] for row in rows])), (dp_mean(r)[0] - dp_mean(ref)[0]) / dp_mean(ref)[0], dpf))
+            res.append((int(m.group(1)), float(np.mean([row[3] for row in rows])), *dp_change(r, ref)))
     if res:
         res.sort()
         with open(os.path.join(doc, "resolution.csv"), "w", newline="") as fh:

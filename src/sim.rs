@@ -218,8 +218,7 @@ pub fn run(
     let check_every = case.numerical.check_every;
     let ck_path = prep.out_dir.join("checkpoint.h5");
     let probes_every = case.output.probes_every;
-    let mut probes = Probes::open(&prep.out_dir, start_step, &case.output.profiles_at)?;
-    let probe_cells = Probes::cells(u, &case.output.profiles_at);
+    let mut probes = Probes::open(&prep.out_dir, start_step, u, &case.output.profiles_at)?;
     let mut frames = Vec::new();
     let bar = opts.progress.then(|| {
         let b = indicatif::ProgressBar::new(end - start_step);
@@ -274,8 +273,8 @@ pub fn run(
         }
         if probe_now {
             let values = match (&frozen, one_way && particles_on) {
-                (Some((rho, vel)), true) => crate::engine::sample_fields(rho, vel, &probe_cells),
-                _ => engine.sample(&probe_cells)?,
+                (Some((rho, vel)), true) => crate::engine::sample_fields(rho, vel, &probes.cells),
+                _ => engine.sample(&probes.cells)?,
             };
             probes.record(step, u, &values);
         }
@@ -437,10 +436,12 @@ struct Probes {
     path: PathBuf,
     text: String,
     unsaved: usize,
+    /// The cells a row reads (see `Probes::cells`).
+    cells: Vec<u64>,
 }
 
 impl Probes {
-    fn open(dir: &Path, start_step: u64, xs: &[f64]) -> Result<Self> {
+    fn open(dir: &Path, start_step: u64, u: &Units, xs: &[f64]) -> Result<Self> {
         let path = dir.join("probes.csv");
         let mut header = "step,time,p_inlet,p_outlet,dp".to_string();
         for k in 0..xs.len() {
@@ -462,6 +463,7 @@ impl Probes {
             path,
             text,
             unsaved: 0,
+            cells: Self::cells(u, xs),
         })
     }
 
@@ -482,7 +484,7 @@ impl Probes {
 
     /// Cross-section mean pressure (Pa, relative to the reference density) next to
     /// the inlet and the outlet, and u on the centre line, from the values of
-    /// `cells` (rho, ux, uy).
+    /// `self.cells` (rho, ux, uy).
     fn record(&mut self, step: u64, u: &Units, values: &[[f64; 3]]) {
         let ny = u.ny;
         let mean_p =
