@@ -5,7 +5,7 @@
 # (scripts/paper_report.py).
 #
 #   scripts/paper.sh [--bin PATH] [--backend cuda|cpu|auto] [--out DIR] [--doc DIR]
-#                    [--parts main,sweep,res,report] [--quick]   (main64 / main800: the reference,
+#                    [--parts main,ref64,sweep,res,report] [--quick]   (main64 / main800: the reference,
 #                    one-way and four-way of the 64-particle / 800 ppm case)
 #
 # Full size needs the CUDA engine (about a minute per four-way run on an H100);
@@ -52,12 +52,20 @@ variant() {
   sed "${expr[@]}" "$src" > "$dst"
 }
 
+# PAPER_RESUME=1: a run that finished before with the same case file is kept
+# (scripts/paper_gpu.sh: a call cut short goes on at the next run, not the phase)
 run_case() { # run_case NAME CASEFILE
   local name="$1" case="$2"
+  if [ "${PAPER_RESUME:-0}" = 1 ] && cmp -s "$case" "$out/$name/case.toml" &&
+     grep -q "^ran " "$out/$name/run.log" 2>/dev/null; then
+    echo "== $name: finished earlier with this case, kept"
+    return
+  fi
   echo "== $name ($case)"
   rm -rf "${out:?}/$name"
   mkdir -p "$out/$name"
   "$bin" run "$case" --backend "$backend" --out "$out/$name" 2>&1 | tee "$out/$name/run.log"
+  cp "$case" "$out/$name/case.toml"
 }
 
 scale() { # particle count scaled to the quick section's area (1/25)
@@ -86,6 +94,15 @@ if [ -n "$tags" ]; then
       run_case "${m}_${tag}" "$out/cases/${m}_${tag}.toml"
     done
   done
+fi
+
+if has ref64; then
+  # the fluid-only reference in f64 on the same engine: separates the f32
+  # round-off of the GPU runs from any difference of the engines
+  variant "$here/cases/paper/fourway_64.toml" "$out/cases/fluid_ref64.toml"
+  fluid_only "$out/cases/fluid_ref64.toml"
+  edit "$out/cases/fluid_ref64.toml" 's/^collision = "bgk"/collision = "bgk"\nprecision = "f64"/'
+  run_case fluid_ref64 "$out/cases/fluid_ref64.toml"
 fi
 
 if has sweep; then

@@ -5,8 +5,9 @@
 # $OUT/paper.tgz, so a call cut short still brings back what it finished.
 #   bash scripts/paper_gpu.sh [PHASES...]   (default: main sweep res5 res10 res20;
 #   resN runs the resolution check at N cells per diameter, res all three)
-# Phases that phases.txt shows finished (exit 0) are skipped, so a second call
-# on the same machine goes on where the first stopped.
+# Phases that phases.txt shows finished (exit 0) are skipped, and within a phase
+# the runs that finished (PAPER_RESUME in paper.sh), so a second call on the same
+# machine goes on where the first stopped.
 # Expects the CUDA-enabled binary at carry/psc-lbm (scripts/gpu.sh build).
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -24,7 +25,7 @@ for ph in "${phases[@]}"; do
   # resN: the resolution check at N cells per diameter alone (res: 5, 10 and 20)
   part=$ph; cells=""
   if [[ "$ph" =~ ^res([0-9]+)$ ]]; then part=res; cells="${BASH_REMATCH[1]}"; fi
-  PAPER_RES_CELLS="$cells" bash "$here/scripts/paper.sh" --bin "$here/carry/psc-lbm" --backend cuda --out "$work" --doc "$work/doc" --parts "$part,report" > "$work/phase_$ph.log" 2>&1
+  PAPER_RESUME=1 PAPER_RES_CELLS="$cells" bash "$here/scripts/paper.sh" --bin "$here/carry/psc-lbm" --backend cuda --out "$work" --doc "$work/doc" --parts "$part,report" > "$work/phase_$ph.log" 2>&1
   echo "phase $ph: exit $? in $(( $(date +%s) - start )) s" | tee -a "$work/phases.txt"
   (cd "$work" && tar czf "$OUT/paper.tgz" doc cases gpu.txt phases.txt phase_*.log */run.log */probes.csv 2>/dev/null)
 done

@@ -547,19 +547,23 @@ fn map_solid_fraction_matches_cpu() {
             };
             placed.push(([cx, ny as f64 * r.next()], [0.0; 2], 0.0, rad));
         }
-        let mut list: Vec<(SolidFractionMethod, &str)> =
-            methods().iter().map(|&m| (m, "0")).collect();
+        let mut list: Vec<(SolidFractionMethod, bool)> =
+            methods().iter().map(|&m| (m, false)).collect();
         for sides in [6, 32, 128] {
-            list.push((SolidFractionMethod::Polygon { sides }, "1"));
-            list.push((SolidFractionMethod::Polygon { sides }, "0"));
+            list.push((SolidFractionMethod::Polygon { sides }, true));
+            list.push((SolidFractionMethod::Polygon { sides }, false));
         }
         for (m, mirror) in list {
-            std::env::set_var("PSC_LBM_POLYGON_MIRROR", mirror);
+            let opts = CudaOptions {
+                polygon_mirror: mirror,
+                ..CudaOptions::from_env()
+            };
             let pi = particle_init(p, m, Coupling::TwoWay, &placed);
             let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
-            let mut g64 = CudaEngine::<f64>::new(init(p, f.clone(), Some(pi.clone())), 0).unwrap();
-            let mut g32 = CudaEngine::<f32>::new(init(p, f.clone(), Some(pi)), 0).unwrap();
-            std::env::remove_var("PSC_LBM_POLYGON_MIRROR");
+            let mut g64 =
+                CudaEngine::<f64>::new_with(init(p, f.clone(), Some(pi.clone())), 0, opts).unwrap();
+            let mut g32 =
+                CudaEngine::<f32>::new_with(init(p, f.clone(), Some(pi)), 0, opts).unwrap();
             // twice: the second mapping clears the first
             for _ in 0..2 {
                 cpu.map_solid_fraction().unwrap();
@@ -644,12 +648,21 @@ fn psc_collide_and_reduce_match_cpu() {
     );
 }
 
+/// The DEM on the host; the rest of the schedule as the environment says (so
+/// gpu_session.sh can rerun every test on the v1 schedule).
 fn host_dem() -> CudaOptions {
-    CudaOptions { host_dem: true }
+    CudaOptions {
+        host_dem: true,
+        ..CudaOptions::from_env()
+    }
 }
 
+/// The DEM on the device; the rest as [`host_dem`].
 fn gpu_dem() -> CudaOptions {
-    CudaOptions { host_dem: false }
+    CudaOptions {
+        host_dem: false,
+        ..CudaOptions::from_env()
+    }
 }
 
 fn max_dist(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
@@ -813,14 +826,15 @@ fn gpu_dem_matches_cpu_dem() {
             pi.particles.torque[k] = 1e-5;
         }
         let f = vec![0.0; Q * (nx * ny) as usize];
-        for stage in ["1", "0"] {
+        for stage in [true, false] {
             // per-particle arrays staged in shared memory (n <= 240) or not
-            std::env::set_var("PSC_LBM_DEM_STAGE", stage);
+            let opts = CudaOptions {
+                dem_stage: stage,
+                ..gpu_dem()
+            };
             let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
             let mut g =
-                CudaEngine::<f64>::new_with(init(p, f.clone(), Some(pi.clone())), 0, gpu_dem())
-                    .unwrap();
-            std::env::remove_var("PSC_LBM_DEM_STAGE");
+                CudaEngine::<f64>::new_with(init(p, f.clone(), Some(pi.clone())), 0, opts).unwrap();
             let steps = 200;
             let mut worst: f64 = 0.0;
             for s in 0..steps {
@@ -867,14 +881,14 @@ fn gpu_dem_grid_matches_block_and_cpu() {
     pi.dem.skin = 1.0;
     let f = vec![0.0; Q * (nx * ny) as usize];
     let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
-    let mk = |grid: &str| {
-        std::env::set_var("PSC_LBM_DEM_GRID", grid);
-        let e = CudaEngine::<f64>::new_with(init(p, f.clone(), Some(pi.clone())), 0, gpu_dem())
-            .unwrap();
-        std::env::remove_var("PSC_LBM_DEM_GRID");
-        e
+    let mk = |grid: bool| {
+        let opts = CudaOptions {
+            dem_grid: Some(grid),
+            ..gpu_dem()
+        };
+        CudaEngine::<f64>::new_with(init(p, f.clone(), Some(pi.clone())), 0, opts).unwrap()
     };
-    let (mut block, mut grid) = (mk("0"), mk("1"));
+    let (mut block, mut grid) = (mk(false), mk(true));
     let steps = 300;
     let (mut worst, mut team, mut identical): (f64, f64, bool) = (0.0, 0.0, true);
     for s in 0..steps {

@@ -2,7 +2,7 @@
 //! (cases/paper/fourway_64.toml: 64 disks of 5 cells diameter on 4000 x 1000) and a dense four-way case (about
 //! 10 % solid fraction), step time against the fluid-only step of the same engine
 //! (bars: <= 1.1x and <= 2x). The case text is embedded, so the bench needs no file.
-use super::engine::CudaEngine;
+use super::engine::{CudaEngine, CudaOptions};
 use crate::engine::{Engine, EngineInit};
 use anyhow::Result;
 use std::time::Instant;
@@ -64,47 +64,43 @@ fn breakdown(e: &mut CudaEngine<f32>, steps: u64) -> Result<[f64; 5]> {
 pub fn run(steps: u64, ordinal: usize) -> Result<()> {
     let (nx, ny, d) = (4000usize, 1000usize, 5.0);
     let dense = (0.10 * (nx * ny) as f64 / (std::f64::consts::PI * 0.25 * d * d)).round() as usize;
-    // (label, particles, host DEM, environment switches read when the engine starts)
-    let one_stream = [("PSC_LBM_CUDA_ONE_STREAM", "1")];
-    for (label, count, host_dem, env) in [
-        ("paper four-way", 64usize, false, &[][..]),
-        (
-            "paper four-way (one stream, no overlap)",
-            64,
-            false,
-            &one_stream[..],
-        ),
+    let def = CudaOptions::default();
+    let one_stream = CudaOptions {
+        one_stream: true,
+        ..def
+    };
+    for (label, count, opts) in [
+        ("paper four-way", 64usize, def),
+        ("paper four-way (one stream, no overlap)", 64, one_stream),
         (
             "paper four-way (grid DEM)",
             64,
-            false,
-            &[("PSC_LBM_DEM_GRID", "1")][..],
+            CudaOptions {
+                dem_grid: Some(true),
+                ..def
+            },
         ),
-        ("paper four-way (host DEM)", 64, true, &[][..]),
-        ("dense four-way", dense, false, &[][..]),
         (
-            "dense four-way (one stream, no overlap)",
-            dense,
-            false,
-            &one_stream[..],
+            "paper four-way (host DEM)",
+            64,
+            CudaOptions {
+                host_dem: true,
+                ..def
+            },
         ),
+        ("dense four-way", dense, def),
+        ("dense four-way (one stream, no overlap)", dense, one_stream),
         (
             "dense four-way (one-block DEM)",
             dense,
-            false,
-            &[("PSC_LBM_DEM_GRID", "0")][..],
+            CudaOptions {
+                dem_grid: Some(false),
+                ..def
+            },
         ),
     ] {
         let init = paper_init(count)?;
-        let opts = super::CudaOptions { host_dem };
-        for (k, v) in env {
-            std::env::set_var(k, v);
-        }
-        let e = CudaEngine::<f32>::new_with(init, ordinal, opts);
-        for (k, _) in env {
-            std::env::remove_var(k);
-        }
-        let mut e = e?;
+        let mut e = CudaEngine::<f32>::new_with(init, ordinal, opts)?;
         let fluid = ms_per_step(&mut e, steps, |e| e.stream_collide(false))?;
         let four = ms_per_step(&mut e, steps, |e| {
             e.map_solid_fraction()?;
@@ -118,7 +114,7 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
             phi,
             four / fluid
         );
-        if !host_dem {
+        if !opts.host_dem {
             let b = breakdown(&mut e, steps.min(20))?;
             println!(
                 "  each phase alone (events): map {:.1} us, stream_collide {:.1} us, psc_collide {:.1} us, reduce {:.1} us, dem_step {:.1} us (sum {:.1} us; the particle stream's map, reduce and DEM overlap the next stream_collide)",

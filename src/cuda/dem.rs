@@ -3,7 +3,7 @@
 //! cooperative grid for many particles) and `drag_force` (one-way). Mirrors
 //! `particles::dem::Dem`; its checkpoint history has the same format as
 //! `Dem::history`.
-use super::engine::Ctx;
+use super::engine::{Ctx, CudaOptions};
 use crate::engine::ParticleInit;
 use crate::params::ParticleState;
 use crate::particles::dem::{dashpot_gamma, Domain, Motion, Particles};
@@ -20,7 +20,7 @@ const GRID_THREADS: u32 = 256;
 /// Most blocks of the cooperative grid (size of the scan's partial sums).
 const GRID_MAX_BLOCKS: usize = 4096;
 /// From this many particles the DEM runs on a cooperative grid (`dem_step_grid`)
-/// instead of one block, unless PSC_LBM_DEM_GRID=0 (never) or =1 (always).
+/// instead of one block, unless `CudaOptions::dem_grid` says otherwise.
 const GRID_MIN_PARTICLES: i64 = 1024;
 
 /// Mirror of `struct DemArgs` in kernels/dem.cu: every field 8 bytes wide, in
@@ -137,6 +137,7 @@ impl GpuDem {
         pi: &ParticleInit,
         d: &Domain,
         frozen: Option<(&[f64], &[f64])>,
+        opts: CudaOptions,
     ) -> Result<Self> {
         let p = &pi.particles;
         let n = p.len().max(1);
@@ -233,14 +234,12 @@ impl GpuDem {
             _part: z32(GRID_MAX_BLOCKS + 1)?,
             _bar: z32(2)?,
             args: DemArgs::default(),
-            grid: match std::env::var("PSC_LBM_DEM_GRID").as_deref() {
-                Ok("0") => false,
-                Ok("1") => true,
-                _ => p.len() as i64 >= GRID_MIN_PARTICLES,
-            },
+            grid: opts
+                .dem_grid
+                .unwrap_or(p.len() as i64 >= GRID_MIN_PARTICLES),
             grid_blocks: 0,
             threads: (p.len().max(64).next_power_of_two() as u32).min(512),
-            stage: std::env::var("PSC_LBM_DEM_STAGE").map_or(true, |v| v != "0"),
+            stage: opts.dem_stage,
             frozen: match frozen {
                 Some((u, rho)) => Some((up(u)?, up(rho)?)),
                 None => None,

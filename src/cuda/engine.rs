@@ -130,26 +130,65 @@ pub const DEFAULT_BLOCK: u32 = 128;
 /// Default store kind of `stream_collide` (docs/GPU_NOTES.md).
 pub const DEFAULT_STREAMING: bool = false;
 
-/// Choices of the CUDA engine beyond the case.
+/// Choices of the CUDA engine beyond the case: how the same step is scheduled,
+/// never what it computes (tests/cuda_parity.rs checks each against the CPU).
+/// `Default` is the engine's own schedule; [`CudaOptions::from_env`] lets the
+/// environment override it (what `CudaEngine::new`, and so `psc-lbm run`, use).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CudaOptions {
     /// DEM (and one-way drag) on the host with the CPU code instead of the GPU
-    /// kernels. Default: the GPU, unless PSC_LBM_HOST_DEM=1.
+    /// kernels (PSC_LBM_HOST_DEM=1).
     pub host_dem: bool,
+    /// The particle work on the fluid stream: no overlap of the two
+    /// (PSC_LBM_CUDA_ONE_STREAM=1).
+    pub one_stream: bool,
+    /// The DEM on a cooperative grid (`Some(true)`, PSC_LBM_DEM_GRID=1) or in one
+    /// block (`Some(false)`, =0); `None`: the grid from 1024 particles.
+    pub dem_grid: Option<bool>,
+    /// The one-block DEM stages the per-particle arrays in shared memory when
+    /// they fit (PSC_LBM_DEM_STAGE=0 turns it off).
+    pub dem_stage: bool,
+    /// Polygon solid fractions by the CPU's own clipping algorithm instead of the
+    /// sector form, equal to round-off (PSC_LBM_POLYGON_MIRROR=1).
+    pub polygon_mirror: bool,
 }
 
 impl Default for CudaOptions {
     fn default() -> Self {
         Self {
-            host_dem: std::env::var("PSC_LBM_HOST_DEM").is_ok_and(|v| v == "1"),
+            host_dem: false,
+            one_stream: false,
+            dem_grid: None,
+            dem_stage: true,
+            polygon_mirror: false,
+        }
+    }
+}
+
+impl CudaOptions {
+    /// The defaults, overridden by the PSC_LBM_* variables named on each field.
+    pub fn from_env() -> Self {
+        let var = |k: &str| std::env::var(k).ok();
+        let d = Self::default();
+        Self {
+            host_dem: var("PSC_LBM_HOST_DEM").map_or(d.host_dem, |v| v == "1"),
+            one_stream: var("PSC_LBM_CUDA_ONE_STREAM").map_or(d.one_stream, |v| v == "1"),
+            dem_grid: match var("PSC_LBM_DEM_GRID").as_deref() {
+                Some("0") => Some(false),
+                Some("1") => Some(true),
+                _ => d.dem_grid,
+            },
+            dem_stage: var("PSC_LBM_DEM_STAGE").map_or(d.dem_stage, |v| v != "0"),
+            polygon_mirror: var("PSC_LBM_POLYGON_MIRROR").map_or(d.polygon_mirror, |v| v == "1"),
         }
     }
 }
 
 impl<T: Real> CudaEngine<T> {
-    /// Opens device `ordinal`, checks its free memory, uploads the lattice.
+    /// Opens device `ordinal`, checks its free memory, uploads the lattice; the
+    /// schedule of [`CudaOptions::from_env`].
     pub fn new(init: EngineInit, ordinal: usize) -> Result<Self> {
-        Self::new_with(init, ordinal, CudaOptions::default())
+        Self::new_with(init, ordinal, CudaOptions::from_env())
     }
 
     /// [`CudaEngine::new`] with explicit options.
@@ -166,6 +205,7 @@ impl<T: Real> CudaEngine<T> {
             p,
             ordinal,
             init.particles.as_ref().map(|pi| pi.particles.len()),
+            opts.one_stream,
         )?;
         let host: Vec<T> = init.f.iter().map(|&v| T::from_f64(v)).collect();
         e.stream.memcpy_htod(&host, &mut e.f).cx("uploading f")?;
@@ -182,7 +222,7 @@ impl<T: Real> CudaEngine<T> {
     /// A fluid-only engine whose lattice is filled on the device with the
     /// equilibrium of the inlet profile (benchmarks: no host copy of f).
     pub fn new_filled(p: LbmParams, ordinal: usize) -> Result<Self> {
-        let mut e = Self::allocate(p, ordinal, None)?;
+        let mut e = Self::allocate(p, ordinal, None, false)?;
         let n = e.n as u64;
         let cfg = LaunchConfig {
             grid_dim: (n.div_ceil(256).min(1 << 20) as u32, 1, 1),
@@ -212,15 +252,16 @@ impl<T: Real> CudaEngine<T> {
         fluid + np.map_or(0, |np| GpuParticles::<T>::bytes_needed(n, np))
     }
 
-    fn allocate(p: LbmParams, ordinal: usize, np: Option<usize>) -> Result<Self> {
+    /// `one_stream`: the particle stream is the fluid stream.
+    fn allocate(p: LbmParams, ordinal: usize, np: Option<usize>, one_stream: bool) -> Result<Self> {
         let (nx, ny) = (p.nx as usize, p.ny as usize);
         ensure!(nx >= 3 && ny >= 1, "lattice too small: {nx} x {ny}");
         let n = nx * ny;
         let ctx = context(ordinal)?;
         let stream = ctx.new_stream().cx("creating the fluid stream")?;
-        // PSC_LBM_CUDA_ONE_STREAM=1: the particle work on the fluid stream (no
-        // overlap; the events then order nothing the stream does not already)
-        let pstream = if std::env::var("PSC_LBM_CUDA_ONE_STREAM").is_ok_and(|v| v == "1") {
+        // one stream: no overlap; the events then order nothing the stream
+        // does not already
+        let pstream = if one_stream {
             stream.clone()
         } else {
             let (_, greatest) =

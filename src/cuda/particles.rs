@@ -95,9 +95,8 @@ impl<T: Real> GpuParticles<T> {
                     );
                 }
                 // 3: the sector-clipping form (kernels/psc.cu), equal to round-off;
-                // PSC_LBM_POLYGON_MIRROR=1: the CPU's own algorithm (1)
-                let mirror = std::env::var("PSC_LBM_POLYGON_MIRROR").is_ok_and(|v| v == "1");
-                (if mirror { 1 } else { 3 }, sides)
+                // 1: the CPU's own algorithm
+                (if opts.polygon_mirror { 1 } else { 3 }, sides)
             }
             SolidFractionMethod::Supersample { n } => (2, n),
         };
@@ -117,7 +116,7 @@ impl<T: Real> GpuParticles<T> {
                 periodic_x: pi.model.wrap_x,
             };
             let frozen = pi.frozen_u.as_deref().zip(pi.frozen_rho.as_deref());
-            Some(GpuDem::new(stream, &pi, &d, frozen)?)
+            Some(GpuDem::new(stream, &pi, &d, frozen, opts)?)
         };
         let mut states = Vec::with_capacity(np);
         particle_states(&pi.particles, &mut states);
