@@ -3,7 +3,7 @@
 against the fluid-only reference of session 4 (one flow-through, its ringing fitted
 out): pressure drop and centre-line velocity, as a window mean and as the constant
 of a damped cosine (scripts/paper_report.py, damped_fit).
-Run from the repository root: target/py-venv/bin/python docs/paper/cpu-800ppm-2flow-2026-12-15/analysis.py"""
+Run from the repository root: target/py-venv/bin/python docs/paper/cpu-800ppm-2flow-2026-12-15/analysis.py [PROBES]"""
 import math
 import os
 import sys
@@ -16,7 +16,10 @@ from paper_report import damped_fit  # noqa: E402
 
 p0 = 4 * 4000 * math.sqrt(3)  # quarter-wave period 4 L / c_s, steps
 grid = np.linspace(0.5 * p0, 2.5 * p0, 81)
-L = np.genfromtxt(os.path.join(here, "fourway_163_long_probes.csv"), delimiter=",", names=True)
+# argument: another four-way run's probes.csv of the same schedule (default: this
+# folder's 800 ppm run; docs/paper/cpu-314ppm-2flow-2026-12-15 uses it for 64 particles)
+probes = sys.argv[1] if len(sys.argv) > 1 else os.path.join(here, "fourway_163_long_probes.csv")
+L = np.genfromtxt(probes, delimiter=",", names=True)
 R = np.genfromtxt(os.path.join(here, "..", "cpu-800ppm-2026-12-14", "logs", "fluid_ref_probes.csv"), delimiter=",", names=True)
 
 
