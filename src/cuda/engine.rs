@@ -590,3 +590,93 @@ impl<T: Real> Engine for CudaEngine<T> {
         self.download(&self.f).context("copying f from the device")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::CudaOptions;
+
+    /// The environment overrides exactly the field it names, and `Default` is the
+    /// engine's own schedule (no device needed). The only test of this binary
+    /// that sets these variables, so no other test sees them.
+    #[test]
+    fn options_from_env() {
+        let keys = [
+            "PSC_LBM_HOST_DEM",
+            "PSC_LBM_CUDA_ONE_STREAM",
+            "PSC_LBM_DEM_GRID",
+            "PSC_LBM_DEM_STAGE",
+            "PSC_LBM_POLYGON_MIRROR",
+        ];
+        let d = CudaOptions::default();
+        assert_eq!(
+            d,
+            CudaOptions {
+                host_dem: false,
+                one_stream: false,
+                dem_grid: None,
+                dem_stage: true,
+                polygon_mirror: false,
+            }
+        );
+        for k in keys {
+            std::env::remove_var(k);
+        }
+        assert_eq!(CudaOptions::from_env(), d);
+        for (k, v, want) in [
+            (
+                "PSC_LBM_HOST_DEM",
+                "1",
+                CudaOptions {
+                    host_dem: true,
+                    ..d
+                },
+            ),
+            (
+                "PSC_LBM_CUDA_ONE_STREAM",
+                "1",
+                CudaOptions {
+                    one_stream: true,
+                    ..d
+                },
+            ),
+            (
+                "PSC_LBM_DEM_GRID",
+                "1",
+                CudaOptions {
+                    dem_grid: Some(true),
+                    ..d
+                },
+            ),
+            (
+                "PSC_LBM_DEM_GRID",
+                "0",
+                CudaOptions {
+                    dem_grid: Some(false),
+                    ..d
+                },
+            ),
+            ("PSC_LBM_DEM_GRID", "auto", d),
+            (
+                "PSC_LBM_DEM_STAGE",
+                "0",
+                CudaOptions {
+                    dem_stage: false,
+                    ..d
+                },
+            ),
+            (
+                "PSC_LBM_POLYGON_MIRROR",
+                "1",
+                CudaOptions {
+                    polygon_mirror: true,
+                    ..d
+                },
+            ),
+            ("PSC_LBM_HOST_DEM", "0", d),
+        ] {
+            std::env::set_var(k, v);
+            assert_eq!(CudaOptions::from_env(), want, "{k}={v}");
+            std::env::remove_var(k);
+        }
+    }
+}
