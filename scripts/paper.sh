@@ -72,11 +72,13 @@ scale() { # particle count scaled to the quick section's area (1/25)
   if [ "$quick" = 1 ]; then echo $(( ($1 + 24) / 25 )); else echo "$1"; fi
 }
 
-# the channel without particles, same steps: the reference at the same instant
-# (acoustic oscillations of the inlet/outlet channel cancel in the difference)
 # edit FILE SED-ARGS...: rewrites a generated case in place
 edit() { local f="$1"; shift; sed "$@" "$f" > "$f.tmp" && mv "$f.tmp" "$f"; }
+# the channel without particles, same steps: the reference at the same instant
+# (acoustic oscillations of the inlet/outlet channel cancel in the difference)
 fluid_only() { edit "$1" '/^\[particles\]/,/^\[output\]/{/^\[output\]/!d}'; }
+# fluid_case DST [sed expressions...]: the paper channel without particles
+fluid_case() { variant "$here/cases/paper/fourway_64.toml" "$@"; fluid_only "$1"; }
 
 # main: both loadings, three models; main64 / main800: one loading, one- and four-way
 tags=""; models="oneway fourway"
@@ -84,8 +86,7 @@ has main64 && tags="64"
 has main800 && tags="$tags 800ppm"
 has main && { tags="64 800ppm"; models="oneway twoway fourway"; }
 if [ -n "$tags" ]; then
-  variant "$here/cases/paper/fourway_64.toml" "$out/cases/fluid_ref.toml"
-  fluid_only "$out/cases/fluid_ref.toml"
+  fluid_case "$out/cases/fluid_ref.toml"
   run_case fluid_ref "$out/cases/fluid_ref.toml"
   for tag in $tags; do
     for m in $models; do
@@ -99,9 +100,7 @@ fi
 if has ref64; then
   # the fluid-only reference in f64 on the same engine: separates the f32
   # round-off of the GPU runs from any difference of the engines
-  variant "$here/cases/paper/fourway_64.toml" "$out/cases/fluid_ref64.toml"
-  fluid_only "$out/cases/fluid_ref64.toml"
-  edit "$out/cases/fluid_ref64.toml" 's/^collision = "bgk"/collision = "bgk"\nprecision = "f64"/'
+  fluid_case "$out/cases/fluid_ref64.toml" 's/^\[numerical\]/[numerical]\nprecision = "f64"/'
   run_case fluid_ref64 "$out/cases/fluid_ref64.toml"
 fi
 
@@ -114,8 +113,7 @@ if has sweep; then
   long=(-e "s/^steps = 83866/steps = 163732/" -e "s/^every = 20000/every = 0/")
   [ "$quick" = 1 ] && long=(-e "s/^steps = 3000/steps = 5500/")
   two_flow_throughs() { edit "$1" "${long[@]}"; }
-  variant "$here/cases/paper/fourway_64.toml" "$out/cases/sweep_fluid.toml"
-  fluid_only "$out/cases/sweep_fluid.toml"
+  fluid_case "$out/cases/sweep_fluid.toml"
   two_flow_throughs "$out/cases/sweep_fluid.toml"
   run_case sweep_fluid "$out/cases/sweep_fluid.toml"
   for n in ${PAPER_SWEEP_COUNTS:-1 5 20 163 600}; do  # e.g. PAPER_SWEEP_COUNTS="163 600"

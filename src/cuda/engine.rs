@@ -600,13 +600,6 @@ mod tests {
     /// that sets these variables, so no other test sees them.
     #[test]
     fn options_from_env() {
-        let keys = [
-            "PSC_LBM_HOST_DEM",
-            "PSC_LBM_CUDA_ONE_STREAM",
-            "PSC_LBM_DEM_GRID",
-            "PSC_LBM_DEM_STAGE",
-            "PSC_LBM_POLYGON_MIRROR",
-        ];
         let d = CudaOptions::default();
         assert_eq!(
             d,
@@ -618,62 +611,24 @@ mod tests {
                 polygon_mirror: false,
             }
         );
-        for k in keys {
+        type Set = fn(&mut CudaOptions);
+        let cases: [(&str, &str, Set); 8] = [
+            ("PSC_LBM_HOST_DEM", "1", |o| o.host_dem = true),
+            ("PSC_LBM_HOST_DEM", "0", |_| {}),
+            ("PSC_LBM_CUDA_ONE_STREAM", "1", |o| o.one_stream = true),
+            ("PSC_LBM_DEM_GRID", "1", |o| o.dem_grid = Some(true)),
+            ("PSC_LBM_DEM_GRID", "0", |o| o.dem_grid = Some(false)),
+            ("PSC_LBM_DEM_GRID", "auto", |_| {}),
+            ("PSC_LBM_DEM_STAGE", "0", |o| o.dem_stage = false),
+            ("PSC_LBM_POLYGON_MIRROR", "1", |o| o.polygon_mirror = true),
+        ];
+        for (k, _, _) in cases {
             std::env::remove_var(k);
         }
         assert_eq!(CudaOptions::from_env(), d);
-        for (k, v, want) in [
-            (
-                "PSC_LBM_HOST_DEM",
-                "1",
-                CudaOptions {
-                    host_dem: true,
-                    ..d
-                },
-            ),
-            (
-                "PSC_LBM_CUDA_ONE_STREAM",
-                "1",
-                CudaOptions {
-                    one_stream: true,
-                    ..d
-                },
-            ),
-            (
-                "PSC_LBM_DEM_GRID",
-                "1",
-                CudaOptions {
-                    dem_grid: Some(true),
-                    ..d
-                },
-            ),
-            (
-                "PSC_LBM_DEM_GRID",
-                "0",
-                CudaOptions {
-                    dem_grid: Some(false),
-                    ..d
-                },
-            ),
-            ("PSC_LBM_DEM_GRID", "auto", d),
-            (
-                "PSC_LBM_DEM_STAGE",
-                "0",
-                CudaOptions {
-                    dem_stage: false,
-                    ..d
-                },
-            ),
-            (
-                "PSC_LBM_POLYGON_MIRROR",
-                "1",
-                CudaOptions {
-                    polygon_mirror: true,
-                    ..d
-                },
-            ),
-            ("PSC_LBM_HOST_DEM", "0", d),
-        ] {
+        for (k, v, set) in cases {
+            let mut want = d;
+            set(&mut want);
             std::env::set_var(k, v);
             assert_eq!(CudaOptions::from_env(), want, "{k}={v}");
             std::env::remove_var(k);
