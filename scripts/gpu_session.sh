@@ -8,6 +8,10 @@
 #   then:  run(command: "[BENCH=0] DEVICE_LIMIT=580 bash carry/gpu_session.sh [PHASES...]",
 #              carry: ["carry"], timeout_s: 600)
 # PHASES: paper phases (default: main sweep res5 res10 res20); "none" skips the paper.
+# CANDIDATE=DIR: psc-lbm and cuda_parity of a kernel change not yet run on a card
+# (scripts/gpu.sh build on its branch, copied to DIR under carry/). Its parity
+# tests run first; if they pass, its binaries replace carry/'s for the rest of
+# the call, else carry/'s run as usual (parity_candidate.txt says what failed).
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 t0=$(date +%s)
@@ -17,6 +21,15 @@ mkdir -p "$out"
 el() { echo $(($(date +%s) - t0)); }
 phases=("$@")
 [ ${#phases[@]} -eq 0 ] && phases=(main sweep res5 res10 res20)
+if [ -n "${CANDIDATE:-}" ]; then
+  PSC_LBM_REQUIRE_GPU=1 timeout 150 "$CANDIDATE/cuda_parity" --test-threads=1 --nocapture > "$out/parity_candidate.txt" 2>&1
+  echo "candidate parity: exit $? at $(el) s"
+  grep -E "FAILED|panicked|test result" "$out/parity_candidate.txt" | head -20
+  if grep -q "^test result: ok" "$out/parity_candidate.txt"; then
+    cp "$CANDIDATE/psc-lbm" "$here/carry/psc-lbm" && cp "$CANDIDATE/cuda_parity" "$here/carry/cuda_parity"
+    echo "the candidate's binaries run the rest"
+  fi
+fi
 PSC_LBM_SKIP_CLI=1 PSC_LBM_SKIP_BENCH=1 timeout 150 bash "$here/carry/gpu.sh" run > "$out/gpu_run.txt" 2>&1
 st=$?
 echo "parity: exit $st at $(el) s"
