@@ -21,6 +21,7 @@ mkdir -p "$out"
 el() { echo $(($(date +%s) - t0)); }
 phases=("$@")
 [ ${#phases[@]} -eq 0 ] && phases=(main sweep res5 res10 res20)
+skip_tests=0
 if [ -n "${CANDIDATE:-}" ]; then
   PSC_LBM_REQUIRE_GPU=1 timeout 150 "$CANDIDATE/cuda_parity" --test-threads=1 --nocapture > "$out/parity_candidate.txt" 2>&1
   echo "candidate parity: exit $? at $(el) s"
@@ -28,9 +29,12 @@ if [ -n "${CANDIDATE:-}" ]; then
   if grep -q "^test result: ok" "$out/parity_candidate.txt"; then
     cp "$CANDIDATE/psc-lbm" "$here/carry/psc-lbm" && cp "$CANDIDATE/cuda_parity" "$here/carry/cuda_parity"
     echo "the candidate's binaries run the rest"
+    # its parity run is the one of these binaries: not run twice
+    cp "$out/parity_candidate.txt" "$out/parity.txt"
+    skip_tests=1
   fi
 fi
-PSC_LBM_SKIP_CLI=1 PSC_LBM_SKIP_BENCH=1 timeout 150 bash "$here/carry/gpu.sh" run > "$out/gpu_run.txt" 2>&1
+PSC_LBM_SKIP_TESTS=$skip_tests PSC_LBM_SKIP_CLI=1 PSC_LBM_SKIP_BENCH=1 timeout 150 bash "$here/carry/gpu.sh" run > "$out/gpu_run.txt" 2>&1
 st=$?
 echo "parity: exit $st at $(el) s"
 grep -E "FAILED|panicked|test result" "$out/parity.txt" | head -20
