@@ -2,7 +2,11 @@
 //!
 //! 1. Compiles kernels/layout_check.c (the C side of the layout assertions for
 //!    kernels/params.h) with the C compiler through `cc`.
-//! 2. Compiles the CUDA kernels (kernels/all.cu, which includes the others) with
+//! 2. Compiles the fluid and PSC kernels for the CPU (kernels/host/host.cpp, the
+//!    .cu files with kernels/host/shim.h) with the C++ compiler, no FMA
+//!    contraction: src/cuda/host.rs runs them serially, tests/host_kernels.rs
+//!    checks them against the CPU reference on machines without a GPU.
+//! 3. Compiles the CUDA kernels (kernels/all.cu, which includes the others) with
 //!    nvcc into ONE fatbin in OUT_DIR, embedded by src/cuda with `include_bytes!`,
 //!    and sets `cfg(psc_lbm_kernels)`. nvcc is looked for in CUDA_HOME, CUDA_PATH,
 //!    on PATH, in /usr/local/cuda and in target/nvcc-venv (scripts/nvcc-venv).
@@ -34,7 +38,40 @@ fn main() {
         .include(Path::new("kernels"))
         .warnings(true)
         .compile("psc_layout_check");
+    build_host_kernels();
     build_kernels();
+}
+
+/// kernels/host/host.cpp with the C++ compiler, when there is one (else the
+/// build goes on without, src/cuda/host.rs says so and its tests skip).
+fn build_host_kernels() {
+    println!("cargo::rustc-check-cfg=cfg(psc_lbm_host_kernels)");
+    let mut b = cc::Build::new();
+    b.cpp(true)
+        .file("kernels/host/host.cpp")
+        .include(Path::new("kernels"))
+        .std("c++14")
+        .opt_level(2)
+        .flag("-ffp-contract=off")
+        .flag_if_supported("-Wno-unknown-pragmas")
+        .cpp_link_stdlib(None) // no C++ library is used
+        .warnings(true);
+    let cxx = b.get_compiler();
+    let runs = Command::new(cxx.path())
+        .arg("--version")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !runs {
+        println!(
+            "cargo:warning=no C++ compiler ({}): building without the host-compiled kernels \
+             (tests/host_kernels.rs skips); install g++ to check the kernel source on the CPU",
+            cxx.path().display()
+        );
+        return;
+    }
+    b.compile("psc_host_kernels");
+    println!("cargo:rustc-cfg=psc_lbm_host_kernels");
 }
 
 fn manifest_dir() -> PathBuf {

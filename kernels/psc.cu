@@ -570,7 +570,7 @@ __device__ void reduce_particle_forces_impl(const int4 *__restrict__ box, int np
   sh[1][threadIdx.x] = fy;
   sh[2][threadIdx.x] = t;
   __syncthreads();
-  for (int w = blockDim.x / 2; w > 0; w >>= 1) {
+  for (unsigned w = blockDim.x / 2; w > 0; w >>= 1) {
     if (threadIdx.x < w) {
       sh[0][threadIdx.x] += sh[0][threadIdx.x + w];
       sh[1][threadIdx.x] += sh[1][threadIdx.x + w];

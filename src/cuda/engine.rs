@@ -207,7 +207,7 @@ impl<T: Real> CudaEngine<T> {
             init.particles.as_ref().map(|pi| pi.particles.len()),
             opts.one_stream,
         )?;
-        let host: Vec<T> = init.f.iter().map(|&v| T::from_f64(v)).collect();
+        let host: Vec<T> = super::store(&init.f);
         e.stream.memcpy_htod(&host, &mut e.f).cx("uploading f")?;
         e.stream
             .memcpy_htod(&host, &mut e.f_next)
@@ -587,7 +587,10 @@ impl<T: Real> Engine for CudaEngine<T> {
     }
 
     fn f(&mut self) -> Result<Vec<f64>> {
-        self.download(&self.f).context("copying f from the device")
+        let stored = self
+            .download(&self.f)
+            .context("copying f from the device")?;
+        Ok(super::unstore(stored))
     }
 }
 

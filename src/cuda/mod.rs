@@ -12,6 +12,7 @@ pub mod bench;
 pub mod bench_particles;
 mod dem;
 mod engine;
+pub mod host;
 mod particles;
 
 pub use engine::{CudaEngine, CudaOptions};
@@ -65,6 +66,17 @@ impl Real for f64 {
     fn from_f64(v: f64) -> Self {
         v
     }
+}
+
+/// The populations f (layout of docs/DESIGN.md) in the form the kernels store
+/// them: f itself, in precision T. [`unstore`] is the inverse.
+pub fn store<T: Real>(f: &[f64]) -> Vec<T> {
+    f.iter().map(|&v| T::from_f64(v)).collect()
+}
+
+/// f from the kernels' stored form (already widened to f64).
+pub fn unstore(stored: Vec<f64>) -> Vec<f64> {
+    stored
 }
 
 // SAFETY: plain `#[repr(C)]` structs of fixed-width fields (bindgen mirrors of

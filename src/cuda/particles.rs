@@ -20,7 +20,7 @@ use std::sync::Arc;
 
 const SLOTS: usize = PSC_SLOTS as usize;
 /// Capacity of the list of third and further particles reaching a cell.
-const OVERFLOW_CAP: usize = 1 << 16;
+pub(crate) const OVERFLOW_CAP: usize = 1 << 16;
 /// Largest polygon the kernels clip (kernels/psc.cu PSC_MAX_SIDES).
 const MAX_SIDES: u32 = 128;
 /// Most threads per block of the per-particle kernels (kernels/psc.cu REDUCE_THREADS).
@@ -34,6 +34,27 @@ fn part_threads(p: &Particles) -> u32 {
     let rmax = p.radius.iter().copied().fold(0.0f64, f64::max);
     let side = (2.0 * rmax).ceil().min(1e4) as u32 + 2;
     (side * side).next_power_of_two().clamp(32, PART_THREADS)
+}
+
+/// The kernels' (method, argument) of a solid-fraction method. Polygons: 3 is the
+/// sector-clipping form (kernels/psc.cu), equal to the CPU's to round-off; 1
+/// (`polygon_mirror`) the CPU's own algorithm.
+pub(crate) fn kernel_method(
+    method: SolidFractionMethod,
+    polygon_mirror: bool,
+) -> Result<(i32, u32)> {
+    Ok(match method {
+        SolidFractionMethod::Exact => (0, 0),
+        SolidFractionMethod::Polygon { sides } => {
+            if sides > MAX_SIDES {
+                bail!(
+                    "particles.polygon_sides = {sides}: the CUDA engine clips polygons of at most {MAX_SIDES} sides"
+                );
+            }
+            (if polygon_mirror { 1 } else { 3 }, sides)
+        }
+        SolidFractionMethod::Supersample { n } => (2, n),
+    })
 }
 
 pub(crate) struct GpuParticles<T: Real> {
@@ -86,20 +107,7 @@ impl<T: Real> GpuParticles<T> {
         p: crate::params::LbmParams,
         opts: CudaOptions,
     ) -> Result<Self> {
-        let method = match pi.model.method {
-            SolidFractionMethod::Exact => (0, 0),
-            SolidFractionMethod::Polygon { sides } => {
-                if sides > MAX_SIDES {
-                    bail!(
-                        "particles.polygon_sides = {sides}: the CUDA engine clips polygons of at most {MAX_SIDES} sides"
-                    );
-                }
-                // 3: the sector-clipping form (kernels/psc.cu), equal to round-off;
-                // 1: the CPU's own algorithm
-                (if opts.polygon_mirror { 1 } else { 3 }, sides)
-            }
-            SolidFractionMethod::Supersample { n } => (2, n),
-        };
+        let method = kernel_method(pi.model.method, opts.polygon_mirror)?;
         let np = pi.particles.len().max(1);
         let threads = part_threads(&pi.particles);
         let mut dem = Dem::new(pi.dem);

@@ -1,0 +1,61 @@
+/* The fluid and PSC kernels (kernels/lbm.cu, kernels/psc.cu) compiled for the CPU
+ * by the C++ compiler (build.rs), launched serially (shim.h): the kernels' own
+ * source checked against the CPU reference without a GPU (tests/host_kernels.rs,
+ * Rust side src/cuda/host.rs). The DEM kernels (grid barriers, dynamic shared
+ * memory) are not built here. */
+#include "shim.h"
+
+#include "../lbm.cu"
+#include "../psc.cu"
+
+#define FLUID(SUF, T)                                                                                       \
+  extern "C" void host_stream_collide_##SUF(const LbmParams *p, const T *f, T *g, T *rho, T *u) {          \
+    launch(dim(1, unsigned(p->ny)), dim(unsigned(p->nx)), stream_collide_##SUF, *p, f, g, rho, u);         \
+  }                                                                                                         \
+  extern "C" void host_fill_equilibrium_##SUF(const LbmParams *p, T *f) {                                  \
+    launch(dim(1), dim(1), fill_equilibrium_##SUF, *p, f);                                                  \
+  }                                                                                                         \
+  extern "C" unsigned long long host_check_stability_##SUF(const T *rho, const T *u, uint64_t n, double lo, \
+                                                           double hi) {                                     \
+    unsigned long long r = ~0ull;                                                                           \
+    launch(dim(1), dim(1), check_stability_##SUF, rho, u, n, lo, hi, &r);                                   \
+    return r;                                                                                               \
+  }
+FLUID(f32, float)
+FLUID(f64, double)
+
+/* one block of one thread per particle (the kernels loop over the box's cells) */
+extern "C" void host_psc_clear(const int4 *box, int np, int nx, unsigned *raw_count, unsigned char *count,
+                               unsigned *ovf_n) {
+  launch(dim(unsigned(np)), dim(1), psc_clear, box, np, nx, raw_count, count, ovf_n);
+}
+#define PSC(SUF, T)                                                                                          \
+  extern "C" void host_map_solid_fraction_##SUF(const ParticleState *st, int np, int method, unsigned arg,   \
+                                                int nx, int ny, int periodic, int4 *box, unsigned char *count, \
+                                                unsigned *raw_count, unsigned *raw_pid, T *raw_eps,          \
+                                                unsigned *ovf_n, unsigned ovf_cap, unsigned *ovf_cell,       \
+                                                unsigned *ovf_pid, T *ovf_eps) {                             \
+    launch(dim(unsigned(np)), dim(1), map_solid_fraction_##SUF, st, np, method, arg, nx, ny, periodic, box,  \
+           count, raw_count, raw_pid, raw_eps, ovf_n, ovf_cap, ovf_cell, ovf_pid, ovf_eps);                  \
+  }                                                                                                          \
+  extern "C" void host_psc_finalize_##SUF(const int4 *box, int np, int nx, const unsigned *raw_count,       \
+                                          const unsigned *raw_pid, const T *raw_eps, unsigned *ovf_n,         \
+                                          unsigned ovf_cap, const unsigned *ovf_cell, const unsigned *ovf_pid, \
+                                          const T *ovf_eps, unsigned char *count, unsigned *pid, T *eps) {    \
+    launch(dim(unsigned(np)), dim(1), psc_finalize_##SUF, box, np, nx, raw_count, raw_pid, raw_eps, ovf_n,   \
+           ovf_cap, ovf_cell, ovf_pid, ovf_eps, count, pid, eps);                                            \
+  }                                                                                                          \
+  extern "C" void host_psc_collide_##SUF(const LbmParams *p, const T *f, T *g, const ParticleState *st,     \
+                                         const int4 *box, int np, int periodic, const unsigned char *count,  \
+                                         const unsigned *pid, const T *eps, T *slot_force) {                 \
+    launch(dim(unsigned(np)), dim(1), psc_collide_##SUF, *p, f, g, st, box, np, periodic, count, pid, eps,   \
+           slot_force);                                                                                      \
+  }                                                                                                          \
+  extern "C" void host_reduce_particle_forces_##SUF(const int4 *box, int np, int nx, const unsigned char *count, \
+                                                    const unsigned *pid, const T *slot_force, double *force,  \
+                                                    double *torque, unsigned *raw_count, unsigned *ovf_n) {   \
+    launch(dim(unsigned(np)), dim(1), reduce_particle_forces_##SUF, box, np, nx, count, pid, slot_force,     \
+           force, torque, raw_count, ovf_n);                                                                 \
+  }
+PSC(f32, float)
+PSC(f64, double)

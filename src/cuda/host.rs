@@ -1,0 +1,451 @@
+//! The fluid and PSC kernels' own source (kernels/lbm.cu, kernels/psc.cu) compiled
+//! for the CPU by the C++ compiler (kernels/host/host.cpp, build.rs) and launched
+//! serially: a check of the kernel source against the CPU reference on machines
+//! without a GPU (tests/host_kernels.rs). Every launch runs its blocks and threads
+//! one after the other; the per-particle kernels, which use __syncthreads, get one
+//! thread per block. What this does not check: launch configurations, the index
+//! width, FMA contraction, the streams and events, the DEM kernels; the parity
+//! tests on a card (tests/cuda_parity.rs) do.
+use super::particles::{kernel_method, OVERFLOW_CAP};
+use crate::params::{LbmParams, ParticleState, PSC_SLOTS};
+use crate::particles::geometry::SolidFractionMethod;
+use anyhow::{ensure, Result};
+
+const SLOTS: usize = PSC_SLOTS as usize;
+
+/// Why the host kernels cannot run in a build without a C++ compiler.
+pub const NOT_BUILT: &str =
+    "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)";
+
+/// Whether this build carries the host-compiled kernels.
+pub fn available() -> bool {
+    cfg!(psc_lbm_host_kernels)
+}
+
+mod ffi {
+    use crate::params::{LbmParams, ParticleState};
+    /// The C symbols of kernels/host/host.cpp, or stand-ins that panic in a
+    /// build without them (never called: the wrappers check `available` first).
+    macro_rules! import {
+        ($(fn $name:ident($($a:ident: $t:ty),*) $(-> $r:ty)?;)*) => {
+            #[cfg(psc_lbm_host_kernels)]
+            extern "C" { $(pub fn $name($($a: $t),*) $(-> $r)?;)* }
+            $(
+                #[cfg(not(psc_lbm_host_kernels))]
+                pub unsafe extern "C" fn $name($(_: $t),*) $(-> $r)? { panic!("{}", super::NOT_BUILT) }
+            )*
+        };
+    }
+    macro_rules! decl {
+        ($t:ty, $sc:ident, $fe:ident, $cs:ident, $mp:ident, $fi:ident, $pc:ident, $rd:ident) => {
+            import! {
+                fn $sc(p: *const LbmParams, f: *const $t, g: *mut $t, rho: *mut $t, u: *mut $t);
+                fn $fe(p: *const LbmParams, f: *mut $t);
+                fn $cs(rho: *const $t, u: *const $t, n: u64, lo: f64, hi: f64) -> u64;
+                fn $mp(
+                    st: *const ParticleState, np: i32, method: i32, arg: u32, nx: i32, ny: i32,
+                    periodic: i32, bbox: *mut [i32; 4], count: *mut u8, raw_count: *mut u32,
+                    raw_pid: *mut u32, raw_eps: *mut $t, ovf_n: *mut u32, ovf_cap: u32,
+                    ovf_cell: *mut u32, ovf_pid: *mut u32, ovf_eps: *mut $t
+                );
+                fn $fi(
+                    bbox: *const [i32; 4], np: i32, nx: i32, raw_count: *const u32,
+                    raw_pid: *const u32, raw_eps: *const $t, ovf_n: *mut u32, ovf_cap: u32,
+                    ovf_cell: *const u32, ovf_pid: *const u32, ovf_eps: *const $t,
+                    count: *mut u8, pid: *mut u32, eps: *mut $t
+                );
+                fn $pc(
+                    p: *const LbmParams, f: *const $t, g: *mut $t, st: *const ParticleState,
+                    bbox: *const [i32; 4], np: i32, periodic: i32, count: *const u8,
+                    pid: *const u32, eps: *const $t, slot_force: *mut $t
+                );
+                fn $rd(
+                    bbox: *const [i32; 4], np: i32, nx: i32, count: *const u8, pid: *const u32,
+                    slot_force: *const $t, force: *mut f64, torque: *mut f64,
+                    raw_count: *mut u32, ovf_n: *mut u32
+                );
+            }
+        };
+    }
+    decl!(
+        f32,
+        host_stream_collide_f32,
+        host_fill_equilibrium_f32,
+        host_check_stability_f32,
+        host_map_solid_fraction_f32,
+        host_psc_finalize_f32,
+        host_psc_collide_f32,
+        host_reduce_particle_forces_f32
+    );
+    decl!(
+        f64,
+        host_stream_collide_f64,
+        host_fill_equilibrium_f64,
+        host_check_stability_f64,
+        host_map_solid_fraction_f64,
+        host_psc_finalize_f64,
+        host_psc_collide_f64,
+        host_reduce_particle_forces_f64
+    );
+    import! {
+        fn host_psc_clear(
+            bbox: *const [i32; 4], np: i32, nx: i32, raw_count: *mut u32, count: *mut u8,
+            ovf_n: *mut u32
+        );
+    }
+}
+
+/// The kernels of one precision, as function pointers.
+pub struct Kernels<T: 'static> {
+    stream_collide: unsafe extern "C" fn(*const LbmParams, *const T, *mut T, *mut T, *mut T),
+    fill_equilibrium: unsafe extern "C" fn(*const LbmParams, *mut T),
+    check_stability: unsafe extern "C" fn(*const T, *const T, u64, f64, f64) -> u64,
+    map_solid_fraction: unsafe extern "C" fn(
+        *const ParticleState,
+        i32,
+        i32,
+        u32,
+        i32,
+        i32,
+        i32,
+        *mut [i32; 4],
+        *mut u8,
+        *mut u32,
+        *mut u32,
+        *mut T,
+        *mut u32,
+        u32,
+        *mut u32,
+        *mut u32,
+        *mut T,
+    ),
+    psc_finalize: unsafe extern "C" fn(
+        *const [i32; 4],
+        i32,
+        i32,
+        *const u32,
+        *const u32,
+        *const T,
+        *mut u32,
+        u32,
+        *const u32,
+        *const u32,
+        *const T,
+        *mut u8,
+        *mut u32,
+        *mut T,
+    ),
+    psc_collide: unsafe extern "C" fn(
+        *const LbmParams,
+        *const T,
+        *mut T,
+        *const ParticleState,
+        *const [i32; 4],
+        i32,
+        i32,
+        *const u8,
+        *const u32,
+        *const T,
+        *mut T,
+    ),
+    reduce_particle_forces: unsafe extern "C" fn(
+        *const [i32; 4],
+        i32,
+        i32,
+        *const u8,
+        *const u32,
+        *const T,
+        *mut f64,
+        *mut f64,
+        *mut u32,
+        *mut u32,
+    ),
+}
+
+/// A precision the host-compiled kernels exist in.
+pub trait HostReal: super::Real {
+    const KERNELS: Kernels<Self>;
+}
+
+impl HostReal for f32 {
+    const KERNELS: Kernels<f32> = Kernels {
+        stream_collide: ffi::host_stream_collide_f32,
+        fill_equilibrium: ffi::host_fill_equilibrium_f32,
+        check_stability: ffi::host_check_stability_f32,
+        map_solid_fraction: ffi::host_map_solid_fraction_f32,
+        psc_finalize: ffi::host_psc_finalize_f32,
+        psc_collide: ffi::host_psc_collide_f32,
+        reduce_particle_forces: ffi::host_reduce_particle_forces_f32,
+    };
+}
+
+impl HostReal for f64 {
+    const KERNELS: Kernels<f64> = Kernels {
+        stream_collide: ffi::host_stream_collide_f64,
+        fill_equilibrium: ffi::host_fill_equilibrium_f64,
+        check_stability: ffi::host_check_stability_f64,
+        map_solid_fraction: ffi::host_map_solid_fraction_f64,
+        psc_finalize: ffi::host_psc_finalize_f64,
+        psc_collide: ffi::host_psc_collide_f64,
+        reduce_particle_forces: ffi::host_reduce_particle_forces_f64,
+    };
+}
+
+fn cells(p: &LbmParams) -> usize {
+    p.nx.max(0) as usize * p.ny.max(0) as usize
+}
+
+/// The kernel `stream_collide`: `f` (Q n, the layout of docs/DESIGN.md) to `g`,
+/// and rho (n) and u (2 n, interleaved) when `p.write_macro` is set.
+pub fn stream_collide<T: HostReal>(
+    p: &LbmParams,
+    f: &[T],
+    g: &mut [T],
+    rho: &mut [T],
+    u: &mut [T],
+) -> Result<()> {
+    ensure!(available(), NOT_BUILT);
+    let n = cells(p);
+    ensure!(
+        f.len() == 9 * n && g.len() == 9 * n && rho.len() == n && u.len() == 2 * n,
+        "stream_collide: buffers of the wrong length for a {} x {} lattice",
+        p.nx,
+        p.ny
+    );
+    // SAFETY: lengths checked above; the kernel touches f, g, rho and u of n cells
+    unsafe {
+        (T::KERNELS.stream_collide)(
+            p,
+            f.as_ptr(),
+            g.as_mut_ptr(),
+            rho.as_mut_ptr(),
+            u.as_mut_ptr(),
+        )
+    };
+    Ok(())
+}
+
+/// The kernel `fill_equilibrium`: f = feq(1, u_inlet(y), 0) in the stored form.
+pub fn fill_equilibrium<T: HostReal>(p: &LbmParams, f: &mut [T]) -> Result<()> {
+    ensure!(available(), NOT_BUILT);
+    ensure!(
+        f.len() == 9 * cells(p),
+        "fill_equilibrium: f of the wrong length"
+    );
+    // SAFETY: length checked
+    unsafe { (T::KERNELS.fill_equilibrium)(p, f.as_mut_ptr()) };
+    Ok(())
+}
+
+/// The kernel `check_stability`: the first cell whose rho is outside `range` or
+/// whose rho or u is not finite.
+pub fn check_stability<T: HostReal>(rho: &[T], u: &[T], range: [f64; 2]) -> Result<Option<u64>> {
+    ensure!(available(), NOT_BUILT);
+    ensure!(
+        u.len() == 2 * rho.len(),
+        "check_stability: u must hold 2 values per cell"
+    );
+    // SAFETY: lengths checked
+    let c = unsafe {
+        (T::KERNELS.check_stability)(
+            rho.as_ptr(),
+            u.as_ptr(),
+            rho.len() as u64,
+            range[0],
+            range[1],
+        )
+    };
+    Ok((c != u64::MAX).then_some(c))
+}
+
+/// The PSC buffers of the CUDA engine (src/cuda/particles.rs) in host memory, and
+/// its launch sequence: psc_clear (when needed), map_solid_fraction,
+/// psc_finalize; psc_collide after stream_collide; reduce_particle_forces.
+pub struct HostPsc<T> {
+    nx: i32,
+    ny: i32,
+    periodic: i32,
+    method: (i32, u32),
+    np: usize,
+    bbox: Vec<[i32; 4]>,
+    raw_count: Vec<u32>,
+    raw_pid: Vec<u32>,
+    raw_eps: Vec<T>,
+    ovf_n: [u32; 2],
+    ovf_cell: Vec<u32>,
+    ovf_pid: Vec<u32>,
+    ovf_eps: Vec<T>,
+    /// Final slots (the CPU's `PscMap::count`, `pid`, `eps`).
+    pub count: Vec<u8>,
+    pub pid: Vec<u32>,
+    pub eps: Vec<T>,
+    pub slot_force: Vec<T>,
+    /// Per-particle force (2 np) and torque (np) after `reduce_particle_forces`.
+    pub force: Vec<f64>,
+    pub torque: Vec<f64>,
+    raw_clean: bool,
+}
+
+impl<T: HostReal> HostPsc<T> {
+    /// Buffers for `np` particles on the lattice of `p`; `polygon_mirror` as
+    /// `CudaOptions::polygon_mirror`.
+    pub fn new(
+        p: &LbmParams,
+        np: usize,
+        method: SolidFractionMethod,
+        polygon_mirror: bool,
+        periodic_x: bool,
+    ) -> Result<Self> {
+        ensure!(available(), NOT_BUILT);
+        let n = cells(p);
+        Ok(Self {
+            nx: p.nx,
+            ny: p.ny,
+            periodic: periodic_x as i32,
+            method: kernel_method(method, polygon_mirror)?,
+            np,
+            bbox: vec![[0; 4]; np],
+            raw_count: vec![0; n],
+            raw_pid: vec![0; SLOTS * n],
+            raw_eps: vec![T::default(); SLOTS * n],
+            ovf_n: [0; 2],
+            ovf_cell: vec![0; OVERFLOW_CAP],
+            ovf_pid: vec![0; OVERFLOW_CAP],
+            ovf_eps: vec![T::default(); OVERFLOW_CAP],
+            count: vec![0; n],
+            pid: vec![0; SLOTS * n],
+            eps: vec![T::default(); SLOTS * n],
+            slot_force: vec![T::default(); 3 * SLOTS * n],
+            force: vec![0.0; 2 * np],
+            torque: vec![0.0; np],
+            raw_clean: true,
+        })
+    }
+
+    /// Entries of the last mapping in the overflow list (third and further
+    /// particles reaching a cell).
+    pub fn overflow_entries(&self) -> u32 {
+        self.ovf_n[1]
+    }
+
+    pub fn map_solid_fraction(&mut self, st: &[ParticleState]) -> Result<()> {
+        ensure!(
+            st.len() == self.np,
+            "map_solid_fraction: {} states for {} particles",
+            st.len(),
+            self.np
+        );
+        let np = self.np as i32;
+        // SAFETY: every buffer was sized in `new` for this lattice and particle count
+        unsafe {
+            if !self.raw_clean {
+                ffi::host_psc_clear(
+                    self.bbox.as_ptr(),
+                    np,
+                    self.nx,
+                    self.raw_count.as_mut_ptr(),
+                    self.count.as_mut_ptr(),
+                    self.ovf_n.as_mut_ptr(),
+                );
+            }
+            (T::KERNELS.map_solid_fraction)(
+                st.as_ptr(),
+                np,
+                self.method.0,
+                self.method.1,
+                self.nx,
+                self.ny,
+                self.periodic,
+                self.bbox.as_mut_ptr(),
+                self.count.as_mut_ptr(),
+                self.raw_count.as_mut_ptr(),
+                self.raw_pid.as_mut_ptr(),
+                self.raw_eps.as_mut_ptr(),
+                self.ovf_n.as_mut_ptr(),
+                OVERFLOW_CAP as u32,
+                self.ovf_cell.as_mut_ptr(),
+                self.ovf_pid.as_mut_ptr(),
+                self.ovf_eps.as_mut_ptr(),
+            );
+            (T::KERNELS.psc_finalize)(
+                self.bbox.as_ptr(),
+                np,
+                self.nx,
+                self.raw_count.as_ptr(),
+                self.raw_pid.as_ptr(),
+                self.raw_eps.as_ptr(),
+                self.ovf_n.as_mut_ptr(),
+                OVERFLOW_CAP as u32,
+                self.ovf_cell.as_ptr(),
+                self.ovf_pid.as_ptr(),
+                self.ovf_eps.as_ptr(),
+                self.count.as_mut_ptr(),
+                self.pid.as_mut_ptr(),
+                self.eps.as_mut_ptr(),
+            );
+        }
+        self.raw_clean = false;
+        ensure!(
+            self.ovf_n[1] as usize <= OVERFLOW_CAP,
+            "{} overflow entries, more than the list holds ({OVERFLOW_CAP})",
+            self.ovf_n[1]
+        );
+        Ok(())
+    }
+
+    /// The kernel `psc_collide`: the covered cells of `g` redone from `f`.
+    pub fn psc_collide(
+        &mut self,
+        p: &LbmParams,
+        f: &[T],
+        g: &mut [T],
+        st: &[ParticleState],
+    ) -> Result<()> {
+        let n = cells(p);
+        ensure!(
+            f.len() == 9 * n
+                && g.len() == 9 * n
+                && st.len() == self.np
+                && p.nx == self.nx
+                && p.ny == self.ny,
+            "psc_collide: buffers or particles of the wrong size"
+        );
+        // SAFETY: sizes checked
+        unsafe {
+            (T::KERNELS.psc_collide)(
+                p,
+                f.as_ptr(),
+                g.as_mut_ptr(),
+                st.as_ptr(),
+                self.bbox.as_ptr(),
+                self.np as i32,
+                self.periodic,
+                self.count.as_ptr(),
+                self.pid.as_ptr(),
+                self.eps.as_ptr(),
+                self.slot_force.as_mut_ptr(),
+            )
+        };
+        Ok(())
+    }
+
+    /// The kernel `reduce_particle_forces` into `force` and `torque`.
+    pub fn reduce_particle_forces(&mut self) {
+        // SAFETY: every buffer was sized in `new`
+        unsafe {
+            (T::KERNELS.reduce_particle_forces)(
+                self.bbox.as_ptr(),
+                self.np as i32,
+                self.nx,
+                self.count.as_ptr(),
+                self.pid.as_ptr(),
+                self.slot_force.as_ptr(),
+                self.force.as_mut_ptr(),
+                self.torque.as_mut_ptr(),
+                self.raw_count.as_mut_ptr(),
+                self.ovf_n.as_mut_ptr(),
+            )
+        };
+        self.raw_clean = true;
+    }
+}

@@ -1,0 +1,403 @@
+//! The CUDA kernels' own source (kernels/lbm.cu, kernels/psc.cu), compiled for the
+//! CPU by the C++ compiler and launched serially (src/cuda/host.rs), against the
+//! CPU reference: the kernel-by-kernel check of tests/cuda_parity.rs on machines
+//! without a GPU, so that CI sees a change to a kernel formula.
+//!
+//! Tolerances. f64: the host compile has no FMA contraction and the kernels
+//! mirror the reference's operations and their order (kernels/common.cuh), so
+//! one step agrees to a few units in the last place (relative L2 < 1e-14; the
+//! card, with FMA, is held to 1e-12). f32 one step: the rounding of values of
+//! order 0.1 at 2^-24 relative and of the few operations after it; u is a
+//! difference of populations ten times larger than itself, so it carries ten
+//! times their relative error (measured: up to 7e-7): < 2e-6 (the card: 1e-5). Forces are sums of differences of nearly equal
+//! populations, so they lose the digits those differences cancel: f64 < 1e-11,
+//! f32 < 1e-3, as on the card.
+//!
+//! What this cannot see: launch configurations, the 32-bit index limit, FMA,
+//! streams and events, the DEM kernels. The parity tests on a card do.
+use psc_lbm::case::Coupling;
+use psc_lbm::cpu::fluid::{self, Macro};
+use psc_lbm::cpu::{particle_states, psc, CpuEngine};
+use psc_lbm::cuda::host::{self, HostPsc, HostReal};
+use psc_lbm::cuda::{store, unstore};
+use psc_lbm::engine::{Engine, EngineInit};
+use psc_lbm::lattice::{feq, Q};
+use psc_lbm::params::*;
+use psc_lbm::particles::geometry::SolidFractionMethod;
+
+#[path = "kernel_common/mod.rs"]
+mod kernel_common;
+use kernel_common::*;
+
+fn built() -> bool {
+    if !host::available() {
+        eprintln!("skipped: {}", host::NOT_BUILT);
+    }
+    host::available()
+}
+
+/// One stream_collide of the host kernel in precision T: (f, rho, u) as f64.
+fn kernel_step<T: HostReal>(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
+    let n = (p.nx * p.ny) as usize;
+    let fs: Vec<T> = store(f);
+    let mut g = vec![T::default(); Q * n];
+    let (mut rho, mut u) = (vec![T::default(); n], vec![T::default(); 2 * n]);
+    host::stream_collide(p, &fs, &mut g, &mut rho, &mut u).unwrap();
+    let wide = |v: Vec<T>| -> Vec<f64> { v.into_iter().map(Into::into).collect() };
+    [unstore(wide(g)), wide(rho), wide(u)]
+}
+
+fn cpu_step(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
+    let n = (p.nx * p.ny) as usize;
+    let mut g = vec![0.0; Q * n];
+    let (mut rho, mut u) = (vec![0.0; n], vec![0.0; 2 * n]);
+    let out = Macro {
+        rho: &mut rho,
+        u: &mut u,
+    };
+    fluid::stream_collide(p, f, &mut g, Some(out));
+    [g, rho, u]
+}
+
+/// Every boundary kind, both operators, with and without the body force, on a
+/// lattice of odd sizes: one step of f, rho and u.
+#[test]
+fn stream_collide_kernel_matches_cpu_every_boundary_and_operator() {
+    if !built() {
+        return;
+    }
+    let (nx, ny) = (37, 23);
+    let f = random_f((nx * ny) as usize, 3);
+    let mut worst = [0.0f64; 2];
+    for collision in [COLLISION_BGK, COLLISION_TRT] {
+        for bx in [BOUNDARY_X_PERIODIC, BOUNDARY_X_INLET_OUTLET] {
+            for by in [BOUNDARY_Y_PERIODIC, BOUNDARY_Y_WALLS] {
+                for force in [false, true] {
+                    for profile in [INLET_UNIFORM, INLET_PARABOLIC] {
+                        let mut p = params(nx, ny, collision, bx, by, force);
+                        p.inlet_profile = profile;
+                        p.write_macro = 1;
+                        let c = cpu_step(&p, &f);
+                        let k64 = kernel_step::<f64>(&p, &f);
+                        let k32 = kernel_step::<f32>(&p, &f);
+                        let e64: Vec<f64> = (0..3).map(|k| rel_l2(&k64[k], &c[k])).collect();
+                        let e32: Vec<f64> = (0..3).map(|k| rel_l2(&k32[k], &c[k])).collect();
+                        let e64m = e64.iter().copied().fold(0.0, f64::max);
+                        let e32m = e32.iter().copied().fold(0.0, f64::max);
+                        assert!(
+                            e64m < 1e-14,
+                            "f64 kernel vs CPU, collision {collision} bx {bx} by {by} force {force}: \
+                             relative L2 (f, rho, u) {e64:?}"
+                        );
+                        assert!(
+                            e32m < 2e-6,
+                            "f32 kernel vs CPU, collision {collision} bx {bx} by {by} force {force}: \
+                             relative L2 (f, rho, u) {e32:?}"
+                        );
+                        worst[0] = worst[0].max(e64m);
+                        worst[1] = worst[1].max(e32m);
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "stream_collide, 32 combinations: worst relative L2 f64 {:.1e}, f32 {:.1e}",
+        worst[0], worst[1]
+    );
+}
+
+/// fill_equilibrium writes feq(1, u_inlet(y), 0); check_stability finds the
+/// first bad cell, whichever kind of bad it is.
+#[test]
+fn fill_equilibrium_and_check_stability_kernels() {
+    if !built() {
+        return;
+    }
+    let p = params(
+        29,
+        17,
+        COLLISION_BGK,
+        BOUNDARY_X_INLET_OUTLET,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    let n = (p.nx * p.ny) as usize;
+    let mut f = vec![0.0f64; Q * n];
+    host::fill_equilibrium::<f64>(&p, &mut f).unwrap();
+    let f = unstore(f);
+    let mut err = 0.0f64;
+    for c in 0..n {
+        let ux = fluid::inlet_velocity(&p, c / p.nx as usize);
+        for i in 0..Q {
+            err = err.max((f[i * n + c] - feq(i, 1.0, ux, 0.0)).abs());
+        }
+    }
+    assert!(err < 1e-16, "fill_equilibrium: largest difference {err:e}");
+    let mut rho = vec![1.0f64; n];
+    let mut u = vec![0.01f64; 2 * n];
+    assert_eq!(host::check_stability(&rho, &u, [0.5, 2.0]).unwrap(), None);
+    rho[200] = 2.5;
+    u[2 * 300 + 1] = f64::NAN;
+    assert_eq!(
+        host::check_stability(&rho, &u, [0.5, 2.0]).unwrap(),
+        Some(200)
+    );
+    rho[200] = 1.0;
+    assert_eq!(
+        host::check_stability(&rho, &u, [0.5, 2.0]).unwrap(),
+        Some(300)
+    );
+    let (r32, u32_): (Vec<f32>, Vec<f32>) = (
+        rho.iter().map(|&v| v as f32).collect(),
+        u.iter().map(|&v| v as f32).collect(),
+    );
+    assert_eq!(
+        host::check_stability(&r32, &u32_, [0.5, 2.0]).unwrap(),
+        Some(300)
+    );
+}
+
+/// The mapping kernels (map_solid_fraction, psc_finalize) give the CPU's slots
+/// for every method, with a disk across the periodic seam and cells that three
+/// disks reach (the overflow rule), mapped twice (the clearing of the first).
+#[test]
+fn mapping_kernels_match_cpu() {
+    if !built() {
+        return;
+    }
+    let (nx, ny) = (90, 40);
+    let p = params(
+        nx,
+        ny,
+        COLLISION_BGK,
+        BOUNDARY_X_PERIODIC,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    let n = (nx * ny) as usize;
+    // and three overlapping disks: many cells with three candidates
+    let mut placed = disks();
+    for x in [[40.0, 12.0], [42.0, 12.0], [41.0, 13.5]] {
+        placed.push((x, [0.0, 0.0], 0.0, 3.0));
+    }
+    let pi = particle_init(p, SolidFractionMethod::Exact, Coupling::TwoWay, &placed);
+    let mut states = Vec::new();
+    particle_states(&pi.particles, &mut states);
+    let mut moved = states.clone();
+    for s in &mut moved {
+        s.x += 0.37;
+        s.y -= 0.21;
+    }
+    for method in [
+        SolidFractionMethod::Exact,
+        SolidFractionMethod::Polygon { sides: 32 },
+        SolidFractionMethod::Supersample { n: 8 },
+    ] {
+        for mirror in [false, true] {
+            let mut cpu = psc::PscMap::new(n);
+            let mut k = HostPsc::<f64>::new(&p, states.len(), method, mirror, true).unwrap();
+            for st in [&states, &moved] {
+                psc::map_solid_fraction(&mut cpu, st, method, nx as usize, ny as usize, true);
+                k.map_solid_fraction(st).unwrap();
+                assert_eq!(k.count, cpu.count, "{method:?}: slot counts differ");
+                let mut worst = 0.0f64;
+                for c in 0..n {
+                    for s in 0..cpu.count[c] as usize {
+                        let j = c * PSC_SLOTS as usize + s;
+                        assert_eq!(
+                            k.pid[j], cpu.pid[j],
+                            "{method:?}: particle of cell {c} slot {s}"
+                        );
+                        worst = worst.max((k.eps[j] - cpu.eps[j]).abs());
+                    }
+                }
+                // the sector-clipping polygon is the CPU's clipping to round-off
+                assert!(
+                    worst < 1e-13,
+                    "{method:?} mirror {mirror}: solid fractions differ by {worst:e}"
+                );
+                assert!(
+                    k.overflow_entries() > 0,
+                    "the test set must reach the overflow rule"
+                );
+                eprintln!(
+                    "{method:?} mirror {mirror}: {} overflow entries, CPU {}",
+                    k.overflow_entries(),
+                    cpu.overflows
+                );
+            }
+        }
+    }
+}
+
+/// One coupled step (mapping, stream_collide, psc_collide, force reduction)
+/// of the kernels against the CPU engine, both operators, periodic and
+/// inlet/outlet, both weightings.
+#[test]
+fn psc_kernels_match_cpu_engine() {
+    if !built() {
+        return;
+    }
+    let (nx, ny) = (90, 40);
+    let n = (nx * ny) as usize;
+    let f = random_f(n, 5);
+    let mut worst = [0.0f64; 4];
+    for collision in [COLLISION_BGK, COLLISION_TRT] {
+        for (bx, force, weight) in [
+            (BOUNDARY_X_PERIODIC, true, PSC_WEIGHT_NOBLE),
+            (BOUNDARY_X_INLET_OUTLET, false, PSC_WEIGHT_EPS),
+        ] {
+            let mut p = params(nx, ny, collision, bx, BOUNDARY_Y_WALLS, force);
+            p.psc_weight = weight;
+            let mut placed = disks();
+            if bx != BOUNDARY_X_PERIODIC {
+                placed[0].0[0] = 6.0;
+            }
+            let method = SolidFractionMethod::Polygon { sides: 32 };
+            let pi = particle_init(p, method, Coupling::TwoWay, &placed);
+            let mut states = Vec::new();
+            particle_states(&pi.particles, &mut states);
+            let periodic = bx == BOUNDARY_X_PERIODIC;
+            let mut cpu = CpuEngine::new(EngineInit {
+                params: p,
+                f: f.clone(),
+                particles: Some(pi),
+            })
+            .unwrap();
+            cpu.map_solid_fraction().unwrap();
+            cpu.stream_collide(false).unwrap();
+            cpu.reduce_particle_forces().unwrap();
+            let pc = cpu.particles().unwrap().unwrap();
+            let fcpu: Vec<f64> = pc.force.iter().flatten().copied().collect();
+            let (tcpu, gcpu) = (pc.torque.clone(), cpu.f().unwrap());
+            let run = |prec: usize| -> [f64; 3] {
+                if prec == 0 {
+                    coupled_kernel_step::<f64>(&p, &f, &states, method, periodic)
+                } else {
+                    coupled_kernel_step::<f32>(&p, &f, &states, method, periodic)
+                }
+                .map_or_else(
+                    |e| panic!("{e:#}"),
+                    |(g, force, torque)| {
+                        [
+                            rel_l2(&g, &gcpu),
+                            rel_l2(&force, &fcpu),
+                            rel_l2(&torque, &tcpu),
+                        ]
+                    },
+                )
+            };
+            let e64 = run(0);
+            let e32 = run(1);
+            eprintln!(
+                "psc step collision {collision} bx {bx}: relative L2 (f, force, torque) f64 {}, f32 {}",
+                sci(&e64),
+                sci(&e32)
+            );
+            assert!(
+                e64[0] < 1e-14 && e64[1] < 1e-11 && e64[2] < 1e-11,
+                "f64: {e64:?}"
+            );
+            assert!(
+                e32[0] < 2e-6 && e32[1] < 1e-3 && e32[2] < 1e-3,
+                "f32: {e32:?}"
+            );
+            worst[0] = worst[0].max(e64[0]);
+            worst[1] = worst[1].max(e64[1].max(e64[2]));
+            worst[2] = worst[2].max(e32[0]);
+            worst[3] = worst[3].max(e32[1].max(e32[2]));
+        }
+    }
+    eprintln!(
+        "psc one step worst: f64 (f {:.1e}, forces {:.1e}), f32 (f {:.1e}, forces {:.1e})",
+        worst[0], worst[1], worst[2], worst[3]
+    );
+}
+
+/// f after one coupled step of the kernels, and the per-particle force (2 np)
+/// and torque (np).
+fn coupled_kernel_step<T: HostReal>(
+    p: &LbmParams,
+    f: &[f64],
+    states: &[ParticleState],
+    method: SolidFractionMethod,
+    periodic: bool,
+) -> anyhow::Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let n = (p.nx * p.ny) as usize;
+    let mut k = HostPsc::<T>::new(p, states.len(), method, false, periodic)?;
+    k.map_solid_fraction(states)?;
+    let fs: Vec<T> = store(f);
+    let mut g = vec![T::default(); Q * n];
+    let (mut rho, mut u) = (vec![T::default(); n], vec![T::default(); 2 * n]);
+    host::stream_collide(p, &fs, &mut g, &mut rho, &mut u)?;
+    k.psc_collide(p, &fs, &mut g, states)?;
+    k.reduce_particle_forces();
+    let g = unstore(g.into_iter().map(Into::into).collect());
+    Ok((g, k.force.clone(), k.torque.clone()))
+}
+
+/// A channel (Zou-He inlet and outlet, walls) run by the kernels for 3000 steps
+/// from rest, against the CPU reference: f64 stays at round-off; the f32
+/// drift is printed with its size and bounded.
+#[test]
+fn a_channel_run_of_the_kernels_follows_cpu() {
+    if !built() {
+        return;
+    }
+    let mut p = params(
+        120,
+        30,
+        COLLISION_BGK,
+        BOUNDARY_X_INLET_OUTLET,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    p.u_wall_bottom = 0.0;
+    p.u_wall_top = 0.0;
+    p.u_inlet = 0.05;
+    let n = (p.nx * p.ny) as usize;
+    let mut fc = vec![0.0; Q * n];
+    for c in 0..n {
+        for i in 0..Q {
+            fc[i * n + c] = feq(i, 1.0, 0.0, 0.0);
+        }
+    }
+    let mut f64k: Vec<f64> = store(&fc);
+    let mut f32k: Vec<f32> = store(&fc);
+    let (mut g64, mut g32) = (f64k.clone(), f32k.clone());
+    let mut gc = fc.clone();
+    let (mut r64, mut u64_) = (vec![0.0f64; n], vec![0.0f64; 2 * n]);
+    let (mut r32, mut u32_) = (vec![0.0f32; n], vec![0.0f32; 2 * n]);
+    let steps = 3000;
+    for s in 0..steps {
+        p.write_macro = (s + 1 == steps) as i32;
+        fluid::stream_collide(&p, &fc, &mut gc, None);
+        host::stream_collide(&p, &f64k, &mut g64, &mut r64, &mut u64_).unwrap();
+        host::stream_collide(&p, &f32k, &mut g32, &mut r32, &mut u32_).unwrap();
+        std::mem::swap(&mut fc, &mut gc);
+        std::mem::swap(&mut f64k, &mut g64);
+        std::mem::swap(&mut f32k, &mut g32);
+    }
+    assert_eq!(
+        host::check_stability(&r32, &u32_, [0.5, 2.0]).unwrap(),
+        None
+    );
+    let e64 = rel_l2(&unstore(f64k), &fc);
+    let f32w = unstore(f32k.into_iter().map(Into::into).collect());
+    let e32 = rel_l2(&f32w, &fc);
+    // velocity at the centre of the outlet half, as the probes read it
+    let c = (p.ny as usize / 2) * p.nx as usize + 3 * p.nx as usize / 4;
+    let (_, uc, _) = fluid::macroscopic(&p, &std::array::from_fn(|i| fc[i * n + c]));
+    let (_, uk, _) = fluid::macroscopic(&p, &std::array::from_fn(|i| f32w[i * n + c]));
+    eprintln!(
+        "channel 120 x 30, {steps} steps: relative L2 of f, f64 kernels {e64:.1e}, f32 kernels {e32:.1e}; \
+         centre u {uc:.7} (CPU) vs {uk:.7} (f32 kernels, {:+.1e} relative)",
+        uk / uc - 1.0
+    );
+    // f64: 3000 steps of round-off at 1e-16 a step, accumulated at worst linearly
+    assert!(e64 < 1e-12, "f64 kernels drift from the CPU: {e64:e}");
+    // f32: a few ulp (6e-8) a step, damped by the viscous decay of errors;
+    // 1e-5 is the card's whole-run tolerance (tests/cuda_parity.rs)
+    assert!(e32 < 1e-5, "f32 kernels drift from the CPU: {e32:e}");
+}
