@@ -153,8 +153,16 @@ fn real_main() -> Result<()> {
                 progress: true,
             };
             let rep = sim::run(&prep, engine.as_mut(), start, &opts, frozen, stop)?;
+            let frozen_note = if rep.fluid_steps < rep.steps_run {
+                format!(
+                    " (fluid updated in {} of the steps: one-way, frozen after insertion)",
+                    rep.fluid_steps
+                )
+            } else {
+                String::new()
+            };
             println!(
-                "ran {} steps (to step {}) in {:.2} s: {:.1} MLUPS",
+                "ran {} steps (to step {}) in {:.2} s: {:.1} MLUPS{frozen_note}",
                 rep.steps_run, rep.last_step, rep.seconds, rep.mlups
             );
             for f in &rep.frames {

@@ -36,6 +36,10 @@ pub struct RunReport {
     pub steps_run: u64,
     pub last_step: u64,
     pub seconds: f64,
+    /// Steps that updated the fluid: all of them, except in one-way runs, whose
+    /// fluid is frozen once the particles are in.
+    pub fluid_steps: u64,
+    /// Fluid lattice updates per second (fluid_steps x cells / seconds), millions.
     pub mlups: f64,
     pub frames: Vec<PathBuf>,
 }
@@ -234,6 +238,7 @@ pub fn run(
     let t0 = Instant::now();
     let mut ending = Ending::Done;
     let mut step = start_step;
+    let mut fluid_steps = 0u64;
     while step < end {
         let particles_on = coupling.is_some() && step >= insert_after;
         let one_way = coupling == Some(Coupling::OneWay);
@@ -247,6 +252,7 @@ pub fn run(
         }
         if fluid_on {
             engine.stream_collide(check_now)?;
+            fluid_steps += 1;
         }
         if particles_on {
             if one_way {
@@ -317,7 +323,7 @@ pub fn run(
                 let s = t0.elapsed().as_secs_f64();
                 b.set_message(format!(
                     "{:.1} MLUPS",
-                    (step - start_step) as f64 * n as f64 / s / 1e6
+                    fluid_steps as f64 * n as f64 / s / 1e6
                 ));
             }
         }
@@ -332,7 +338,8 @@ pub fn run(
         steps_run,
         last_step: step,
         seconds,
-        mlups: steps_run as f64 * n as f64 / seconds.max(1e-12) / 1e6,
+        fluid_steps,
+        mlups: fluid_steps as f64 * n as f64 / seconds.max(1e-12) / 1e6,
         frames,
     })
 }
