@@ -2,7 +2,7 @@
  * cpu::fluid::stream_collide), the stability scan `check_stability`, the probe
  * gather `sample_macro` and the equilibrium fill used by the benchmark.
  * Layout: f[i * n + cell], cell = y * nx + x, f holds post-collision values
- * (docs/DESIGN.md).
+ * minus the weights, h = f* - w (common.cuh; docs/DESIGN.md).
  *
  * One thread per cell, threads along x (coalesced), one row per block in y.
  * Cells away from the four sides take a branch-free pull; the side cells take the
@@ -13,10 +13,12 @@
  * double for verification) and on the index type I (32-bit when 9 n < 2^32). */
 #include "common.cuh"
 
-/* Density and Guo-shifted velocity, same association as cpu::fluid::macroscopic. */
+/* Density (drho = rho - 1 = sum of h) and Guo-shifted velocity, same association
+ * as cpu::fluid::macroscopic. f holds h (common.cuh); the w_i cancel in j. */
 template <typename T>
-__device__ __forceinline__ void macroscopic(const Lp<T> &p, const T f[Q], T &rho, T &ux, T &uy) {
-  rho = ((f[0] + f[1]) + (f[2] + f[3])) + ((f[4] + f[5]) + (f[6] + f[7])) + f[8];
+__device__ __forceinline__ void macroscopic(const Lp<T> &p, const T f[Q], T &drho, T &rho, T &ux, T &uy) {
+  drho = ((f[0] + f[1]) + (f[2] + f[3])) + ((f[4] + f[5]) + (f[6] + f[7])) + f[8];
+  rho = T(1) + drho;
   const T jx = (f[1] - f[3]) + (f[5] - f[6]) + (f[8] - f[7]);
   const T jy = (f[2] - f[4]) + (f[5] + f[6]) - (f[7] + f[8]);
   const T inv = T(1) / rho;
@@ -25,15 +27,16 @@ __device__ __forceinline__ void macroscopic(const Lp<T> &p, const T f[Q], T &rho
 }
 
 /* Collision increment in TRT form with the Guo source: cpu::fluid::collision_delta_with.
- * BGK is omega_minus == omega_plus. */
+ * BGK is omega_minus == omega_plus. f holds h = f - w and the symmetric equilibria
+ * are taken minus w (the antisymmetric parts do not see w). */
 template <typename T, bool FORCE>
-__device__ __forceinline__ void collision_delta(const Lp<T> &p, const T f[Q], T rho, T ux, T uy, T d[Q]) {
+__device__ __forceinline__ void collision_delta(const Lp<T> &p, const T f[Q], T drho, T rho, T ux, T uy, T d[Q]) {
   const T fx = p.fx, fy = p.fy;
   const T wp = p.wp, wm = p.wm;
   const T sp = T(1) - T(0.5) * wp, sm = T(1) - T(0.5) * wm;
   const T usq = T(1.5) * (ux * ux + uy * uy);
   const T uf = T(3) * (ux * fx + uy * fy);
-  const T feq0 = W<T>(0) * rho * (T(1) - usq);
+  const T feq0 = W<T>(0) * (drho - rho * usq);
   d[0] = -wp * (f[0] - feq0);
   if (FORCE) d[0] += sp * W<T>(0) * (-uf);
 #pragma unroll
@@ -45,7 +48,7 @@ __device__ __forceinline__ void collision_delta(const Lp<T> &p, const T f[Q], T 
     const T cu = i == 1 ? ux : (i == 2 ? uy : (i == 5 ? ux + uy : -ux + uy));
     const T w = W<T>(i);
     const T wr = w * rho;
-    const T eqp = wr * (T(1) + T(4.5) * cu * cu - usq);
+    const T eqp = w * (drho + rho * (T(4.5) * cu * cu - usq));
     const T eqm = wr * T(3) * cu;
     const T fp = T(0.5) * (f[i] + f[j]);
     const T fm = T(0.5) * (f[i] - f[j]);
@@ -71,20 +74,22 @@ __device__ __forceinline__ T inlet_velocity(const Lp<T> &p, int y) {
   return p.u_inlet;
 }
 
-/* Zou & He (1997) velocity inlet, west side, u = (ux, 0): cpu::fluid::zou_he_inlet. */
+/* Zou & He (1997) velocity inlet, west side, u = (ux, 0): cpu::fluid::zou_he_inlet,
+ * on h (the weights of the known populations sum to 1; the unknowns are their
+ * opposites plus terms in rho u, in which the w_i cancel). */
 template <typename T>
 __device__ __forceinline__ void zou_he_inlet(T f[Q], T ux) {
-  const T rho = (f[0] + f[2] + f[4] + T(2) * (f[3] + f[6] + f[7])) / (T(1) - ux);
+  const T rho = (T(1) + (f[0] + f[2] + f[4] + T(2) * (f[3] + f[6] + f[7]))) / (T(1) - ux);
   const T ru = rho * ux;
   f[1] = f[3] + T(2.0 / 3.0) * ru;
   f[5] = f[7] - T(0.5) * (f[2] - f[4]) + ru / T(6);
   f[8] = f[6] + T(0.5) * (f[2] - f[4]) + ru / T(6);
 }
 
-/* Zou & He (1997) pressure outlet, east side, uy = 0: cpu::fluid::zou_he_outlet. */
+/* Zou & He (1997) pressure outlet, east side, uy = 0: cpu::fluid::zou_he_outlet, on h. */
 template <typename T>
 __device__ __forceinline__ void zou_he_outlet(T f[Q], T rho) {
-  const T ux = T(-1) + (f[0] + f[2] + f[4] + T(2) * (f[1] + f[5] + f[8])) / rho;
+  const T ux = ((T(1) - rho) + (f[0] + f[2] + f[4] + T(2) * (f[1] + f[5] + f[8]))) / rho;
   const T ru = rho * ux;
   f[3] = f[1] - T(2.0 / 3.0) * ru;
   f[7] = f[5] + T(0.5) * (f[2] - f[4]) - ru / T(6);
@@ -141,9 +146,10 @@ __device__ __forceinline__ void pull_bulk(const T *__restrict__ f, I n, I cell, 
 
 template <typename T, bool FORCE>
 __device__ __forceinline__ void collide(const Lp<T> &p, T fi[Q], T &rho, T &ux, T &uy) {
-  macroscopic(p, fi, rho, ux, uy);
+  T drho;
+  macroscopic(p, fi, drho, rho, ux, uy);
   T d[Q];
-  collision_delta<T, FORCE>(p, fi, rho, ux, uy, d);
+  collision_delta<T, FORCE>(p, fi, drho, rho, ux, uy, d);
 #pragma unroll
   for (int i = 0; i < Q; i++) fi[i] += d[i];
 }
@@ -267,7 +273,7 @@ extern "C" __global__ void sample_macro_f64(const double *rho, const double *u, 
   sample_macro_impl<double>(rho, u, cells, m, out);
 }
 
-/* f = feq(rho0, u(y), 0) with u(y) the inlet profile of p (benchmark start). */
+/* h = feq(1, u(y), 0) - w with u(y) the inlet profile of p (benchmark start). */
 template <typename T>
 __device__ __forceinline__ void fill_equilibrium_impl(const LbmParams &prm, T *f) {
   const Lp<T> p(prm);
@@ -276,7 +282,7 @@ __device__ __forceinline__ void fill_equilibrium_impl(const LbmParams &prm, T *f
     const int y = int(c / uint64_t(p.nx));
     const T ux = inlet_velocity(p, y);
 #pragma unroll
-    for (int i = 0; i < Q; i++) f[uint64_t(i) * n + c] = feq<T>(i, T(1), ux, T(0));
+    for (int i = 0; i < Q; i++) f[uint64_t(i) * n + c] = heq<T>(i, T(0), T(1), ux, T(0));
   }
 }
 extern "C" __global__ void fill_equilibrium_f32(const LbmParams p, float *f) { fill_equilibrium_impl<float>(p, f); }

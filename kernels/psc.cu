@@ -453,10 +453,10 @@ template <typename T, bool FORCE>
 __device__ void psc_node(const Lp<T> &p, T tau, int weight, const T fi[Q], int x, int y, int k,
                          const unsigned *sp, const T *se, const ParticleState *__restrict__ st, int periodic,
                          T out[Q], T forces[PSC_SLOTS][3]) {
-  T rho, ux, uy;
-  macroscopic(p, fi, rho, ux, uy);
+  T drho, rho, ux, uy;
+  macroscopic(p, fi, drho, rho, ux, uy);
   T delta[Q];
-  collision_delta<T, FORCE>(p, fi, rho, ux, uy, delta);
+  collision_delta<T, FORCE>(p, fi, drho, rho, ux, uy, delta);
   T bs[PSC_SLOTS];
   T btot = T(0);
   for (int s = 0; s < k; s++) {
@@ -469,7 +469,7 @@ __device__ void psc_node(const Lp<T> &p, T tau, int weight, const T fi[Q], int x
 #pragma unroll
   for (int i = 0; i < Q; i++) {
     out[i] = fi[i] + (T(1) - bb) * delta[i];
-    equ[i] = feq<T>(i, rho, ux, uy);
+    equ[i] = heq<T>(i, drho, rho, ux, uy);
   }
   const double xc = double(x) + 0.5, yc = double(y) + 0.5;
   for (int s = 0; s < k; s++) {
@@ -484,7 +484,7 @@ __device__ void psc_node(const Lp<T> &p, T tau, int weight, const T fi[Q], int x
 #pragma unroll
     for (int i = 0; i < Q; i++) {
       const int j = OPP(i);
-      const T om = (fi[j] - equ[j]) - (fi[i] - feq<T>(i, rho, vx, vy));
+      const T om = (fi[j] - equ[j]) - (fi[i] - heq<T>(i, drho, rho, vx, vy)); /* the w_i cancel */
       const T d = b * om;
       out[i] += d;
       fx -= d * T(CX(i));

@@ -8,7 +8,7 @@
 use super::particles::GpuParticles;
 use super::{context, Real, FATBIN, GIB};
 use crate::engine::{Engine, EngineInit, Unstable};
-use crate::lattice::Q;
+use crate::lattice::{Q, W};
 use crate::params::LbmParams;
 use crate::particles::dem::Particles;
 use anyhow::{anyhow, bail, ensure, Context, Result};
@@ -207,7 +207,13 @@ impl<T: Real> CudaEngine<T> {
             init.particles.as_ref().map(|pi| pi.particles.len()),
             opts.one_stream,
         )?;
-        let host: Vec<T> = init.f.iter().map(|&v| T::from_f64(v)).collect();
+        // the device holds h = f - w (kernels/common.cuh)
+        let host: Vec<T> = init
+            .f
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| T::from_f64(v - W[k / n]))
+            .collect();
         e.stream.memcpy_htod(&host, &mut e.f).cx("uploading f")?;
         e.stream
             .memcpy_htod(&host, &mut e.f_next)
@@ -587,7 +593,14 @@ impl<T: Real> Engine for CudaEngine<T> {
     }
 
     fn f(&mut self) -> Result<Vec<f64>> {
-        self.download(&self.f).context("copying f from the device")
+        let mut f = self
+            .download(&self.f)
+            .context("copying f from the device")?;
+        // h = f - w on the device (kernels/common.cuh)
+        for (plane, w) in f.chunks_mut(self.n).zip(W) {
+            plane.iter_mut().for_each(|v| *v += w);
+        }
+        Ok(f)
     }
 }
 
