@@ -8,7 +8,7 @@
 use super::particles::GpuParticles;
 use super::{context, Real, FATBIN, GIB};
 use crate::engine::{Engine, EngineInit, Unstable};
-use crate::lattice::{Q, W};
+use crate::lattice::Q;
 use crate::params::LbmParams;
 use crate::particles::dem::Particles;
 use anyhow::{anyhow, bail, ensure, Context, Result};
@@ -207,13 +207,7 @@ impl<T: Real> CudaEngine<T> {
             init.particles.as_ref().map(|pi| pi.particles.len()),
             opts.one_stream,
         )?;
-        // the device holds h = f - w (kernels/common.cuh)
-        let host: Vec<T> = init
-            .f
-            .iter()
-            .enumerate()
-            .map(|(k, &v)| T::from_f64(v - W[k / n]))
-            .collect();
+        let host: Vec<T> = super::store(&init.f);
         e.stream.memcpy_htod(&host, &mut e.f).cx("uploading f")?;
         e.stream
             .memcpy_htod(&host, &mut e.f_next)
@@ -593,14 +587,10 @@ impl<T: Real> Engine for CudaEngine<T> {
     }
 
     fn f(&mut self) -> Result<Vec<f64>> {
-        let mut f = self
+        let stored = self
             .download(&self.f)
             .context("copying f from the device")?;
-        // h = f - w on the device (kernels/common.cuh)
-        for (plane, w) in f.chunks_mut(self.n).zip(W) {
-            plane.iter_mut().for_each(|v| *v += w);
-        }
-        Ok(f)
+        Ok(super::unstore(stored))
     }
 }
 

@@ -12,11 +12,13 @@ pub mod bench;
 pub mod bench_particles;
 mod dem;
 mod engine;
+pub mod host;
 mod particles;
 
 pub use engine::{CudaEngine, CudaOptions};
 
 use crate::engine::{Engine, EngineInit};
+use crate::lattice::{Q, W};
 use anyhow::{anyhow, bail, Context, Result};
 use cudarc::driver::{CudaContext, DeviceRepr, ValidAsZeroBits};
 use std::sync::Arc;
@@ -65,6 +67,27 @@ impl Real for f64 {
     fn from_f64(v: f64) -> Self {
         v
     }
+}
+
+/// The populations f (layout of docs/DESIGN.md) in the form the kernels store
+/// them: h_i = f_i - w_i, in precision T (kernels/common.cuh: in f32 the
+/// deviation from rest keeps the digits that f itself would round away).
+/// [`unstore`] is the inverse.
+pub fn store<T: Real>(f: &[f64]) -> Vec<T> {
+    let n = f.len() / Q;
+    f.iter()
+        .enumerate()
+        .map(|(k, &v)| T::from_f64(v - W[k / n]))
+        .collect()
+}
+
+/// f from the kernels' stored form h = f - w (already widened to f64).
+pub fn unstore(mut stored: Vec<f64>) -> Vec<f64> {
+    let n = stored.len() / Q;
+    for (plane, w) in stored.chunks_mut(n.max(1)).zip(W) {
+        plane.iter_mut().for_each(|v| *v += w);
+    }
+    stored
 }
 
 // SAFETY: plain `#[repr(C)]` structs of fixed-width fields (bindgen mirrors of
