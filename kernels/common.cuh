@@ -25,17 +25,30 @@ __host__ __device__ constexpr T W(int i) {
   return i == 0 ? T(4.0 / 9.0) : (i <= 4 ? T(1.0 / 9.0) : T(1.0 / 36.0));
 }
 
-/* The device stores h_i = f_i - w_i ("zero-centred" populations; Skordos 1993,
- * Lehmann et al. 2022): at rest h is zero, so f32 keeps its digits for the small
- * deviations that carry the flow instead of spending them on w_i. The host sees f:
- * CudaEngine adds w_i on download and subtracts it on upload. All kernels work on h.
- *
- * Second-order equilibrium minus w_i, as crate::lattice::feq - W[i], from
- * drho = rho - 1 (kept apart so that it is not rounded against 1). */
+/* Stored form. In f32 the device stores h_i = f_i - w_i ("zero-centred"
+ * populations; Skordos 1993, Lehmann et al. 2022): at rest h is zero, so f32 keeps
+ * its digits for the small deviations that carry the flow instead of spending them
+ * on w_i (in f, a density change under one unit in the last place of f_0 is lost:
+ * docs/paper/cpu-f32-roundoff-2026-12-15). In f64 the device stores f itself, with
+ * the CPU reference's operations, so that f64 runs and their checkpoints (which
+ * hold f) round-trip bit for bit. The host sees f: cuda::store and cuda::unstore
+ * convert. Every formula below is written for both forms, chosen at compile time. */
 template <typename T>
-__device__ __forceinline__ T heq(int i, T drho, T rho, T ux, T uy) {
+__host__ __device__ constexpr bool centred() {
+  return false;
+}
+template <>
+__host__ __device__ constexpr bool centred<float>() {
+  return true;
+}
+
+/* Second-order equilibrium in the stored form: crate::lattice::feq, minus w_i when
+ * centred, from drho = rho - 1 (kept apart so that it is not rounded against 1). */
+template <typename T>
+__device__ __forceinline__ T seq(int i, T drho, T rho, T ux, T uy) {
   const T cu = T(CX(i)) * ux + T(CY(i)) * uy;
-  return W<T>(i) * (drho + rho * (T(3) * cu + T(4.5) * cu * cu - T(1.5) * (ux * ux + uy * uy)));
+  if (centred<T>()) return W<T>(i) * (drho + rho * (T(3) * cu + T(4.5) * cu * cu - T(1.5) * (ux * ux + uy * uy)));
+  return W<T>(i) * rho * (T(1) + T(3) * cu + T(4.5) * cu * cu - T(1.5) * (ux * ux + uy * uy));
 }
 
 /* The lattice parameters converted once to the working precision. */

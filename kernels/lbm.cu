@@ -1,8 +1,8 @@
 /* Fluid kernels: the fused pull stream-collide step `stream_collide` (CPU twin:
  * cpu::fluid::stream_collide), the stability scan `check_stability`, the probe
  * gather `sample_macro` and the equilibrium fill used by the benchmark.
- * Layout: f[i * n + cell], cell = y * nx + x, f holds post-collision values
- * minus the weights, h = f* - w (common.cuh; docs/DESIGN.md).
+ * Layout: f[i * n + cell], cell = y * nx + x, f holds post-collision values in
+ * the stored form: f* - w in f32, f* in f64 (common.cuh; docs/DESIGN.md).
  *
  * One thread per cell, threads along x (coalesced), one row per block in y.
  * Cells away from the four sides take a branch-free pull; the side cells take the
@@ -13,12 +13,14 @@
  * double for verification) and on the index type I (32-bit when 9 n < 2^32). */
 #include "common.cuh"
 
-/* Density (drho = rho - 1 = sum of h) and Guo-shifted velocity, same association
- * as cpu::fluid::macroscopic. f holds h (common.cuh); the w_i cancel in j. */
+/* Density, drho = rho - 1 and the Guo-shifted velocity, same association as
+ * cpu::fluid::macroscopic. Centred (common.cuh): drho is the sum of h, and the w_i
+ * cancel in j. */
 template <typename T>
 __device__ __forceinline__ void macroscopic(const Lp<T> &p, const T f[Q], T &drho, T &rho, T &ux, T &uy) {
-  drho = ((f[0] + f[1]) + (f[2] + f[3])) + ((f[4] + f[5]) + (f[6] + f[7])) + f[8];
-  rho = T(1) + drho;
+  const T sum = ((f[0] + f[1]) + (f[2] + f[3])) + ((f[4] + f[5]) + (f[6] + f[7])) + f[8];
+  drho = centred<T>() ? sum : sum - T(1);
+  rho = centred<T>() ? T(1) + sum : sum;
   const T jx = (f[1] - f[3]) + (f[5] - f[6]) + (f[8] - f[7]);
   const T jy = (f[2] - f[4]) + (f[5] + f[6]) - (f[7] + f[8]);
   const T inv = T(1) / rho;
@@ -27,8 +29,8 @@ __device__ __forceinline__ void macroscopic(const Lp<T> &p, const T f[Q], T &drh
 }
 
 /* Collision increment in TRT form with the Guo source: cpu::fluid::collision_delta_with.
- * BGK is omega_minus == omega_plus. f holds h = f - w and the symmetric equilibria
- * are taken minus w (the antisymmetric parts do not see w). */
+ * BGK is omega_minus == omega_plus. Centred: f holds h = f - w and the symmetric
+ * equilibria are taken minus w (the antisymmetric parts do not see w). */
 template <typename T, bool FORCE>
 __device__ __forceinline__ void collision_delta(const Lp<T> &p, const T f[Q], T drho, T rho, T ux, T uy, T d[Q]) {
   const T fx = p.fx, fy = p.fy;
@@ -36,7 +38,7 @@ __device__ __forceinline__ void collision_delta(const Lp<T> &p, const T f[Q], T 
   const T sp = T(1) - T(0.5) * wp, sm = T(1) - T(0.5) * wm;
   const T usq = T(1.5) * (ux * ux + uy * uy);
   const T uf = T(3) * (ux * fx + uy * fy);
-  const T feq0 = W<T>(0) * (drho - rho * usq);
+  const T feq0 = centred<T>() ? W<T>(0) * (drho - rho * usq) : W<T>(0) * rho * (T(1) - usq);
   d[0] = -wp * (f[0] - feq0);
   if (FORCE) d[0] += sp * W<T>(0) * (-uf);
 #pragma unroll
@@ -48,7 +50,7 @@ __device__ __forceinline__ void collision_delta(const Lp<T> &p, const T f[Q], T 
     const T cu = i == 1 ? ux : (i == 2 ? uy : (i == 5 ? ux + uy : -ux + uy));
     const T w = W<T>(i);
     const T wr = w * rho;
-    const T eqp = w * (drho + rho * (T(4.5) * cu * cu - usq));
+    const T eqp = centred<T>() ? w * (drho + rho * (T(4.5) * cu * cu - usq)) : wr * (T(1) + T(4.5) * cu * cu - usq);
     const T eqm = wr * T(3) * cu;
     const T fp = T(0.5) * (f[i] + f[j]);
     const T fm = T(0.5) * (f[i] - f[j]);
@@ -74,22 +76,25 @@ __device__ __forceinline__ T inlet_velocity(const Lp<T> &p, int y) {
   return p.u_inlet;
 }
 
-/* Zou & He (1997) velocity inlet, west side, u = (ux, 0): cpu::fluid::zou_he_inlet,
- * on h (the weights of the known populations sum to 1; the unknowns are their
- * opposites plus terms in rho u, in which the w_i cancel). */
+/* Zou & He (1997) velocity inlet, west side, u = (ux, 0): cpu::fluid::zou_he_inlet.
+ * Centred, on h: the weights of the known populations sum to 1; the unknowns are
+ * their opposites plus terms in rho u, in which the w_i cancel. */
 template <typename T>
 __device__ __forceinline__ void zou_he_inlet(T f[Q], T ux) {
-  const T rho = (T(1) + (f[0] + f[2] + f[4] + T(2) * (f[3] + f[6] + f[7]))) / (T(1) - ux);
+  const T known = f[0] + f[2] + f[4] + T(2) * (f[3] + f[6] + f[7]);
+  const T rho = (centred<T>() ? T(1) + known : known) / (T(1) - ux);
   const T ru = rho * ux;
   f[1] = f[3] + T(2.0 / 3.0) * ru;
   f[5] = f[7] - T(0.5) * (f[2] - f[4]) + ru / T(6);
   f[8] = f[6] + T(0.5) * (f[2] - f[4]) + ru / T(6);
 }
 
-/* Zou & He (1997) pressure outlet, east side, uy = 0: cpu::fluid::zou_he_outlet, on h. */
+/* Zou & He (1997) pressure outlet, east side, uy = 0: cpu::fluid::zou_he_outlet
+ * (centred: on h, as the inlet). */
 template <typename T>
 __device__ __forceinline__ void zou_he_outlet(T f[Q], T rho) {
-  const T ux = ((T(1) - rho) + (f[0] + f[2] + f[4] + T(2) * (f[1] + f[5] + f[8]))) / rho;
+  const T known = f[0] + f[2] + f[4] + T(2) * (f[1] + f[5] + f[8]);
+  const T ux = centred<T>() ? ((T(1) - rho) + known) / rho : T(-1) + known / rho;
   const T ru = rho * ux;
   f[3] = f[1] - T(2.0 / 3.0) * ru;
   f[7] = f[5] + T(0.5) * (f[2] - f[4]) - ru / T(6);
@@ -273,7 +278,8 @@ extern "C" __global__ void sample_macro_f64(const double *rho, const double *u, 
   sample_macro_impl<double>(rho, u, cells, m, out);
 }
 
-/* h = feq(1, u(y), 0) - w with u(y) the inlet profile of p (benchmark start). */
+/* f = feq(1, u(y), 0) with u(y) the inlet profile of p, in the stored form
+ * (benchmark start). */
 template <typename T>
 __device__ __forceinline__ void fill_equilibrium_impl(const LbmParams &prm, T *f) {
   const Lp<T> p(prm);
@@ -282,7 +288,7 @@ __device__ __forceinline__ void fill_equilibrium_impl(const LbmParams &prm, T *f
     const int y = int(c / uint64_t(p.nx));
     const T ux = inlet_velocity(p, y);
 #pragma unroll
-    for (int i = 0; i < Q; i++) f[uint64_t(i) * n + c] = heq<T>(i, T(0), T(1), ux, T(0));
+    for (int i = 0; i < Q; i++) f[uint64_t(i) * n + c] = seq<T>(i, T(0), T(1), ux, T(0));
   }
 }
 extern "C" __global__ void fill_equilibrium_f32(const LbmParams p, float *f) { fill_equilibrium_impl<float>(p, f); }

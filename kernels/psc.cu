@@ -469,7 +469,7 @@ __device__ void psc_node(const Lp<T> &p, T tau, int weight, const T fi[Q], int x
 #pragma unroll
   for (int i = 0; i < Q; i++) {
     out[i] = fi[i] + (T(1) - bb) * delta[i];
-    equ[i] = heq<T>(i, drho, rho, ux, uy);
+    equ[i] = seq<T>(i, drho, rho, ux, uy);
   }
   const double xc = double(x) + 0.5, yc = double(y) + 0.5;
   for (int s = 0; s < k; s++) {
@@ -484,7 +484,7 @@ __device__ void psc_node(const Lp<T> &p, T tau, int weight, const T fi[Q], int x
 #pragma unroll
     for (int i = 0; i < Q; i++) {
       const int j = OPP(i);
-      const T om = (fi[j] - equ[j]) - (fi[i] - heq<T>(i, drho, rho, vx, vy)); /* the w_i cancel */
+      const T om = (fi[j] - equ[j]) - (fi[i] - seq<T>(i, drho, rho, vx, vy)); /* centred: the w_i cancel */
       const T d = b * om;
       out[i] += d;
       fx -= d * T(CX(i));

@@ -44,7 +44,7 @@ fn kernel_step<T: HostReal>(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
     let (mut rho, mut u) = (vec![T::default(); n], vec![T::default(); 2 * n]);
     host::stream_collide(p, &fs, &mut g, &mut rho, &mut u).unwrap();
     let wide = |v: Vec<T>| -> Vec<f64> { v.into_iter().map(Into::into).collect() };
-    [unstore(wide(g)), wide(rho), wide(u)]
+    [unstore::<T>(wide(g)), wide(rho), wide(u)]
 }
 
 fn cpu_step(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
@@ -125,7 +125,7 @@ fn fill_equilibrium_and_check_stability_kernels() {
     let n = (p.nx * p.ny) as usize;
     let mut f = vec![0.0f64; Q * n];
     host::fill_equilibrium::<f64>(&p, &mut f).unwrap();
-    let f = unstore(f);
+    let f = unstore::<f64>(f);
     let mut err = 0.0f64;
     for c in 0..n {
         let ux = fluid::inlet_velocity(&p, c / p.nx as usize);
@@ -134,6 +134,17 @@ fn fill_equilibrium_and_check_stability_kernels() {
         }
     }
     assert!(err < 1e-16, "fill_equilibrium: largest difference {err:e}");
+    // f32 stores f - w: the equilibrium to the rounding of values near 0.1
+    let mut f32s = vec![0.0f32; Q * n];
+    host::fill_equilibrium::<f32>(&p, &mut f32s).unwrap();
+    let e32 = max_abs(
+        &unstore::<f32>(f32s.iter().map(|&v| v as f64).collect()),
+        &f,
+    );
+    assert!(
+        e32 < 1e-8,
+        "fill_equilibrium f32: largest difference {e32:e}"
+    );
     let mut rho = vec![1.0f64; n];
     let mut u = vec![0.01f64; 2 * n];
     assert_eq!(host::check_stability(&rho, &u, [0.5, 2.0]).unwrap(), None);
@@ -333,7 +344,7 @@ fn coupled_kernel_step<T: HostReal>(
     host::stream_collide(p, &fs, &mut g, &mut rho, &mut u)?;
     k.psc_collide(p, &fs, &mut g, states)?;
     k.reduce_particle_forces();
-    let g = unstore(g.into_iter().map(Into::into).collect());
+    let g = unstore::<T>(g.into_iter().map(Into::into).collect());
     Ok((g, k.force.clone(), k.torque.clone()))
 }
 
@@ -383,8 +394,8 @@ fn a_channel_run_of_the_kernels_follows_cpu() {
         host::check_stability(&r32, &u32_, [0.5, 2.0]).unwrap(),
         None
     );
-    let e64 = rel_l2(&unstore(f64k), &fc);
-    let f32w = unstore(f32k.into_iter().map(Into::into).collect());
+    let e64 = rel_l2(&unstore::<f64>(f64k), &fc);
+    let f32w = unstore::<f32>(f32k.into_iter().map(Into::into).collect());
     let e32 = rel_l2(&f32w, &fc);
     // velocity at the centre of the outlet half, as the probes read it
     let c = (p.ny as usize / 2) * p.nx as usize + 3 * p.nx as usize / 4;

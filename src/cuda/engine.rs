@@ -590,7 +590,7 @@ impl<T: Real> Engine for CudaEngine<T> {
         let stored = self
             .download(&self.f)
             .context("copying f from the device")?;
-        Ok(super::unstore(stored))
+        Ok(super::unstore::<T>(stored))
     }
 }
 

@@ -52,11 +52,14 @@ pub trait Real:
 {
     /// Kernel name suffix and description ("f32" or "f64").
     const NAME: &'static str;
+    /// The kernels store f - w, not f (kernels/common.cuh `centred`).
+    const CENTRED: bool;
     fn from_f64(v: f64) -> Self;
 }
 
 impl Real for f32 {
     const NAME: &'static str = "f32";
+    const CENTRED: bool = true;
     fn from_f64(v: f64) -> Self {
         v as f32
     }
@@ -64,16 +67,20 @@ impl Real for f32 {
 
 impl Real for f64 {
     const NAME: &'static str = "f64";
+    const CENTRED: bool = false;
     fn from_f64(v: f64) -> Self {
         v
     }
 }
 
 /// The populations f (layout of docs/DESIGN.md) in the form the kernels store
-/// them: h_i = f_i - w_i, in precision T (kernels/common.cuh: in f32 the
-/// deviation from rest keeps the digits that f itself would round away).
-/// [`unstore`] is the inverse.
+/// them in precision T: h_i = f_i - w_i in f32 (kernels/common.cuh: the
+/// deviation from rest keeps the digits that f itself would round away), f in
+/// f64 (exact round trips, as the CPU reference). [`unstore`] is the inverse.
 pub fn store<T: Real>(f: &[f64]) -> Vec<T> {
+    if !T::CENTRED {
+        return f.iter().map(|&v| T::from_f64(v)).collect();
+    }
     let n = f.len() / Q;
     f.iter()
         .enumerate()
@@ -81,11 +88,13 @@ pub fn store<T: Real>(f: &[f64]) -> Vec<T> {
         .collect()
 }
 
-/// f from the kernels' stored form h = f - w (already widened to f64).
-pub fn unstore(mut stored: Vec<f64>) -> Vec<f64> {
-    let n = stored.len() / Q;
-    for (plane, w) in stored.chunks_mut(n.max(1)).zip(W) {
-        plane.iter_mut().for_each(|v| *v += w);
+/// f from the kernels' stored form of precision T (already widened to f64).
+pub fn unstore<T: Real>(mut stored: Vec<f64>) -> Vec<f64> {
+    if T::CENTRED {
+        let n = (stored.len() / Q).max(1);
+        for (plane, w) in stored.chunks_mut(n).zip(W) {
+            plane.iter_mut().for_each(|v| *v += w);
+        }
     }
     stored
 }
