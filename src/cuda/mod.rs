@@ -18,6 +18,7 @@ mod particles;
 pub use engine::{CudaEngine, CudaOptions};
 
 use crate::engine::{Engine, EngineInit};
+use crate::lattice::{Q, W};
 use anyhow::{anyhow, bail, Context, Result};
 use cudarc::driver::{CudaContext, DeviceRepr, ValidAsZeroBits};
 use std::sync::Arc;
@@ -51,11 +52,14 @@ pub trait Real:
 {
     /// Kernel name suffix and description ("f32" or "f64").
     const NAME: &'static str;
+    /// The kernels store f - w, not f (kernels/common.cuh `centred`).
+    const CENTRED: bool;
     fn from_f64(v: f64) -> Self;
 }
 
 impl Real for f32 {
     const NAME: &'static str = "f32";
+    const CENTRED: bool = true;
     fn from_f64(v: f64) -> Self {
         v as f32
     }
@@ -63,19 +67,35 @@ impl Real for f32 {
 
 impl Real for f64 {
     const NAME: &'static str = "f64";
+    const CENTRED: bool = false;
     fn from_f64(v: f64) -> Self {
         v
     }
 }
 
 /// The populations f (layout of docs/DESIGN.md) in the form the kernels store
-/// them: f itself, in precision T. [`unstore`] is the inverse.
+/// them in precision T: h_i = f_i - w_i in f32 (kernels/common.cuh: the
+/// deviation from rest keeps the digits that f itself would round away), f in
+/// f64 (exact round trips, as the CPU reference). [`unstore`] is the inverse.
 pub fn store<T: Real>(f: &[f64]) -> Vec<T> {
-    f.iter().map(|&v| T::from_f64(v)).collect()
+    if !T::CENTRED {
+        return f.iter().map(|&v| T::from_f64(v)).collect();
+    }
+    let n = f.len() / Q;
+    f.iter()
+        .enumerate()
+        .map(|(k, &v)| T::from_f64(v - W[k / n]))
+        .collect()
 }
 
-/// f from the kernels' stored form (already widened to f64).
-pub fn unstore(stored: Vec<f64>) -> Vec<f64> {
+/// f from the kernels' stored form of precision T (already widened to f64).
+pub fn unstore<T: Real>(mut stored: Vec<f64>) -> Vec<f64> {
+    if T::CENTRED {
+        let n = (stored.len() / Q).max(1);
+        for (plane, w) in stored.chunks_mut(n).zip(W) {
+            plane.iter_mut().for_each(|v| *v += w);
+        }
+    }
     stored
 }
 
