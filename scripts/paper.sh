@@ -52,20 +52,33 @@ variant() {
   sed "${expr[@]}" "$src" > "$dst"
 }
 
-# PAPER_RESUME=1: a run that finished before with the same case file is kept
-# (scripts/paper_gpu.sh: a call cut short goes on at the next run, not the phase)
+# PAPER_RESUME=1: a run that finished before with the same case file is kept, and
+# one that was interrupted (Ctrl-C, or SIGTERM from `timeout`: psc-lbm then
+# writes a checkpoint) goes on from its checkpoint (scripts/paper_gpu.sh: a call
+# cut short goes on where it stopped, within the run).
+finished() { # finished CASEFILE LOG: the log's last "ran" line reached the case's end
+  local total
+  total=$(sed -n 's/^steps = \([0-9]*\).*/\1/p' "$1" | head -1)
+  [ -n "$total" ] && grep "^ran " "$2" 2>/dev/null | tail -1 | grep -q "(to step $total)"
+}
 run_case() { # run_case NAME CASEFILE
-  local name="$1" case="$2"
-  if [ "${PAPER_RESUME:-0}" = 1 ] && cmp -s "$case" "$out/$name/case.toml" &&
-     grep -q "^ran " "$out/$name/run.log" 2>/dev/null; then
-    echo "== $name: finished earlier with this case, kept"
-    return
+  local name="$1" case="$2" dir="$out/$1"
+  if [ "${PAPER_RESUME:-0}" = 1 ] && cmp -s "$case" "$dir/case.toml"; then
+    if finished "$case" "$dir/run.log"; then
+      echo "== $name: finished earlier with this case, kept"
+      return
+    fi
+    if [ -f "$dir/checkpoint.h5" ]; then
+      echo "== $name: resuming from $dir/checkpoint.h5"
+      "$bin" run "$case" --backend "$backend" --out "$dir" --restart "$dir/checkpoint.h5" 2>&1 | tee -a "$dir/run.log"
+      return
+    fi
   fi
   echo "== $name ($case)"
-  rm -rf "${out:?}/$name"
-  mkdir -p "$out/$name"
-  "$bin" run "$case" --backend "$backend" --out "$out/$name" 2>&1 | tee "$out/$name/run.log"
-  cp "$case" "$out/$name/case.toml"
+  rm -rf "${dir:?}"
+  mkdir -p "$dir"
+  cp "$case" "$dir/case.toml"
+  "$bin" run "$case" --backend "$backend" --out "$dir" 2>&1 | tee "$dir/run.log"
 }
 
 scale() { # particle count scaled to the quick section's area (1/25)

@@ -7,7 +7,10 @@
 #   resN runs the resolution check at N cells per diameter, res all three)
 # Phases that phases.txt shows finished (exit 0) are skipped, and within a phase
 # the runs that finished (PAPER_RESUME in paper.sh), so a second call on the same
-# machine goes on where the first stopped.
+# machine goes on where the first stopped. A run stopped by `timeout` (SIGTERM:
+# psc-lbm finishes the step and writes its checkpoint) goes on from that
+# checkpoint, bit for bit as if uninterrupted; leave it a few seconds
+# (gpu_session.sh's DEVICE_LIMIT below the call's timeout) to write it.
 # Expects the CUDA-enabled binary at carry/psc-lbm (scripts/gpu.sh build).
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

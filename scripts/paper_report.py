@@ -55,9 +55,11 @@ def load(run_dir):
     d["probes"] = np.genfromtxt(probes, delimiter=",", names=True) if os.path.exists(probes) else None
     log = os.path.join(run_dir, "run.log")
     d["log"] = open(log).read() if os.path.exists(log) else ""
-    m = re.search(r"ran (\d+) steps .* in ([0-9.]+) s: ([0-9.]+) MLUPS", d["log"])
-    d["wall_s"] = float(m.group(2)) if m else float("nan")
-    d["mlups"] = float(m.group(3)) if m else float("nan")
+    # a run resumed from its checkpoint (scripts/paper.sh) logs one "ran" line per part
+    parts = re.findall(r"ran (\d+) steps .* in ([0-9.]+) s: ([0-9.]+) MLUPS", d["log"])
+    d["wall_s"] = sum(float(p[1]) for p in parts) if parts else float("nan")
+    d["mlups"] = (sum(float(p[0]) for p in parts) / sum(float(p[0]) / float(p[2]) for p in parts)
+                  if parts and all(float(p[2]) > 0 for p in parts) else float("nan"))
     m = re.search(r"engine: (.*)", d["log"])
     d["engine"] = m.group(1).strip() if m else "?"
     return d

@@ -142,7 +142,10 @@ fn real_main() -> Result<()> {
                     if s.swap(true, Ordering::SeqCst) {
                         std::process::exit(130);
                     }
-                    eprintln!("\ninterrupted: finishing the step and writing a checkpoint (Ctrl-C again to abort)");
+                    eprintln!(
+                        "\ninterrupted (Ctrl-C or SIGTERM): finishing the step and writing a checkpoint \
+                         (Ctrl-C again to abort)"
+                    );
                 })
                 .context("installing the Ctrl-C handler")?;
             }
