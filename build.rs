@@ -2,7 +2,7 @@
 //!
 //! 1. Compiles kernels/layout_check.c (the C side of the layout assertions for
 //!    kernels/params.h) with the C compiler through `cc`.
-//! 2. Compiles the fluid and PSC kernels for the CPU (kernels/host/host.cpp, the
+//! 2. Compiles the CUDA kernels for the CPU as well (kernels/host/host.cpp, the
 //!    .cu files with kernels/host/shim.h) with the C++ compiler, no FMA
 //!    contraction: src/cuda/host.rs runs them serially, tests/host_kernels.rs
 //!    checks them against the CPU reference on machines without a GPU.

@@ -19,6 +19,12 @@
  * (no padding; src/cuda/dem.rs mirrors it field for field). */
 #include "common.cuh"
 
+/* The staging buffer of dem_step (dynamic shared memory; kernels/host/shim.h
+ * gives none, and the host never stages). */
+#ifndef DEM_DYNAMIC_SHARED
+#define DEM_DYNAMIC_SHARED(name) extern __shared__ double name[]
+#endif
+
 #define DEM_FREE 0
 #define DEM_FIXED 1
 #define DEM_PRESCRIBED 2
@@ -646,7 +652,7 @@ __device__ __forceinline__ void copy_words(W *dst, const W *src, long long len) 
 extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemArgs a, int stage) {
   __shared__ unsigned shu[DEM_THREADS];
   __shared__ double shd[DEM_THREADS];
-  extern __shared__ double dyn[];
+  DEM_DYNAMIC_SHARED(dyn);
   BlockTeam t;
   const long long n = a.n;
   if (stage && n <= DEM_STAGE_MAX) {

@@ -538,13 +538,6 @@ fn gpu_dem() -> CudaOptions {
     }
 }
 
-fn max_dist(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
-        .fold(0.0, f64::max)
-}
-
 fn coupled_step(e: &mut dyn Engine, s: u64, steps: u64, coupling: Coupling) {
     if coupling != Coupling::OneWay {
         e.map_solid_fraction().unwrap();
@@ -643,32 +636,6 @@ fn coupled_runs_follow_the_cpu() {
             );
         }
     }
-}
-
-/// `count` disks in rows of `per_row` at `pitch` from (4, 4), jittered by up to a
-/// cell, radii 2.5-3.5, random velocities up to `speed` / 2 and spins (seeded).
-fn disk_rows(
-    seed: u64,
-    count: usize,
-    per_row: usize,
-    pitch: [f64; 2],
-    speed: f64,
-) -> Vec<([f64; 2], [f64; 2], f64, f64)> {
-    let mut r = Rng(seed);
-    (0..count)
-        .map(|k| {
-            let (cx, cy) = (
-                4.0 + pitch[0] * (k % per_row) as f64 + r.next(),
-                4.0 + pitch[1] * (k / per_row) as f64 + r.next(),
-            );
-            (
-                [cx, cy],
-                [speed * (r.next() - 0.5), speed * (r.next() - 0.5)],
-                0.01 * (r.next() - 0.5),
-                2.5 + r.next(),
-            )
-        })
-        .collect()
 }
 
 /// The GPU DEM alone against particles::dem::Dem: settling disks under gravity

@@ -1,4 +1,4 @@
-//! The CUDA kernels' own source (kernels/lbm.cu, kernels/psc.cu), compiled for the
+//! The CUDA kernels' own source (kernels/lbm.cu, psc.cu, dem.cu), compiled for the
 //! CPU by the C++ compiler and launched serially (src/cuda/host.rs), against the
 //! CPU reference: the kernel-by-kernel check of tests/cuda_parity.rs on machines
 //! without a GPU, so that CI sees a change to a kernel formula.
@@ -13,17 +13,25 @@
 //! populations, so they lose the digits those differences cancel: f64 < 1e-11,
 //! f32 < 1e-3, as on the card.
 //!
-//! What this cannot see: launch configurations, the 32-bit index limit, FMA,
-//! streams and events, the DEM kernels. The parity tests on a card do.
-use psc_lbm::case::Coupling;
+//! DEM: the kernels mirror particles::dem::Dem expression for expression and in
+//! the same accumulation order, so without FMA the positions follow it to
+//! round-off over hundreds of steps (measured: bit for bit); held to 1e-9 cells
+//! (the card, with FMA: < 1e-6 cells).
+//!
+//! What this cannot see: launch configurations and several threads at once,
+//! the 32-bit index limit, FMA, streams and events, the DEM's shared-memory
+//! staging. The parity tests on a card do.
+use psc_lbm::case::{Coupling, DragLaw};
 use psc_lbm::cpu::fluid::{self, Macro};
 use psc_lbm::cpu::{particle_states, psc, CpuEngine};
-use psc_lbm::cuda::host::{self, HostPsc, HostReal};
+use psc_lbm::cuda::host::{self, HostDem, HostPsc, HostReal};
 use psc_lbm::cuda::{store, unstore};
-use psc_lbm::engine::{Engine, EngineInit};
+use psc_lbm::engine::{Engine, EngineInit, ParticleInit};
 use psc_lbm::lattice::{feq, Q};
 use psc_lbm::params::*;
+use psc_lbm::particles::dem::Dem;
 use psc_lbm::particles::geometry::SolidFractionMethod;
+use psc_lbm::particles::{drag, particle_domain};
 
 #[path = "kernel_common/mod.rs"]
 mod kernel_common;
@@ -411,4 +419,140 @@ fn a_channel_run_of_the_kernels_follows_cpu() {
     // f32: a few ulp (6e-8) a step, damped by the viscous decay of errors;
     // 1e-5 is the card's whole-run tolerance (tests/cuda_parity.rs)
     assert!(e32 < 1e-5, "f32 kernels drift from the CPU: {e32:e}");
+}
+
+/// Settling disks under gravity in a box with walls (and a periodic one), with
+/// the dashpot, tangential springs and held hydrodynamic forces, as
+/// tests/cuda_parity.rs `gpu_dem_matches_cpu_dem`: the DEM kernels, as one
+/// block and as a grid of one, against particles::dem::Dem over 200 steps with
+/// pair-list rebuilds; then a restart from the CPU's tangential history.
+#[test]
+fn dem_kernels_match_cpu_dem() {
+    if !built() {
+        return;
+    }
+    let (nx, ny) = (64, 48);
+    for periodic in [true, false] {
+        let bx = if periodic {
+            BOUNDARY_X_PERIODIC
+        } else {
+            BOUNDARY_X_INLET_OUTLET
+        };
+        let p = params(nx, ny, COLLISION_BGK, bx, BOUNDARY_Y_WALLS, false);
+        let placed = disk_rows(99, 40, 8, [7.5, 8.0], 0.02);
+        let mut pi = particle_init(p, SolidFractionMethod::Exact, Coupling::FourWay, &placed);
+        pi.dem.gravity = [0.0, -2e-4];
+        pi.dem.stiffness = 0.2;
+        for k in 0..pi.particles.len() {
+            pi.particles.force[k] = [1e-4 * (k as f64 - 20.0), 0.0];
+            pi.particles.torque[k] = 1e-5;
+        }
+        let d = particle_domain(&p, Some(&pi.model));
+        for grid in [false, true] {
+            let mut cpu = pi.particles.clone();
+            let mut dem = Dem::new(pi.dem);
+            let mut k = HostDem::new(&pi, &d, grid).unwrap();
+            let mut kp = pi.particles.clone();
+            let mut worst = 0.0f64;
+            for s in 0..200 {
+                dem.step_with(&mut cpu, &d, true);
+                k.dem_step(true).unwrap();
+                if s % 50 == 49 {
+                    k.particles_into(&mut kp);
+                    worst = worst.max(max_dist(&kp.x, &cpu.x));
+                }
+            }
+            let (hc, hk) = (dem.history(), k.history());
+            assert_eq!(
+                hc.len(),
+                hk.len(),
+                "tangential histories of different length"
+            );
+            let dh = max_abs(&hk, &hc);
+            // the kernel's states for the PSC are the positions it stepped
+            let st = k.states();
+            let ds = (0..cpu.len())
+                .map(|i| ((st[i].x - cpu.x[i][0]).abs()).max((st[i].y - cpu.x[i][1]).abs()))
+                .fold(0.0, f64::max);
+            eprintln!(
+                "dem periodic {periodic} grid {grid}: 200 steps, {} rebuilds on the CPU, max position difference \
+                 {worst:.1e} cells, states {ds:.1e}, history {} pairs, max difference {dh:.1e}",
+                dem.pairs.rebuilds(),
+                hc[0]
+            );
+            assert!(hc[0] > 0.0, "the test must reach tangential contacts");
+            assert!(
+                worst < 1e-9 && ds < 1e-9 && dh < 1e-9,
+                "{worst:e} {ds:e} {dh:e}"
+            );
+
+            // restart from the CPU's state and history: 100 more steps on both
+            let mut rp = pi.clone();
+            rp.particles = cpu.clone();
+            rp.dem_history = hc.clone();
+            let mut kr = HostDem::new(&rp, &d, grid).unwrap();
+            for _ in 0..100 {
+                dem.step_with(&mut cpu, &d, true);
+                kr.dem_step(true).unwrap();
+            }
+            kr.particles_into(&mut kp);
+            let wr = max_dist(&kp.x, &cpu.x);
+            assert!(wr < 1e-9, "after a restart from the history: {wr:e}");
+        }
+    }
+}
+
+/// The one-way drag kernel against drag::drag_forces for the three laws, on
+/// random fields, periodic and walled.
+#[test]
+fn drag_kernel_matches_cpu() {
+    if !built() {
+        return;
+    }
+    let (nx, ny) = (40, 30);
+    let n = nx * ny;
+    let mut r = Rng(17);
+    let u: Vec<f64> = (0..2 * n).map(|_| 0.05 * (r.next() - 0.3)).collect();
+    let rho: Vec<f64> = (0..n).map(|_| 1.0 + 0.01 * (r.next() - 0.5)).collect();
+    let placed: Vec<([f64; 2], [f64; 2], f64, f64)> = (0..25)
+        .map(|_| {
+            (
+                [nx as f64 * r.next(), ny as f64 * r.next()],
+                [0.02 * (r.next() - 0.5), 0.01 * (r.next() - 0.5)],
+                0.0,
+                1.0 + 2.0 * r.next(),
+            )
+        })
+        .collect();
+    for bx in [BOUNDARY_X_PERIODIC, BOUNDARY_X_INLET_OUTLET] {
+        for law in [DragLaw::Constant, DragLaw::Stokes, DragLaw::SchillerNaumann] {
+            let p = params(
+                nx as i32,
+                ny as i32,
+                COLLISION_BGK,
+                bx,
+                BOUNDARY_Y_WALLS,
+                false,
+            );
+            let mut pi: ParticleInit =
+                particle_init(p, SolidFractionMethod::Exact, Coupling::OneWay, &placed);
+            pi.model.drag = law;
+            let periodic = bx == BOUNDARY_X_PERIODIC;
+            let d = particle_domain(&p, Some(&pi.model));
+            let mut cpu = pi.particles.clone();
+            drag::drag_forces(&pi.model, &mut cpu, &u, &rho, nx, ny, periodic);
+            let mut k = HostDem::new(&pi, &d, false).unwrap();
+            k.drag_force(&pi.model, &u, &rho, nx, ny, periodic).unwrap();
+            let mut kp = pi.particles.clone();
+            k.particles_into(&mut kp);
+            let fc: Vec<f64> = cpu.force.iter().flatten().copied().collect();
+            let fk: Vec<f64> = kp.force.iter().flatten().copied().collect();
+            let e = rel_l2(&fk, &fc);
+            assert!(
+                e < 1e-14,
+                "drag {law:?} periodic {periodic}: relative L2 {e:e}"
+            );
+            assert!(kp.torque.iter().all(|&t| t == 0.0));
+        }
+    }
 }

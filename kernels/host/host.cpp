@@ -1,12 +1,14 @@
-/* The fluid and PSC kernels (kernels/lbm.cu, kernels/psc.cu) compiled for the CPU
- * by the C++ compiler (build.rs), launched serially (shim.h): the kernels' own
- * source checked against the CPU reference without a GPU (tests/host_kernels.rs,
- * Rust side src/cuda/host.rs). The DEM kernels (grid barriers, dynamic shared
- * memory) are not built here. */
+/* The kernels (kernels/lbm.cu, psc.cu, dem.cu) compiled for the CPU by the C++
+ * compiler (build.rs), launched serially (shim.h): the kernels' own source
+ * checked against the CPU reference without a GPU (tests/host_kernels.rs, Rust
+ * side src/cuda/host.rs). The DEM runs as a one-thread block (dem_step,
+ * unstaged) or a one-block, one-thread grid (dem_step_grid, whose barrier then
+ * passes at once). */
 #include "shim.h"
 
 #include "../lbm.cu"
 #include "../psc.cu"
+#include "../dem.cu"
 
 #define FLUID(SUF, T)                                                                                       \
   extern "C" void host_stream_collide_##SUF(const LbmParams *p, const T *f, T *g, T *rho, T *u) {          \
@@ -59,3 +61,20 @@ extern "C" void host_psc_clear(const int4 *box, int np, int nx, unsigned *raw_co
   }
 PSC(f32, float)
 PSC(f64, double)
+
+extern "C" void host_dem_step(const DemArgs *a, int grid) {
+  if (grid)
+    launch(dim(1), dim(1), dem_step_grid, *a);
+  else
+    launch(dim(1), dim(1), dem_step, *a, 0);
+}
+
+#define HOST_DRAG(SUF, F)                                                                                     \
+  extern "C" void host_drag_force_##SUF(const F *u, const F *rho, long long nx, long long ny, int periodic,  \
+                                        int law, double cd_const, double nu, long long n, const double *x,   \
+                                        const double *v, const double *rad, double *force, double *torque) { \
+    launch(dim(unsigned(n)), dim(1), drag_force_##SUF, u, rho, nx, ny, periodic, law, cd_const, nu, n, x, v, \
+           rad, force, torque);                                                                              \
+  }
+HOST_DRAG(f32, float)
+HOST_DRAG(f64, double)

@@ -12,6 +12,7 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #define __global__
 #define __device__
@@ -55,10 +56,29 @@ inline void __stcs(T *p, T v) {
   *p = v;
 }
 inline void __syncthreads() {}
+inline void __threadfence() {}
+inline long long __double_as_longlong(double d) {
+  long long r;
+  memcpy(&r, &d, sizeof r);
+  return r;
+}
+inline double __longlong_as_double(long long l) {
+  double r;
+  memcpy(&r, &l, sizeof r);
+  return r;
+}
+/* dem_step's staging buffer: none on the host, where it is launched unstaged */
+#define DEM_DYNAMIC_SHARED(name) double *name = nullptr
 template <typename T>
 inline T atomicAdd(T *p, T v) {
   const T old = *p;
   *p = old + v;
+  return old;
+}
+template <typename T>
+inline T atomicMax(T *p, T v) {
+  const T old = *p;
+  if (old < v) *p = v;
   return old;
 }
 template <typename T>

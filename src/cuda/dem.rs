@@ -27,88 +27,316 @@ const GRID_MIN_PARTICLES: i64 = 1024;
 /// declaration order, so `#[repr(C)]` has no padding on either side.
 #[repr(C)]
 #[derive(Clone, Copy, Default)]
-struct DemArgs {
-    x: u64,
-    v: u64,
-    om: u64,
-    rad: u64,
-    dens: u64,
-    motion: u64,
-    presc: u64,
-    hforce: u64,
-    htorque: u64,
-    cf: u64,
-    ct: u64,
-    wall_hist: u64,
-    state: u64,
-    pi: [u64; 2],
-    pj: [u64; 2],
-    hist: [u64; 2],
-    pf: u64,
-    cnt: u64,
-    off: u64,
-    jcnt: u64,
-    joff: u64,
-    jlist: u64,
-    xb: u64,
-    bin_of: u64,
-    bcount: u64,
-    bstart: u64,
-    bitems: u64,
-    ctl: u64,
-    pending: u64,
-    red: u64,
-    part: u64,
-    bar: u64,
-    nx: f64,
-    ny: f64,
-    skin: f64,
-    stiffness: f64,
-    cg: f64,
-    kt: f64,
-    mu: f64,
-    gx: f64,
-    gy: f64,
-    wbx: f64,
-    wby: f64,
-    n: i64,
-    cap: i64,
-    nbx: i64,
-    nby: i64,
-    substeps: i64,
-    periodic: i64,
-    walls: i64,
-    contacts: i64,
-    buoyancy: i64,
+pub(crate) struct DemArgs {
+    pub x: u64,
+    pub v: u64,
+    pub om: u64,
+    pub rad: u64,
+    pub dens: u64,
+    pub motion: u64,
+    pub presc: u64,
+    pub hforce: u64,
+    pub htorque: u64,
+    pub cf: u64,
+    pub ct: u64,
+    pub wall_hist: u64,
+    pub state: u64,
+    pub pi: [u64; 2],
+    pub pj: [u64; 2],
+    pub hist: [u64; 2],
+    pub pf: u64,
+    pub cnt: u64,
+    pub off: u64,
+    pub jcnt: u64,
+    pub joff: u64,
+    pub jlist: u64,
+    pub xb: u64,
+    pub bin_of: u64,
+    pub bcount: u64,
+    pub bstart: u64,
+    pub bitems: u64,
+    pub ctl: u64,
+    pub pending: u64,
+    pub red: u64,
+    pub part: u64,
+    pub bar: u64,
+    pub nx: f64,
+    pub ny: f64,
+    pub skin: f64,
+    pub stiffness: f64,
+    pub cg: f64,
+    pub kt: f64,
+    pub mu: f64,
+    pub gx: f64,
+    pub gy: f64,
+    pub wbx: f64,
+    pub wby: f64,
+    pub n: i64,
+    pub cap: i64,
+    pub nbx: i64,
+    pub nby: i64,
+    pub substeps: i64,
+    pub periodic: i64,
+    pub walls: i64,
+    pub contacts: i64,
+    pub buoyancy: i64,
 }
 // SAFETY: plain old data, layout as the kernel's struct (see above).
 unsafe impl DeviceRepr for DemArgs {}
 
-pub(crate) struct GpuDem {
-    pub x: CudaSlice<f64>,
-    pub v: CudaSlice<f64>,
-    pub om: CudaSlice<f64>,
-    pub rad: CudaSlice<f64>,
-    _dens: CudaSlice<f64>,
-    _motion: CudaSlice<i64>,
-    _presc: CudaSlice<f64>,
+/// Every array of the DEM state and pair list (kernels/dem.cu `DemArgs`), with U
+/// the u32 arrays, F the f64, I the i64 and L the u64 ones: host vectors from
+/// [`HostBuffers::prepare`], uploaded by [`GpuDem`], kept by cuda::host::HostDem.
+pub(crate) struct DemBuffers<U, F, I, L> {
+    pub x: F,
+    pub v: F,
+    pub om: F,
+    pub rad: F,
+    pub dens: F,
+    pub motion: I,
+    pub presc: F,
     /// Hydrodynamic force and torque (written by reduce_particle_forces / drag_force).
-    pub hforce: CudaSlice<f64>,
-    pub htorque: CudaSlice<f64>,
-    _cf: CudaSlice<f64>,
-    _ct: CudaSlice<f64>,
-    wall_hist: CudaSlice<f64>,
-    pi: [CudaSlice<u32>; 2],
-    pj: [CudaSlice<u32>; 2],
-    hist: [CudaSlice<f64>; 2],
-    _pf: CudaSlice<f64>,
-    _scratch: Vec<CudaSlice<u32>>,
-    _xb: CudaSlice<f64>,
-    ctl: CudaSlice<i64>,
-    _pending: CudaSlice<f64>,
-    _red: CudaSlice<u64>,
-    _part: CudaSlice<u32>,
-    _bar: CudaSlice<u32>,
+    pub hforce: F,
+    pub htorque: F,
+    pub cf: F,
+    pub ct: F,
+    pub wall_hist: F,
+    pub pi: [U; 2],
+    pub pj: [U; 2],
+    pub hist: [F; 2],
+    pub pf: F,
+    pub cnt: U,
+    pub off: U,
+    pub jcnt: U,
+    pub joff: U,
+    pub jlist: U,
+    pub xb: F,
+    pub bin_of: U,
+    pub bcount: U,
+    pub bstart: U,
+    pub bitems: U,
+    pub ctl: I,
+    pub pending: F,
+    pub red: L,
+    pub part: U,
+    pub bar: U,
+}
+
+pub(crate) type HostBuffers = DemBuffers<Vec<u32>, Vec<f64>, Vec<i64>, Vec<u64>>;
+type DeviceBuffers = DemBuffers<CudaSlice<u32>, CudaSlice<f64>, CudaSlice<i64>, CudaSlice<u64>>;
+
+impl HostBuffers {
+    /// The initial arrays of the particles of `pi` (restart history included) and
+    /// an empty pair list; with the scalars of `DemArgs` (pointers left 0).
+    pub fn prepare(pi: &ParticleInit, d: &Domain) -> (Self, DemArgs) {
+        let p = &pi.particles;
+        let n = p.len().max(1);
+        let flat2 = |v: &[[f64; 2]]| -> Vec<f64> {
+            let mut o: Vec<f64> = v.iter().flatten().copied().collect();
+            o.resize(2 * n, 0.0);
+            o
+        };
+        let pad = |v: &[f64], fill: f64| -> Vec<f64> {
+            let mut o = v.to_vec();
+            o.resize(n, fill);
+            o
+        };
+        let motion: Vec<i64> = p
+            .motion
+            .iter()
+            .map(|m| match m {
+                Motion::Free => 0,
+                Motion::Fixed => 1,
+                Motion::Prescribed { .. } => 2,
+                Motion::Rotating => 3,
+            })
+            .chain(std::iter::repeat(1))
+            .take(n)
+            .collect();
+        let presc: Vec<f64> = (0..n)
+            .flat_map(|k| match p.motion.get(k) {
+                Some(Motion::Prescribed { v, omega }) => [v[0], v[1], *omega],
+                _ => [0.0; 3],
+            })
+            .collect();
+        let dp = pi.dem;
+        let (nbx, nby) = bins(p, d, dp.skin.max(0.0));
+        let cap = 32 * n + 1024;
+        let z32 = |len: usize| vec![0u32; len.max(1)];
+        let z64 = |len: usize| vec![0.0f64; len.max(1)];
+        // pending history (restart): triples, applied after the first build;
+        // wall history set directly
+        let mut pending = vec![0.0];
+        let mut npending: i64 = -1;
+        let mut wall = vec![0.0; 2 * n];
+        if !pi.dem_history.is_empty() {
+            let h = &pi.dem_history;
+            let np = h[0] as usize;
+            pending = h[1..1 + 3 * np].to_vec();
+            if pending.is_empty() {
+                pending.push(0.0);
+            }
+            npending = np as i64;
+            let base = 1 + 3 * np;
+            let nw = h[base] as usize;
+            for i in 0..nw.min(n) {
+                wall[2 * i] = h[base + 1 + 2 * i];
+                wall[2 * i + 1] = h[base + 2 + 2 * i];
+            }
+        }
+        let b = Self {
+            x: flat2(&p.x),
+            v: flat2(&p.v),
+            om: pad(&p.omega, 0.0),
+            rad: pad(&p.radius, 1.0),
+            dens: pad(&p.density, 1.0),
+            motion,
+            presc,
+            hforce: flat2(&p.force),
+            htorque: pad(&p.torque, 0.0),
+            cf: z64(2 * n),
+            ct: z64(n),
+            wall_hist: wall,
+            pi: [z32(cap), z32(cap)],
+            pj: [z32(cap), z32(cap)],
+            hist: [z64(cap), z64(cap)],
+            pf: z64(4 * cap),
+            cnt: z32(n),
+            off: z32(n + 1),
+            jcnt: z32(n),
+            joff: z32(n + 1),
+            jlist: z32(cap),
+            xb: z64(2 * n),
+            bin_of: z32(n),
+            bcount: z32(nbx * nby),
+            bstart: z32(nbx * nby + 1),
+            bitems: z32(n),
+            ctl: vec![0i64, 0, 0, 0, 0, npending, 0, 0],
+            pending,
+            red: vec![0u64; 3],
+            part: z32(GRID_MAX_BLOCKS + 1),
+            bar: z32(2),
+        };
+        let args = DemArgs {
+            nx: d.nx,
+            ny: d.ny,
+            skin: dp.skin.max(0.0),
+            stiffness: dp.stiffness,
+            cg: dp.restitution.map_or(0.0, |e| dashpot_gamma(e, 1.0, 1.0)),
+            kt: dp.tangential_stiffness,
+            mu: dp.friction,
+            gx: dp.gravity[0],
+            gy: dp.gravity[1],
+            wbx: d.nx / nbx as f64,
+            wby: d.ny / nby as f64,
+            n: p.len() as i64,
+            cap: cap as i64,
+            nbx: nbx as i64,
+            nby: nby as i64,
+            substeps: dp.substeps.max(1) as i64,
+            periodic: d.periodic_x as i64,
+            walls: dp.walls as i64,
+            contacts: 1,
+            buoyancy: dp.buoyancy as i64,
+            ..DemArgs::default()
+        };
+        (b, args)
+    }
+}
+
+impl<U, F, I, L> DemBuffers<U, F, I, L> {
+    /// Every array converted (e.g. uploaded), field by field.
+    pub fn map<U2, F2, I2, L2>(
+        self,
+        mut u: impl FnMut(U) -> Result<U2>,
+        mut f: impl FnMut(F) -> Result<F2>,
+        mut i: impl FnMut(I) -> Result<I2>,
+        mut l: impl FnMut(L) -> Result<L2>,
+    ) -> Result<DemBuffers<U2, F2, I2, L2>> {
+        let [pi0, pi1] = self.pi;
+        let [pj0, pj1] = self.pj;
+        let [h0, h1] = self.hist;
+        Ok(DemBuffers {
+            x: f(self.x)?,
+            v: f(self.v)?,
+            om: f(self.om)?,
+            rad: f(self.rad)?,
+            dens: f(self.dens)?,
+            motion: i(self.motion)?,
+            presc: f(self.presc)?,
+            hforce: f(self.hforce)?,
+            htorque: f(self.htorque)?,
+            cf: f(self.cf)?,
+            ct: f(self.ct)?,
+            wall_hist: f(self.wall_hist)?,
+            pi: [u(pi0)?, u(pi1)?],
+            pj: [u(pj0)?, u(pj1)?],
+            hist: [f(h0)?, f(h1)?],
+            pf: f(self.pf)?,
+            cnt: u(self.cnt)?,
+            off: u(self.off)?,
+            jcnt: u(self.jcnt)?,
+            joff: u(self.joff)?,
+            jlist: u(self.jlist)?,
+            xb: f(self.xb)?,
+            bin_of: u(self.bin_of)?,
+            bcount: u(self.bcount)?,
+            bstart: u(self.bstart)?,
+            bitems: u(self.bitems)?,
+            ctl: i(self.ctl)?,
+            pending: f(self.pending)?,
+            red: l(self.red)?,
+            part: u(self.part)?,
+            bar: u(self.bar)?,
+        })
+    }
+
+    /// `a` with every array pointer set (all but `state`, set per launch).
+    pub fn pointers(
+        &mut self,
+        mut a: DemArgs,
+        mut u: impl FnMut(&mut U) -> u64,
+        mut f: impl FnMut(&mut F) -> u64,
+        mut i: impl FnMut(&mut I) -> u64,
+        mut l: impl FnMut(&mut L) -> u64,
+    ) -> DemArgs {
+        a.x = f(&mut self.x);
+        a.v = f(&mut self.v);
+        a.om = f(&mut self.om);
+        a.rad = f(&mut self.rad);
+        a.dens = f(&mut self.dens);
+        a.motion = i(&mut self.motion);
+        a.presc = f(&mut self.presc);
+        a.hforce = f(&mut self.hforce);
+        a.htorque = f(&mut self.htorque);
+        a.cf = f(&mut self.cf);
+        a.ct = f(&mut self.ct);
+        a.wall_hist = f(&mut self.wall_hist);
+        a.pi = [u(&mut self.pi[0]), u(&mut self.pi[1])];
+        a.pj = [u(&mut self.pj[0]), u(&mut self.pj[1])];
+        a.hist = [f(&mut self.hist[0]), f(&mut self.hist[1])];
+        a.pf = f(&mut self.pf);
+        a.cnt = u(&mut self.cnt);
+        a.off = u(&mut self.off);
+        a.jcnt = u(&mut self.jcnt);
+        a.joff = u(&mut self.joff);
+        a.jlist = u(&mut self.jlist);
+        a.xb = f(&mut self.xb);
+        a.bin_of = u(&mut self.bin_of);
+        a.bcount = u(&mut self.bcount);
+        a.bstart = u(&mut self.bstart);
+        a.bitems = u(&mut self.bitems);
+        a.ctl = i(&mut self.ctl);
+        a.pending = f(&mut self.pending);
+        a.red = l(&mut self.red);
+        a.part = u(&mut self.part);
+        a.bar = u(&mut self.bar);
+        a
+    }
+}
+
+pub(crate) struct GpuDem {
+    pub b: DeviceBuffers,
     args: DemArgs,
     /// Run on the cooperative grid (`dem_step_grid`).
     pub grid: bool,
@@ -139,169 +367,37 @@ impl GpuDem {
         frozen: Option<(&[f64], &[f64])>,
         opts: CudaOptions,
     ) -> Result<Self> {
-        let p = &pi.particles;
-        let n = p.len().max(1);
-        let flat2 = |v: &[[f64; 2]]| -> Vec<f64> {
-            let mut o: Vec<f64> = v.iter().flatten().copied().collect();
-            o.resize(2 * n, 0.0);
-            o
-        };
-        let pad = |v: &[f64], fill: f64| -> Vec<f64> {
-            let mut o = v.to_vec();
-            o.resize(n, fill);
-            o
-        };
-        let up = |v: &[f64]| stream.clone_htod(v).cx("DEM upload");
-        let motion: Vec<i64> = p
-            .motion
-            .iter()
-            .map(|m| match m {
-                Motion::Free => 0,
-                Motion::Fixed => 1,
-                Motion::Prescribed { .. } => 2,
-                Motion::Rotating => 3,
-            })
-            .chain(std::iter::repeat(1))
-            .take(n)
-            .collect();
-        let presc: Vec<f64> = (0..n)
-            .flat_map(|k| match p.motion.get(k) {
-                Some(Motion::Prescribed { v, omega }) => [v[0], v[1], *omega],
-                _ => [0.0; 3],
-            })
-            .collect();
-        let dp = pi.dem;
-        let (nbx, nby) = bins(p, d, dp.skin.max(0.0));
-        let cap = 32 * n + 1024;
-        let z32 = |len: usize| stream.alloc_zeros::<u32>(len.max(1)).cx("DEM pair list");
-        let z64 = |len: usize| stream.alloc_zeros::<f64>(len.max(1)).cx("DEM pair list");
-        // pending history (restart): triples, applied after the first build;
-        // wall history set directly
-        let mut pending = vec![0.0];
-        let mut npending: i64 = -1;
-        let mut wall = vec![0.0; 2 * n];
-        if !pi.dem_history.is_empty() {
-            let h = &pi.dem_history;
-            let np = h[0] as usize;
-            pending = h[1..1 + 3 * np].to_vec();
-            if pending.is_empty() {
-                pending.push(0.0);
-            }
-            npending = np as i64;
-            let base = 1 + 3 * np;
-            let nw = h[base] as usize;
-            for i in 0..nw.min(n) {
-                wall[2 * i] = h[base + 1 + 2 * i];
-                wall[2 * i + 1] = h[base + 2 + 2 * i];
-            }
-        }
-        let ctl = stream
-            .clone_htod(&[0i64, 0, 0, 0, 0, npending, 0, 0])
-            .cx("DEM")?;
-        let scratch = vec![
-            z32(n)?,             // cnt
-            z32(n + 1)?,         // off
-            z32(n)?,             // jcnt
-            z32(n + 1)?,         // joff
-            z32(cap)?,           // jlist
-            z32(n)?,             // bin_of
-            z32(nbx * nby)?,     // bcount
-            z32(nbx * nby + 1)?, // bstart
-            z32(n)?,             // bitems
-        ];
-        let g = Self {
-            x: up(&flat2(&p.x))?,
-            v: up(&flat2(&p.v))?,
-            om: up(&pad(&p.omega, 0.0))?,
-            rad: up(&pad(&p.radius, 1.0))?,
-            _dens: up(&pad(&p.density, 1.0))?,
-            _motion: stream.clone_htod(&motion).cx("DEM upload")?,
-            _presc: up(&presc)?,
-            hforce: up(&flat2(&p.force))?,
-            htorque: up(&pad(&p.torque, 0.0))?,
-            _cf: z64(2 * n)?,
-            _ct: z64(n)?,
-            wall_hist: up(&wall)?,
-            pi: [z32(cap)?, z32(cap)?],
-            pj: [z32(cap)?, z32(cap)?],
-            hist: [z64(cap)?, z64(cap)?],
-            _pf: z64(4 * cap)?,
-            _scratch: scratch,
-            _xb: z64(2 * n)?,
-            ctl,
-            _pending: up(&pending)?,
-            _red: stream.alloc_zeros::<u64>(3).cx("DEM")?,
-            _part: z32(GRID_MAX_BLOCKS + 1)?,
-            _bar: z32(2)?,
-            args: DemArgs::default(),
-            grid: opts
-                .dem_grid
-                .unwrap_or(p.len() as i64 >= GRID_MIN_PARTICLES),
+        let (host, scalars) = HostBuffers::prepare(pi, d);
+        let mut b = host.map(
+            |v| stream.clone_htod(&v).cx("DEM upload"),
+            |v| stream.clone_htod(&v).cx("DEM upload"),
+            |v| stream.clone_htod(&v).cx("DEM upload"),
+            |v| stream.clone_htod(&v).cx("DEM upload"),
+        )?;
+        let s = stream;
+        let args = b.pointers(
+            scalars,
+            |v| ptr(v, s),
+            |v| ptr(v, s),
+            |v| ptr(v, s),
+            |v| ptr(v, s),
+        );
+        let n = pi.particles.len();
+        Ok(Self {
+            b,
+            args,
+            grid: opts.dem_grid.unwrap_or(n as i64 >= GRID_MIN_PARTICLES),
             grid_blocks: 0,
-            threads: (p.len().max(64).next_power_of_two() as u32).min(512),
+            threads: (n.max(64).next_power_of_two() as u32).min(512),
             stage: opts.dem_stage,
             frozen: match frozen {
-                Some((u, rho)) => Some((up(u)?, up(rho)?)),
+                Some((u, rho)) => Some((
+                    stream.clone_htod(u).cx("DEM upload")?,
+                    stream.clone_htod(rho).cx("DEM upload")?,
+                )),
                 None => None,
             },
-        };
-        let mut g = g;
-        let s = stream;
-        g.args = DemArgs {
-            x: ptr(&g.x, s),
-            v: ptr(&g.v, s),
-            om: ptr(&g.om, s),
-            rad: ptr(&g.rad, s),
-            dens: ptr(&g._dens, s),
-            motion: ptr(&g._motion, s),
-            presc: ptr(&g._presc, s),
-            hforce: ptr(&g.hforce, s),
-            htorque: ptr(&g.htorque, s),
-            cf: ptr(&g._cf, s),
-            ct: ptr(&g._ct, s),
-            wall_hist: ptr(&g.wall_hist, s),
-            state: 0,
-            pi: [ptr(&g.pi[0], s), ptr(&g.pi[1], s)],
-            pj: [ptr(&g.pj[0], s), ptr(&g.pj[1], s)],
-            hist: [ptr(&g.hist[0], s), ptr(&g.hist[1], s)],
-            pf: ptr(&g._pf, s),
-            cnt: ptr(&g._scratch[0], s),
-            off: ptr(&g._scratch[1], s),
-            jcnt: ptr(&g._scratch[2], s),
-            joff: ptr(&g._scratch[3], s),
-            jlist: ptr(&g._scratch[4], s),
-            xb: ptr(&g._xb, s),
-            bin_of: ptr(&g._scratch[5], s),
-            bcount: ptr(&g._scratch[6], s),
-            bstart: ptr(&g._scratch[7], s),
-            bitems: ptr(&g._scratch[8], s),
-            ctl: ptr(&g.ctl, s),
-            pending: ptr(&g._pending, s),
-            red: ptr(&g._red, s),
-            part: ptr(&g._part, s),
-            bar: ptr(&g._bar, s),
-            nx: d.nx,
-            ny: d.ny,
-            skin: dp.skin.max(0.0),
-            stiffness: dp.stiffness,
-            cg: dp.restitution.map_or(0.0, |e| dashpot_gamma(e, 1.0, 1.0)),
-            kt: dp.tangential_stiffness,
-            mu: dp.friction,
-            gx: dp.gravity[0],
-            gy: dp.gravity[1],
-            wbx: d.nx / nbx as f64,
-            wby: d.ny / nby as f64,
-            n: p.len() as i64,
-            cap: cap as i64,
-            nbx: nbx as i64,
-            nby: nby as i64,
-            substeps: dp.substeps.max(1) as i64,
-            periodic: d.periodic_x as i64,
-            walls: dp.walls as i64,
-            contacts: 1,
-            buoyancy: dp.buoyancy as i64,
-        };
-        Ok(g)
+        })
     }
 
     /// `dem_step` (one block) or `dem_step_grid` (cooperative grid) kernel: one
@@ -410,11 +506,11 @@ impl GpuDem {
             .arg(&cd)
             .arg(&nu)
             .arg(&n)
-            .arg(&self.x)
-            .arg(&self.v)
-            .arg(&self.rad)
-            .arg(&mut self.hforce)
-            .arg(&mut self.htorque);
+            .arg(&self.b.x)
+            .arg(&self.b.v)
+            .arg(&self.b.rad)
+            .arg(&mut self.b.hforce)
+            .arg(&mut self.b.htorque);
         unsafe { b.launch(cfg) }.cx("launching drag_force")?;
         Ok(())
     }
@@ -422,7 +518,7 @@ impl GpuDem {
     /// Fails when a pair-list build overflowed its capacity (checked where the
     /// host waits anyway).
     pub fn check(&self, stream: &Arc<CudaStream>) -> Result<()> {
-        let c: Vec<i64> = stream.clone_dtoh(&self.ctl).cx("DEM state")?;
+        let c: Vec<i64> = stream.clone_dtoh(&self.b.ctl).cx("DEM state")?;
         stream.synchronize().cx("DEM state")?;
         if c[4] != 0 {
             bail!(
@@ -437,51 +533,74 @@ impl GpuDem {
     /// Positions, velocities and hydrodynamic forces into the host particles.
     pub fn download(&self, stream: &Arc<CudaStream>, p: &mut Particles) -> Result<()> {
         self.check(stream)?;
-        let n = p.len();
-        let x: Vec<f64> = stream.clone_dtoh(&self.x).cx("DEM state")?;
-        let v: Vec<f64> = stream.clone_dtoh(&self.v).cx("DEM state")?;
-        let om: Vec<f64> = stream.clone_dtoh(&self.om).cx("DEM state")?;
-        let f: Vec<f64> = stream.clone_dtoh(&self.hforce).cx("DEM state")?;
-        let t: Vec<f64> = stream.clone_dtoh(&self.htorque).cx("DEM state")?;
+        let x: Vec<f64> = stream.clone_dtoh(&self.b.x).cx("DEM state")?;
+        let v: Vec<f64> = stream.clone_dtoh(&self.b.v).cx("DEM state")?;
+        let om: Vec<f64> = stream.clone_dtoh(&self.b.om).cx("DEM state")?;
+        let f: Vec<f64> = stream.clone_dtoh(&self.b.hforce).cx("DEM state")?;
+        let t: Vec<f64> = stream.clone_dtoh(&self.b.htorque).cx("DEM state")?;
         stream.synchronize().cx("DEM state")?;
-        for k in 0..n {
-            p.x[k] = [x[2 * k], x[2 * k + 1]];
-            p.v[k] = [v[2 * k], v[2 * k + 1]];
-            p.omega[k] = om[k];
-            p.force[k] = [f[2 * k], f[2 * k + 1]];
-            p.torque[k] = t[k];
-        }
+        particles_from(&x, &v, &om, &f, &t, p);
         Ok(())
     }
 
     /// Tangential history in `Dem::history`'s format.
     pub fn history(&self, stream: &Arc<CudaStream>) -> Result<Vec<f64>> {
-        let c: Vec<i64> = stream.clone_dtoh(&self.ctl).cx("DEM state")?;
+        let c: Vec<i64> = stream.clone_dtoh(&self.b.ctl).cx("DEM state")?;
         stream.synchronize().cx("DEM state")?;
-        let n = self.args.n as usize;
-        let mut out = vec![0.0];
-        if c[2] != 0 {
-            let cur = c[0] as usize;
-            let np = c[1] as usize;
-            let pi: Vec<u32> = stream.clone_dtoh(&self.pi[cur]).cx("DEM state")?;
-            let pj: Vec<u32> = stream.clone_dtoh(&self.pj[cur]).cx("DEM state")?;
-            let h: Vec<f64> = stream.clone_dtoh(&self.hist[cur]).cx("DEM state")?;
-            stream.synchronize().cx("DEM state")?;
-            for k in 0..np {
-                if h[k] != 0.0 {
-                    out.extend([f64::from(pi[k]), f64::from(pj[k]), h[k]]);
-                }
+        let cur = c[0] as usize;
+        let get32 = |s: &CudaSlice<u32>| stream.clone_dtoh(s).cx("DEM state");
+        let (pi, pj) = (get32(&self.b.pi[cur])?, get32(&self.b.pj[cur])?);
+        let h: Vec<f64> = stream.clone_dtoh(&self.b.hist[cur]).cx("DEM state")?;
+        let w: Vec<f64> = stream.clone_dtoh(&self.b.wall_hist).cx("DEM state")?;
+        stream.synchronize().cx("DEM state")?;
+        Ok(history_of(self.args.n as usize, &c, &pi, &pj, &h, &w))
+    }
+}
+
+/// The tangential history in `Dem::history`'s format from the DEM arrays: ctl,
+/// the current pair buffers (pi, pj, hist) and the wall history.
+pub(crate) fn history_of(
+    n: usize,
+    ctl: &[i64],
+    pi: &[u32],
+    pj: &[u32],
+    h: &[f64],
+    wall: &[f64],
+) -> Vec<f64> {
+    let mut out = vec![0.0];
+    let built = ctl[2] != 0;
+    if built {
+        for k in 0..ctl[1] as usize {
+            if h[k] != 0.0 {
+                out.extend([f64::from(pi[k]), f64::from(pj[k]), h[k]]);
             }
         }
-        out[0] = ((out.len() - 1) / 3) as f64;
-        if c[2] != 0 {
-            let w: Vec<f64> = stream.clone_dtoh(&self.wall_hist).cx("DEM state")?;
-            stream.synchronize().cx("DEM state")?;
-            out.push(n as f64);
-            out.extend(&w[..2 * n]);
-        } else {
-            out.push(0.0);
-        }
-        Ok(out)
+    }
+    out[0] = ((out.len() - 1) / 3) as f64;
+    if built {
+        out.push(n as f64);
+        out.extend(&wall[..2 * n]);
+    } else {
+        out.push(0.0);
+    }
+    out
+}
+
+/// Positions, velocities, angular velocities and hydrodynamic forces of the DEM
+/// arrays into the host particles.
+pub(crate) fn particles_from(
+    x: &[f64],
+    v: &[f64],
+    om: &[f64],
+    f: &[f64],
+    t: &[f64],
+    p: &mut Particles,
+) {
+    for k in 0..p.len() {
+        p.x[k] = [x[2 * k], x[2 * k + 1]];
+        p.v[k] = [v[2 * k], v[2 * k + 1]];
+        p.omega[k] = om[k];
+        p.force[k] = [f[2 * k], f[2 * k + 1]];
+        p.torque[k] = t[k];
     }
 }

@@ -1,14 +1,19 @@
-//! The fluid and PSC kernels' own source (kernels/lbm.cu, kernels/psc.cu) compiled
-//! for the CPU by the C++ compiler (kernels/host/host.cpp, build.rs) and launched
-//! serially: a check of the kernel source against the CPU reference on machines
-//! without a GPU (tests/host_kernels.rs). Every launch runs its blocks and threads
-//! one after the other; the per-particle kernels, which use __syncthreads, get one
-//! thread per block. What this does not check: launch configurations, the index
-//! width, FMA contraction, the streams and events, the DEM kernels; the parity
-//! tests on a card (tests/cuda_parity.rs) do.
-use super::particles::{kernel_method, OVERFLOW_CAP};
+//! The kernels' own source (kernels/lbm.cu, psc.cu, dem.cu) compiled for the CPU
+//! by the C++ compiler (kernels/host/host.cpp, build.rs) and launched serially: a
+//! check of the kernel source against the CPU reference on machines without a GPU
+//! (tests/host_kernels.rs). Every launch runs its blocks and threads one after the
+//! other; the kernels that use __syncthreads get one thread per block, and the
+//! DEM one block (`dem_step`, unstaged, or `dem_step_grid` as a grid of one).
+//! What this does not check: launch configurations and several threads or blocks
+//! at once, the index width, FMA contraction, the streams and events, the DEM's
+//! shared-memory staging; the parity tests on a card (tests/cuda_parity.rs) do.
+use super::dem::{history_of, particles_from, DemArgs, HostBuffers};
+use super::particles::{drag_law_code, kernel_method, OVERFLOW_CAP};
+use crate::engine::ParticleInit;
 use crate::params::{LbmParams, ParticleState, PSC_SLOTS};
+use crate::particles::dem::{Domain, Particles};
 use crate::particles::geometry::SolidFractionMethod;
+use crate::particles::ParticleModel;
 use anyhow::{ensure, Result};
 
 const SLOTS: usize = PSC_SLOTS as usize;
@@ -88,6 +93,11 @@ mod ffi {
         host_reduce_particle_forces_f64
     );
     import! {
+        fn host_dem_step(a: *const super::DemArgs, grid: i32);
+        fn host_drag_force_f64(
+            u: *const f64, rho: *const f64, nx: i64, ny: i64, periodic: i32, law: i32, cd: f64, nu: f64,
+            n: i64, x: *const f64, v: *const f64, rad: *const f64, force: *mut f64, torque: *mut f64
+        );
         fn host_psc_clear(
             bbox: *const [i32; 4], np: i32, nx: i32, raw_count: *mut u32, count: *mut u8,
             ovf_n: *mut u32
@@ -447,5 +457,133 @@ impl<T: HostReal> HostPsc<T> {
             )
         };
         self.raw_clean = true;
+    }
+}
+
+/// The DEM kernels (`dem_step`, `dem_step_grid`) on host copies of the arrays
+/// that the CUDA engine's GpuDem keeps on the device (src/cuda/dem.rs
+/// `HostBuffers`, the same preparation).
+pub struct HostDem {
+    b: HostBuffers,
+    args: DemArgs,
+    state: Vec<ParticleState>,
+    grid: bool,
+}
+
+impl HostDem {
+    /// The particles of `pi` in `d`; `grid`: run `dem_step_grid` (else `dem_step`).
+    pub fn new(pi: &ParticleInit, d: &Domain, grid: bool) -> Result<Self> {
+        ensure!(available(), NOT_BUILT);
+        let (mut b, scalars) = HostBuffers::prepare(pi, d);
+        // heap buffers: the pointers stay valid while `b` lives and is not resized
+        let args = b.pointers(
+            scalars,
+            |v| v.as_mut_ptr() as u64,
+            |v| v.as_mut_ptr() as u64,
+            |v| v.as_mut_ptr() as u64,
+            |v| v.as_mut_ptr() as u64,
+        );
+        let n = pi.particles.len().max(1);
+        Ok(Self {
+            b,
+            args,
+            state: vec![ParticleState::default(); n],
+            grid,
+        })
+    }
+
+    /// Sets the hydrodynamic force and torque the next steps hold (what
+    /// reduce_particle_forces or drag_force write on the device).
+    pub fn set_hydrodynamic(&mut self, force: &[[f64; 2]], torque: &[f64]) {
+        for (k, f) in force.iter().enumerate() {
+            self.b.hforce[2 * k] = f[0];
+            self.b.hforce[2 * k + 1] = f[1];
+        }
+        self.b.htorque[..torque.len()].copy_from_slice(torque);
+    }
+
+    /// One LBM step of DEM sub-steps (`contacts`: four-way); fails when the pair
+    /// list overflowed its capacity.
+    pub fn dem_step(&mut self, contacts: bool) -> Result<()> {
+        if self.args.n == 0 {
+            return Ok(());
+        }
+        let mut a = self.args;
+        a.state = self.state.as_mut_ptr() as u64;
+        a.contacts = contacts as i64;
+        // SAFETY: every pointer of `a` is a live buffer of `self.b` or `self.state`,
+        // sized by HostBuffers::prepare as the kernel expects
+        unsafe { ffi::host_dem_step(&a, self.grid as i32) };
+        ensure!(
+            self.b.ctl[4] == 0,
+            "the DEM pair list needs {} pairs, more than its capacity {}",
+            self.b.ctl[4],
+            self.args.cap
+        );
+        Ok(())
+    }
+
+    /// Positions, velocities and hydrodynamic forces into `p`.
+    pub fn particles_into(&self, p: &mut Particles) {
+        let b = &self.b;
+        particles_from(&b.x, &b.v, &b.om, &b.hforce, &b.htorque, p);
+    }
+
+    /// The particle states the kernel wrote for the PSC kernels.
+    pub fn states(&self) -> &[ParticleState] {
+        &self.state[..self.args.n as usize]
+    }
+
+    /// Tangential history in `Dem::history`'s format.
+    pub fn history(&self) -> Vec<f64> {
+        let b = &self.b;
+        let cur = b.ctl[0] as usize;
+        history_of(
+            self.args.n as usize,
+            &b.ctl,
+            &b.pi[cur],
+            &b.pj[cur],
+            &b.hist[cur],
+            &b.wall_hist,
+        )
+    }
+
+    /// The kernel `drag_force_f64` with the drag law of `m` on fields u (2 per
+    /// cell) and rho of an nx x ny lattice: the one-way force on each particle
+    /// into the held hydrodynamic force (torque zero).
+    pub fn drag_force(
+        &mut self,
+        m: &ParticleModel,
+        u: &[f64],
+        rho: &[f64],
+        nx: usize,
+        ny: usize,
+        periodic: bool,
+    ) -> Result<()> {
+        ensure!(
+            u.len() == 2 * nx * ny && rho.len() == nx * ny,
+            "drag_force: fields of the wrong size"
+        );
+        let b = &mut self.b;
+        // SAFETY: sizes checked; x, v, rad, hforce and htorque hold n particles
+        unsafe {
+            ffi::host_drag_force_f64(
+                u.as_ptr(),
+                rho.as_ptr(),
+                nx as i64,
+                ny as i64,
+                periodic as i32,
+                drag_law_code(m.drag),
+                m.drag_coefficient,
+                m.nu_lb,
+                self.args.n,
+                b.x.as_ptr(),
+                b.v.as_ptr(),
+                b.rad.as_ptr(),
+                b.hforce.as_mut_ptr(),
+                b.htorque.as_mut_ptr(),
+            )
+        };
+        Ok(())
     }
 }

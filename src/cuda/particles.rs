@@ -36,6 +36,15 @@ fn part_threads(p: &Particles) -> u32 {
     (side * side).next_power_of_two().clamp(32, PART_THREADS)
 }
 
+/// The `law` argument of the drag_force kernels (kernels/dem.cu).
+pub(crate) fn drag_law_code(law: crate::case::DragLaw) -> i32 {
+    match law {
+        crate::case::DragLaw::Constant => 0,
+        crate::case::DragLaw::Stokes => 1,
+        crate::case::DragLaw::SchillerNaumann => 2,
+    }
+}
+
 /// The kernels' (method, argument) of a solid-fraction method. Polygons: 3 is the
 /// sector-clipping form (kernels/psc.cu), equal to the CPU's to round-off; 1
 /// (`polygon_mirror`) the CPU's own algorithm.
@@ -332,7 +341,7 @@ impl<T: Real> CudaEngine<T> {
         let np = cp.particles.len();
         let npi = np as i32;
         let (force, torque) = match cp.gpu.as_mut() {
-            Some(g) => (&mut g.hforce, &mut g.htorque),
+            Some(g) => (&mut g.b.hforce, &mut g.b.htorque),
             None => (&mut cp.force, &mut cp.torque),
         };
         unsafe {
@@ -380,11 +389,7 @@ impl<T: Real> CudaEngine<T> {
         self.particles_wait_fluid()?;
         if let Some(cp) = self.parts.as_mut().filter(|cp| cp.gpu.is_some()) {
             let m = cp.model;
-            let law = match m.drag {
-                crate::case::DragLaw::Constant => 0,
-                crate::case::DragLaw::Stokes => 1,
-                crate::case::DragLaw::SchillerNaumann => 2,
-            };
+            let law = drag_law_code(m.drag);
             let g = cp.gpu.as_mut().expect("gpu dem");
             g.drag_force::<T>(
                 &self.pstream,
