@@ -657,14 +657,7 @@ fn gpu_dem_matches_cpu_dem() {
             BOUNDARY_Y_WALLS,
             false,
         );
-        let placed = disk_rows(99, 40, 8, [7.5, 8.0], 0.02);
-        let mut pi = particle_init(p, SolidFractionMethod::Exact, Coupling::FourWay, &placed);
-        pi.dem.gravity = [0.0, -2e-4];
-        pi.dem.stiffness = 0.2;
-        for k in 0..pi.particles.len() {
-            pi.particles.force[k] = [1e-4 * (k as f64 - 20.0), 0.0];
-            pi.particles.torque[k] = 1e-5;
-        }
+        let pi = settling_disks(p);
         let f = vec![0.0; Q * (nx * ny) as usize];
         for stage in [true, false] {
             // per-particle arrays staged in shared memory (n <= 240) or not

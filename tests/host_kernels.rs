@@ -439,14 +439,7 @@ fn dem_kernels_match_cpu_dem() {
             BOUNDARY_X_INLET_OUTLET
         };
         let p = params(nx, ny, COLLISION_BGK, bx, BOUNDARY_Y_WALLS, false);
-        let placed = disk_rows(99, 40, 8, [7.5, 8.0], 0.02);
-        let mut pi = particle_init(p, SolidFractionMethod::Exact, Coupling::FourWay, &placed);
-        pi.dem.gravity = [0.0, -2e-4];
-        pi.dem.stiffness = 0.2;
-        for k in 0..pi.particles.len() {
-            pi.particles.force[k] = [1e-4 * (k as f64 - 20.0), 0.0];
-            pi.particles.torque[k] = 1e-5;
-        }
+        let pi = settling_disks(p);
         let d = particle_domain(&p, Some(&pi.model));
         for grid in [false, true] {
             let mut cpu = pi.particles.clone();

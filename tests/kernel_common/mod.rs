@@ -175,3 +175,17 @@ pub fn disk_rows(
         })
         .collect()
 }
+
+/// 40 four-way disks settling under gravity in rows, stiff springs, held
+/// hydrodynamic forces and torques: the DEM comparison set.
+pub fn settling_disks(p: LbmParams) -> ParticleInit {
+    let placed = disk_rows(99, 40, 8, [7.5, 8.0], 0.02);
+    let mut pi = particle_init(p, SolidFractionMethod::Exact, Coupling::FourWay, &placed);
+    pi.dem.gravity = [0.0, -2e-4];
+    pi.dem.stiffness = 0.2;
+    for k in 0..pi.particles.len() {
+        pi.particles.force[k] = [1e-4 * (k as f64 - 20.0), 0.0];
+        pi.particles.torque[k] = 1e-5;
+    }
+    pi
+}
