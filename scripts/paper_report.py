@@ -57,9 +57,10 @@ def load(run_dir):
     d["log"] = open(log).read() if os.path.exists(log) else ""
     # a run resumed from its checkpoint (scripts/paper.sh) logs one "ran" line per part
     parts = re.findall(r"ran (\d+) steps .* in ([0-9.]+) s: ([0-9.]+) MLUPS", d["log"])
+    # MLUPS x seconds is each part's count of fluid updates (one-way runs update the
+    # fluid only up to insertion, so their steps are not the count)
     d["wall_s"] = sum(float(p[1]) for p in parts) if parts else float("nan")
-    d["mlups"] = (sum(float(p[0]) for p in parts) / sum(float(p[0]) / float(p[2]) for p in parts)
-                  if parts and all(float(p[2]) > 0 for p in parts) else float("nan"))
+    d["mlups"] = sum(float(p[2]) * float(p[1]) for p in parts) / d["wall_s"] if parts and d["wall_s"] > 0 else float("nan")
     m = re.search(r"engine: (.*)", d["log"])
     d["engine"] = m.group(1).strip() if m else "?"
     return d
