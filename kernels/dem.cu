@@ -68,6 +68,7 @@ struct DemArgs {
   unsigned *bar;           /* grid team: barrier [arrived, generation], arrived 0 between uses */
   /* scalars */
   double nx, ny, skin, stiffness, cg, kt, mu, gx, gy, wbx, wby;
+  double uw0, uw1; /* x velocities of the walls y = 0 and y = ny (tangential contact) */
   long long n, cap, nbx, nby, substeps, periodic, walls, contacts, buoyancy;
 };
 
@@ -537,7 +538,7 @@ __device__ void compute_forces(const DemArgs &a, Team &t, double dt, After after
         const double vn = nys * a.v[2 * p + 1];
         double f_n = k * delta;
         if (a.cg > 0.0) f_n -= a.cg * sqrt(mass(a, p) * k) * vn;
-        const double vt = -nys * a.v[2 * p] - a.om[p] * r;
+        const double vt = -nys * (a.v[2 * p] - (w == 0 ? a.uw0 : a.uw1)) - a.om[p] * r; /* relative to the moving wall */
         double xi = a.wall_hist[2 * p + w];
         const double f_t = tangential_force(a.kt, a.mu, f_n, xi, vt, dt);
         a.wall_hist[2 * p + w] = xi;

@@ -5,7 +5,7 @@
 //! range with a message that names the key, the value and what is allowed.
 //! Unit conversion is not done here but in `units`.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// An input error: which key, what value, what is allowed.
@@ -28,14 +28,21 @@ pub enum CaseError {
 
 /// Builds a [`CaseError::Invalid`].
 pub fn invalid(key: &str, value: impl std::fmt::Display, allowed: impl Into<String>) -> CaseError {
+    let mut value = value.to_string();
+    // a number of many digits (1e308 written out) reads in exponent form
+    if value.len() > 20 {
+        if let Ok(v) = value.parse::<f64>() {
+            value = num(v);
+        }
+    }
     CaseError::Invalid {
         key: key.to_string(),
-        value: value.to_string(),
+        value,
         allowed: allowed.into(),
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Case {
     /// Free text shown by `check` and stored in the output.
@@ -49,7 +56,7 @@ pub struct Case {
     pub output: OutputSpec,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum VelocityKind {
     /// The velocity is the cross-section mean.
@@ -59,7 +66,7 @@ pub enum VelocityKind {
 }
 
 /// Physical description in SI units (Table 1 of the paper).
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Physical {
     /// Channel width W (m), the y extent.
@@ -91,28 +98,28 @@ fn default_density() -> f64 {
     1.205
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Collision {
     Bgk,
     Trt,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum BoundaryX {
     Periodic,
     InletOutlet,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum BoundaryY {
     Walls,
     Periodic,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum InletProfile {
     Parabolic,
@@ -120,7 +127,7 @@ pub enum InletProfile {
 }
 
 /// What drives the flow.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Drive {
     /// The velocity inlet (needs boundary_x = "inlet-outlet").
@@ -133,7 +140,7 @@ pub enum Drive {
 }
 
 /// Initial fluid state.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Initial {
     /// At rest, density 1.
@@ -149,7 +156,7 @@ pub enum Initial {
 }
 
 /// Numerical choices.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Numerical {
     /// Lattice cells across the channel width (ny). dx = width / cells_across.
@@ -232,7 +239,7 @@ fn default_check_every() -> u64 {
 }
 
 /// Coupling model between particles and fluid.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Coupling {
     /// Frozen flow, drag law on the particles, no feedback.
@@ -243,7 +250,7 @@ pub enum Coupling {
     FourWay,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DragLaw {
     /// F = 1/2 C_D A rho |v| v with a constant C_D (the paper: 1.2).
@@ -254,7 +261,7 @@ pub enum DragLaw {
     SchillerNaumann,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum FractionMethod {
     Polygon,
@@ -262,7 +269,7 @@ pub enum FractionMethod {
     Supersample,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum PscWeight {
     /// B = eps (tau - 1/2) / ((1 - eps) + (tau - 1/2)) (Noble & Torczynski; the paper's).
@@ -272,7 +279,7 @@ pub enum PscWeight {
 }
 
 /// One explicitly placed particle (validation cases).
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlacedParticle {
     /// Centre (m).
@@ -294,7 +301,7 @@ fn default_motion() -> String {
 }
 
 /// Particles, drawn from a seeded generator or placed one by one.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ParticlesSpec {
     pub coupling: Coupling,
@@ -422,7 +429,7 @@ fn default_cd() -> f64 {
 }
 
 /// Output choices.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
     /// Output folder. Default "out/<case file stem>".
@@ -486,7 +493,13 @@ impl Case {
                 "must be >= 0 (m/s); the flow runs in +x",
             ));
         }
-        positive("physical.density", ph.density)?;
+        at_most("physical.density", ph.density, MAX_DENSITY, "kg/m^3")?;
+        for (k, &w) in ph.wall_velocity.iter().enumerate() {
+            finite(&format!("physical.wall_velocity[{k}]"), w)?;
+        }
+        for (k, &g) in ph.gravity.iter().enumerate() {
+            finite(&format!("physical.gravity[{k}]"), g)?;
+        }
         match (ph.reynolds, ph.viscosity) {
             (Some(re), None) => positive("physical.reynolds", re)?,
             (None, Some(nu)) => positive("physical.viscosity", nu)?,
@@ -513,15 +526,18 @@ impl Case {
             ));
         }
         let nm = &self.numerical;
-        if nm.cells_across < 2 {
+        if !(2..=MAX_CELLS_PER_AXIS).contains(&nm.cells_across) {
             return Err(invalid(
                 "numerical.cells_across",
                 nm.cells_across,
-                "must be an integer >= 2",
+                format!("must be an integer >= 2 and <= {MAX_CELLS_PER_AXIS}"),
             ));
         }
-        positive("numerical.trt_magic", nm.trt_magic)?;
-        positive("numerical.mach_limit", nm.mach_limit)?;
+        // Lambda = (tau+ - 1/2)(tau- - 1/2): 1/4 (stability), 3/16 (walls), 1/12 (advection)
+        // are the values in use; far above 1 the odd relaxation all but stops.
+        in_range("numerical.trt_magic", nm.trt_magic, 0.0, false, 10.0)?;
+        // LBM is a low-Mach method: its equilibrium is a second-order expansion in Ma.
+        in_range("numerical.mach_limit", nm.mach_limit, 0.0, false, 1.0)?;
         match (nm.lattice_velocity, nm.tau) {
             (Some(u), None) => {
                 positive("numerical.lattice_velocity", u)?;
@@ -535,11 +551,13 @@ impl Case {
             }
             (None, Some(t)) => {
                 finite("numerical.tau", t)?;
-                if t <= 0.5 {
+                if t <= 0.5 || t > MAX_TAU {
                     return Err(invalid(
                         "numerical.tau",
                         t,
-                        "must be > 0.5 (the viscosity (tau - 1/2)/3 must be positive)",
+                        format!(
+                            "must be > 0.5 and at most {MAX_TAU} (the viscosity (tau - 1/2)/3 must be positive; BGK wall errors grow as tau^2)"
+                        ),
                     ));
                 }
             }
@@ -569,6 +587,13 @@ impl Case {
                     "give exactly one of steps and time",
                 ))
             }
+            (Some(n), None) if n > MAX_STEPS => {
+                return Err(invalid(
+                    "numerical.steps",
+                    n,
+                    format!("must be at most {MAX_STEPS:e}"),
+                ));
+            }
             (None, Some(t)) => positive("numerical.time", t)?,
             (None, None) => {
                 return Err(invalid(
@@ -586,11 +611,15 @@ impl Case {
                 "must be \"f32\" or \"f64\"",
             ));
         }
-        if !(nm.rho_range[0] > 0.0 && nm.rho_range[0] < 1.0 && nm.rho_range[1] > 1.0) {
+        if !(nm.rho_range[0] > 0.0
+            && nm.rho_range[0] < 1.0
+            && nm.rho_range[1] > 1.0
+            && nm.rho_range[1].is_finite())
+        {
             return Err(invalid(
                 "numerical.rho_range",
                 format!("{:?}", nm.rho_range),
-                "must be [lo, hi] with 0 < lo < 1 < hi",
+                "must be [lo, hi] with 0 < lo < 1 < hi, hi finite",
             ));
         }
         if nm.check_every == 0 {
@@ -657,9 +686,20 @@ impl Case {
 impl ParticlesSpec {
     fn validate(&self) -> Result<(), CaseError> {
         positive("particles.diameter", self.diameter)?;
-        positive("particles.density", self.density)?;
-        if self.substeps == 0 {
-            return Err(invalid("particles.substeps", 0, "must be an integer >= 1"));
+        at_most("particles.density", self.density, MAX_DENSITY, "kg/m^3")?;
+        if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
+            return Err(invalid(
+                "particles.substeps",
+                self.substeps,
+                format!("must be an integer >= 1 and <= {MAX_SUBSTEPS}"),
+            ));
+        }
+        if self.count == Some(0) {
+            return Err(invalid(
+                "particles.count",
+                0,
+                "must be >= 1 (leave out [particles] for a fluid-only run)",
+            ));
         }
         if self.count.is_some() && self.volume_fraction.is_some() {
             return Err(invalid(
@@ -691,19 +731,27 @@ impl ParticlesSpec {
                 "must be in [0, 1]",
             ));
         }
-        finite("particles.velocity_fraction", self.velocity_fraction)?;
-        if self.polygon_sides < 3 {
+        in_range(
+            "particles.velocity_fraction",
+            self.velocity_fraction,
+            0.0,
+            true,
+            1.0,
+        )?;
+        if !(3..=MAX_POLYGON_SIDES).contains(&self.polygon_sides) {
             return Err(invalid(
                 "particles.polygon_sides",
                 self.polygon_sides,
-                "must be >= 3",
+                format!(
+                    "must be an integer in [3, {MAX_POLYGON_SIDES}] (the CUDA kernels clip at most {MAX_POLYGON_SIDES})"
+                ),
             ));
         }
-        if self.subsamples < 1 {
+        if !(1..=MAX_SUBSAMPLES).contains(&self.subsamples) {
             return Err(invalid(
                 "particles.subsamples",
                 self.subsamples,
-                "must be >= 1",
+                format!("must be an integer in [1, {MAX_SUBSAMPLES}] (n^2 samples per cell)"),
             ));
         }
         if let Some(k) = self.stiffness {
@@ -712,23 +760,35 @@ impl ParticlesSpec {
         if let Some(k) = self.stiffness_lattice {
             positive("particles.stiffness_lattice", k)?;
         }
+        if self.stiffness.is_some() && self.stiffness_lattice.is_some() {
+            return Err(invalid(
+                "particles.stiffness",
+                "given together with particles.stiffness_lattice",
+                "give one of stiffness and stiffness_lattice",
+            ));
+        }
         if let Some(e) = self.restitution {
             if !(e > 0.0 && e <= 1.0) {
                 return Err(invalid("particles.restitution", e, "must be in (0, 1]"));
             }
         }
-        if self.tangential_ratio < 0.0 {
-            return Err(invalid(
-                "particles.tangential_ratio",
-                self.tangential_ratio,
-                "must be >= 0",
-            ));
+        // k_t / k is 2/7 for spheres in the Mindlin limit; above 1 the tangential
+        // spring is stiffer than the normal one.
+        in_range(
+            "particles.tangential_ratio",
+            self.tangential_ratio,
+            0.0,
+            true,
+            1.0,
+        )?;
+        in_range("particles.friction", self.friction, 0.0, true, 10.0)?;
+        // the pair list holds every pair within 2 r + skin: a larger skin only costs
+        in_range("particles.skin", self.skin, 0.0, false, 5.0)?;
+        at_most("particles.drag_coefficient", self.drag_coefficient, 1e6, "")?;
+        if let Some([x0, x1]) = self.region_x {
+            finite("particles.region_x[0]", x0)?;
+            finite("particles.region_x[1]", x1)?;
         }
-        if self.friction < 0.0 {
-            return Err(invalid("particles.friction", self.friction, "must be >= 0"));
-        }
-        positive("particles.skin", self.skin)?;
-        positive("particles.drag_coefficient", self.drag_coefficient)?;
         for (k, pp) in self.placed.iter().enumerate() {
             if !matches!(
                 pp.motion.as_str(),
@@ -740,8 +800,78 @@ impl ParticlesSpec {
                     "must be \"free\", \"fixed\", \"prescribed\" or \"rotating\"",
                 ));
             }
+            for (c, &x) in pp.x.iter().enumerate() {
+                finite(&format!("particles.placed[{k}].x[{c}]"), x)?;
+            }
+            for (c, &v) in pp.v.iter().enumerate() {
+                finite(&format!("particles.placed[{k}].v[{c}]"), v)?;
+            }
+            finite(&format!("particles.placed[{k}].omega"), pp.omega)?;
         }
         Ok(())
+    }
+}
+
+/// Largest `numerical.cells_across`, and the largest lattice extent along x: the
+/// kernels take nx and ny as 32-bit integers.
+pub const MAX_CELLS_PER_AXIS: usize = i32::MAX as usize;
+/// Largest number of steps of a run (`numerical.steps`, or from `numerical.time`):
+/// a trillion steps is beyond any run this solver makes, and far below overflow.
+pub const MAX_STEPS: u64 = 1_000_000_000_000;
+/// Largest relaxation time: the lattice viscosity (tau - 1/2)/3 is then 33, every
+/// flow is creeping, and BGK's viscosity-dependent wall error has grown as tau^2.
+pub const MAX_TAU: f64 = 100.0;
+/// Largest fluid or particle density (kg/m^3): far above any material (the
+/// densest are near 2.3e4), room for the very heavy disks that decouple a DEM
+/// test from the fluid, and far below overflow in the unit conversions.
+pub const MAX_DENSITY: f64 = 1e12;
+/// Largest DEM sub-step count per LBM step.
+pub const MAX_SUBSTEPS: u32 = 10_000;
+/// Largest polygon of the "polygon" solid-fraction method (kernels/psc.cu PSC_MAX_SIDES).
+pub const MAX_POLYGON_SIDES: u32 = 128;
+/// Largest sub-sample count per cell side of the "supersample" method (64^2 samples).
+pub const MAX_SUBSAMPLES: u32 = 64;
+
+/// A number as a message shows it: in exponent form when very large or small
+/// (1e308 rather than its 309 digits).
+pub fn num(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && (v.abs() >= 1e16 || v.abs() < 1e-4) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// `v` finite, above `lo` (or equal when `lo_closed`) and at most `hi`.
+fn in_range(key: &str, v: f64, lo: f64, lo_closed: bool, hi: f64) -> Result<(), CaseError> {
+    let above = if lo_closed { v >= lo } else { v > lo };
+    if v.is_finite() && above && v <= hi {
+        Ok(())
+    } else {
+        let open = if lo_closed { '[' } else { '(' };
+        Err(invalid(
+            key,
+            num(v),
+            format!("must be in {open}{lo}, {hi}]"),
+        ))
+    }
+}
+
+/// `v` finite, > 0 and at most `hi` (in `unit`).
+fn at_most(key: &str, v: f64, hi: f64, unit: &str) -> Result<(), CaseError> {
+    if v.is_finite() && v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
+        Err(invalid(
+            key,
+            num(v),
+            format!("must be in (0, {hi:e}]{unit}"),
+        ))
     }
 }
 
@@ -749,7 +879,7 @@ fn finite(key: &str, v: f64) -> Result<(), CaseError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(invalid(key, v, "must be a finite number"))
+        Err(invalid(key, num(v), "must be a finite number"))
     }
 }
 
@@ -757,6 +887,6 @@ fn positive(key: &str, v: f64) -> Result<(), CaseError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(invalid(key, v, "must be a finite number > 0"))
+        Err(invalid(key, num(v), "must be a finite number > 0"))
     }
 }

@@ -36,8 +36,9 @@ enum Cmd {
         /// CUDA device ordinal.
         #[arg(long, default_value_t = 0)]
         device: usize,
-        /// Stop after this step (a checkpoint is written there).
-        #[arg(long)]
+        /// Stop after this step (a checkpoint is written there); at least 1, and
+        /// after the step a restart starts at.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         steps: Option<u64>,
         /// Output folder (default: the case's output.dir, else out/<case name>).
         #[arg(long)]
@@ -45,9 +46,23 @@ enum Cmd {
         /// Continue from a checkpoint written by an earlier run.
         #[arg(long)]
         restart: Option<PathBuf>,
+        /// With --restart: continue a checkpoint of another case (changed physics,
+        /// numerics or particles) into this one; the differences are logged.
+        #[arg(long, requires = "restart")]
+        restart_into_changed_case: bool,
+        /// Replace the output of another case found in the output folder
+        /// (otherwise such a run is refused).
+        #[arg(long, conflicts_with = "restart_into_changed_case")]
+        overwrite: bool,
     },
-    /// Print the derived lattice numbers of a case without running it.
-    Check { case: PathBuf },
+    /// Validate a case as a run would, without running it: the derived lattice
+    /// numbers, the particles, and the memory each engine needs.
+    Check {
+        case: PathBuf,
+        /// The engine whose memory needs must fit this machine.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: Backend,
+    },
     /// Build features and the CUDA devices this machine has.
     Info,
     /// Benchmark the engines (MLUPS) on the 4000 x 1000 channel.
@@ -74,34 +89,65 @@ fn main() {
     }
 }
 
+impl From<Backend> for sim::Backend {
+    fn from(b: Backend) -> Self {
+        match b {
+            Backend::Auto => sim::Backend::Auto,
+            Backend::Cpu => sim::Backend::Cpu,
+            Backend::Cuda => sim::Backend::Cuda,
+        }
+    }
+}
+
+/// Writes to stdout; a closed stdout (`psc-lbm info | head`) ends the program
+/// quietly instead of with a panic.
+fn out(s: &str) {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    if let Err(e) = o.write_all(s.as_bytes()).and_then(|()| o.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing to stdout: {e}");
+        std::process::exit(1);
+    }
+}
+
+/// `println!` through [`out`].
+macro_rules! outln {
+    ($($t:tt)*) => { out(&format!("{}\n", format_args!($($t)*))) };
+}
+
 fn real_main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Check { case } => {
+        Cmd::Check { case, backend } => {
             let (c, text) = Case::load(&case)?;
             let prep = Prepared::new(c, text, &case, None)?;
-            print!("{}", psc_lbm::report::check_table(&prep));
+            let pf = prep.preflight(backend.into(), false)?;
+            out(&psc_lbm::report::check_table(&prep));
+            out(&pf.describe());
             Ok(())
         }
         Cmd::Info => {
-            println!("psc-lbm {}", env!("CARGO_PKG_VERSION"));
-            println!(
+            outln!("psc-lbm {}", env!("CARGO_PKG_VERSION"));
+            outln!(
                 "engines: cpu (f64, {} threads)",
                 rayon::current_num_threads()
             );
             if psc_lbm::cuda::built_with_kernels() {
-                println!("cuda kernels: {}", psc_lbm::cuda::KERNEL_TARGETS);
+                outln!("cuda kernels: {}", psc_lbm::cuda::KERNEL_TARGETS);
             } else {
-                println!("cuda kernels: {}", psc_lbm::cuda::NOT_BUILT);
+                outln!("cuda kernels: {}", psc_lbm::cuda::NOT_BUILT);
             }
             match psc_lbm::cuda::devices() {
-                Ok(d) if d.is_empty() => println!("cuda: no devices"),
+                Ok(d) if d.is_empty() => outln!("cuda: no devices"),
                 Ok(d) => {
                     for (k, name) in d.iter().enumerate() {
-                        println!("cuda device {k}: {name}");
+                        outln!("cuda device {k}: {name}");
                     }
                 }
-                Err(e) => println!("cuda: {e:#}"),
+                Err(e) => outln!("cuda: {e:#}"),
             }
             Ok(())
         }
@@ -113,11 +159,15 @@ fn real_main() -> Result<()> {
             steps,
             out,
             restart,
+            restart_into_changed_case,
+            overwrite,
         } => {
             let (c, text) = Case::load(&case)?;
             let prep = Prepared::new(c, text, &case, out)?;
+            let pf = prep.preflight(backend.into(), restart.is_some())?;
             print!("{}", psc_lbm::report::check_table(&prep));
-            let (init, start) = sim::start(&prep, restart.as_deref())?;
+            let (init, start, ck_precision) =
+                sim::start_checked(&prep, restart.as_deref(), restart_into_changed_case)?;
             let frozen = init
                 .particles
                 .as_ref()
@@ -130,11 +180,27 @@ fn real_main() -> Result<()> {
                     Ok(e) => e,
                     Err(e) => {
                         tracing::warn!("--backend auto: using the CPU engine ({e:#})");
+                        pf.ensure_host(pf.cpu_host, "run on the CPU engine")?;
                         Box::new(psc_lbm::cpu::CpuEngine::new(init)?)
                     }
                 },
             };
             println!("engine: {}", engine.describe());
+            let engine_precision = if engine.describe().contains("f32") {
+                "f32"
+            } else {
+                "f64"
+            };
+            if let Some(ck) = ck_precision.filter(|p| p != engine_precision) {
+                if !restart_into_changed_case {
+                    anyhow::bail!(
+                        "--restart: the checkpoint was written by an engine in {ck}, this run's engine computes in {engine_precision}; \
+                         the result would not continue the run bit for bit. Use the same engine and precision, \
+                         or pass --restart-into-changed-case"
+                    );
+                }
+                tracing::warn!("--restart-into-changed-case: a {ck} checkpoint continues in {engine_precision}");
+            }
             let stop = Arc::new(AtomicBool::new(false));
             {
                 let s = stop.clone();
@@ -154,6 +220,13 @@ fn real_main() -> Result<()> {
                 out: None,
                 restart,
                 progress: true,
+                other_case: if overwrite {
+                    sim::OtherCase::Overwrite
+                } else if restart_into_changed_case {
+                    sim::OtherCase::Continue
+                } else {
+                    sim::OtherCase::Refuse
+                },
             };
             let rep = sim::run(&prep, engine.as_mut(), start, &opts, frozen, stop)?;
             let frozen_note = if rep.fluid_steps < rep.steps_run {

@@ -180,7 +180,13 @@ pub fn fraction_method(spec: &crate::case::ParticlesSpec) -> SolidFractionMethod
 
 /// Particles of a case, in lattice units, with velocities a fraction of the local
 /// fluid velocity. `vel` is the fluid velocity they are inserted into.
-pub fn particles(case: &Case, u: &Units, vel: &[f64]) -> Result<Option<ParticleInit>, CaseError> {
+/// Without `vel` (`check`, before anything large is allocated) the particles
+/// start at rest; everything else, the validation included, is the same.
+pub fn particles(
+    case: &Case,
+    u: &Units,
+    vel: Option<&[f64]>,
+) -> Result<Option<ParticleInit>, CaseError> {
     let Some(spec) = &case.particles else {
         return Ok(None);
     };
@@ -299,6 +305,7 @@ pub fn particles(case: &Case, u: &Units, vel: &[f64]) -> Result<Option<ParticleI
     }
     // initial velocity: a fraction of the local fluid velocity (the paper: 90 %)
     for k in 0..p.len() {
+        let Some(vel) = vel else { break };
         if p.motion[k] == Motion::Free
             && spec
                 .placed
@@ -318,12 +325,17 @@ pub fn particles(case: &Case, u: &Units, vel: &[f64]) -> Result<Option<ParticleI
         (_, Some(k)) => k,
         _ => 0.1,
     };
+    contact_resolved(spec, &p, k, spec.coupling == Coupling::FourWay)?;
     let dem = DemParams {
         stiffness: k,
         restitution: spec.restitution,
         tangential_stiffness: spec.tangential_ratio * k,
         friction: spec.friction,
         walls: spec.wall_contacts && case.numerical.boundary_y == BoundaryY::Walls,
+        wall_velocity: [
+            u.velocity_lb(case.physical.wall_velocity[0]),
+            u.velocity_lb(case.physical.wall_velocity[1]),
+        ],
         gravity: [
             u.acceleration_lb(case.physical.gravity[0]),
             u.acceleration_lb(case.physical.gravity[1]),
@@ -350,11 +362,53 @@ pub fn particles(case: &Case, u: &Units, vel: &[f64]) -> Result<Option<ParticleI
     }))
 }
 
+/// Fewest DEM sub-steps a contact may last. Velocity Verlet on a linear spring
+/// is stable for omega dt < 2, i.e. a contact (half a period, pi / omega) of
+/// more than pi / 2 sub-steps; 5 keeps a margin and the energy error of a
+/// collision at a few percent.
+pub const MIN_CONTACT_SUBSTEPS: f64 = 5.0;
+
+/// Refuses a spring too stiff for the DEM sub-step: the shortest contact, of
+/// the lightest particle with a wall or (four-way) with its like (m_eff = m/2),
+/// normal or tangential (a disk's tangential spring acts on 3 k_t / m), must
+/// last `MIN_CONTACT_SUBSTEPS` sub-steps of 1 / `particles.substeps`.
+fn contact_resolved(
+    spec: &crate::case::ParticlesSpec,
+    p: &Particles,
+    k: f64,
+    pairs: bool,
+) -> Result<(), CaseError> {
+    let Some(m) = (0..p.len()).map(|i| p.mass(i)).reduce(f64::min) else {
+        return Ok(());
+    };
+    let m_eff = if pairs { 0.5 * m } else { m };
+    let k_eff = k.max(3.0 * spec.tangential_ratio * k);
+    let substeps = std::f64::consts::PI * (m_eff / k_eff).sqrt() * f64::from(spec.substeps);
+    if substeps >= MIN_CONTACT_SUBSTEPS {
+        return Ok(());
+    }
+    let (key, value) = match (spec.stiffness, spec.stiffness_lattice) {
+        (Some(k), _) => ("particles.stiffness", k),
+        (_, Some(k)) => ("particles.stiffness_lattice", k),
+        _ => ("particles.stiffness_lattice", k),
+    };
+    Err(invalid(
+        key,
+        crate::case::num(value),
+        format!(
+            "makes a contact last {} DEM sub-steps (lattice stiffness {k:e}, lightest particle mass {m:e}); \
+             at least {MIN_CONTACT_SUBSTEPS} are needed for a stable integration: lower the stiffness or raise particles.substeps = {}",
+            crate::case::num(substeps),
+            spec.substeps
+        ),
+    ))
+}
+
 /// The engine's starting point for a fresh run.
 pub fn engine_init(case: &Case, u: &Units) -> Result<EngineInit> {
     let p = lbm_params(case, u);
     let (rho, vel) = initial_fields(case, u, &p)?;
-    let mut parts = particles(case, u, &vel)?;
+    let mut parts = particles(case, u, Some(&vel))?;
     if let Some(pi) = parts.as_mut() {
         if pi.model.coupling == Coupling::OneWay {
             pi.frozen_u = Some(vel.clone());

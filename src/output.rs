@@ -91,7 +91,8 @@ const XDMF_NAME: &str = "fields.xdmf";
 const PROFILES_NAME: &str = "profiles.csv";
 const PROFILES_HEADER: &str = "step,time,x,y,ux,uy";
 const CHECKPOINT_FORMAT: &str = "psc-lbm-checkpoint";
-const CHECKPOINT_VERSION: u64 = 1;
+/// 2: with the `checksum` attribute; 1 (read, not verified): without.
+const CHECKPOINT_VERSION: u64 = 2;
 
 /// What the XDMF index needs to know about a frame file.
 #[derive(Debug, Clone, PartialEq)]
@@ -761,6 +762,7 @@ pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<()> {
         put_attr(h5, "ny", &(ck.ny as u64))?;
         put_str_attr(h5, "precision", &ck.precision)?;
         put_str_attr(h5, "case", &ck.case_text)?;
+        put_attr(h5, "checksum", &checkpoint_checksum(ck))?;
         put_dataset(
             h5,
             "f",
@@ -805,8 +807,8 @@ fn read_checkpoint_inner(path: &Path) -> Result<Checkpoint> {
     );
     let version: u64 = get_attr(&h5, "version")?;
     ensure!(
-        version == CHECKPOINT_VERSION,
-        "checkpoint version {version}, this build reads {CHECKPOINT_VERSION}"
+        version == CHECKPOINT_VERSION || version == 1,
+        "checkpoint version {version}, this build reads 1 and {CHECKPOINT_VERSION}"
     );
     let nx = usize::try_from(get_attr::<u64>(&h5, "nx")?)?;
     let ny = usize::try_from(get_attr::<u64>(&h5, "ny")?)?;
@@ -833,7 +835,7 @@ fn read_checkpoint_inner(path: &Path) -> Result<Checkpoint> {
             .with_context(|| format!("dataset scalars/{name}"))?;
         scalars.push((name, value));
     }
-    Ok(Checkpoint {
+    let ck = Checkpoint {
         step: get_attr(&h5, "step")?,
         nx,
         ny,
@@ -842,7 +844,39 @@ fn read_checkpoint_inner(path: &Path) -> Result<Checkpoint> {
         particles,
         scalars,
         case_text: get_str_attr(&h5, "case")?,
-    })
+    };
+    if version >= 2 {
+        let stored: u64 = get_attr(&h5, "checksum")?;
+        let computed = checkpoint_checksum(&ck);
+        ensure!(
+            stored == computed,
+            "the checkpoint is corrupt: its data's checksum is {computed:016x}, {stored:016x} was written"
+        );
+    } else {
+        tracing::warn!("checkpoint version 1 carries no checksum: its data cannot be verified");
+    }
+    Ok(ck)
+}
+
+/// FNV-1a over everything a checkpoint restores: step, lattice, f, the named
+/// particle arrays and scalars (names and values), the precision and the case.
+fn checkpoint_checksum(ck: &Checkpoint) -> u64 {
+    let mut h = crate::identity::Fnv::new();
+    h.bytes(&ck.step.to_le_bytes());
+    h.bytes(&(ck.nx as u64).to_le_bytes());
+    h.bytes(&(ck.ny as u64).to_le_bytes());
+    h.f64s(&ck.f);
+    for (name, v) in &ck.particles {
+        h.bytes(name.as_bytes());
+        h.f64s(v);
+    }
+    for (name, v) in &ck.scalars {
+        h.bytes(name.as_bytes());
+        h.f64s(&[*v]);
+    }
+    h.bytes(ck.precision.as_bytes());
+    h.bytes(ck.case_text.as_bytes());
+    h.0
 }
 
 /// Reads rho (kg/m^3) and u (m/s, interleaved) and nx, ny back from a fields_*.h5 written

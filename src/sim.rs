@@ -7,8 +7,9 @@
 //! Output, checkpoints and restart live here too: a checkpoint holds everything
 //! the loop needs to continue bit for bit.
 
-use crate::case::{Case, Coupling};
+use crate::case::{BoundaryY, Case, Coupling};
 use crate::engine::{Engine, EngineInit};
+pub use crate::folder::OtherCase;
 use crate::output::{self, Checkpoint, Frame, Grid, Output, ParticleFrame};
 use crate::particles::dem::{Motion, Particles};
 use crate::units::Units;
@@ -47,6 +48,8 @@ pub struct RunReport {
 /// Options of one run beyond the case.
 #[derive(Debug, Clone, Default)]
 pub struct RunOptions {
+    /// What to do with an output folder that holds another case's output.
+    pub other_case: OtherCase,
     /// Stop after this step (absolute step number); default the case's end.
     pub steps: Option<u64>,
     /// Output folder (overrides the case's).
@@ -82,6 +85,110 @@ impl Prepared {
             units,
             out_dir,
         })
+    }
+}
+
+/// Which engine a run asks for (`--backend`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// The CUDA engine if it opens, else the CPU engine.
+    Auto,
+    Cpu,
+    Cuda,
+}
+
+/// What `check` and `run` establish before anything large is allocated.
+#[derive(Debug, Clone)]
+pub struct Preflight {
+    /// Particles the case inserts (0 without particles).
+    pub particles: usize,
+    /// Host bytes with the CPU engine, and host and device bytes with the CUDA
+    /// engine in the case's precision.
+    pub cpu_host: u64,
+    pub cuda_host: u64,
+    pub cuda_device: u64,
+    /// What this process may still allocate, and what limits it.
+    pub available: Option<(u64, String)>,
+}
+
+impl Preflight {
+    /// The lines `check` prints.
+    pub fn describe(&self) -> String {
+        use crate::resources::gib;
+        let mut s = format!(
+            "memory: CPU engine {} (host); CUDA engine {} on the card + {} host\n",
+            gib(self.cpu_host),
+            gib(self.cuda_device),
+            gib(self.cuda_host)
+        );
+        if let Some((b, what)) = &self.available {
+            s.push_str(&format!("memory free here: {} ({what})\n", gib(*b)));
+        }
+        s
+    }
+}
+
+impl Prepared {
+    /// Every check of a run before its time loop that needs no large
+    /// allocation: the particles are placed and validated (the DEM spring against
+    /// its sub-step included), and the host memory the `backend` needs is
+    /// compared with what this process may still take. `check` runs exactly this;
+    /// `run` runs it before allocating the lattice.
+    pub fn preflight(&self, backend: Backend, restart: bool) -> Result<Preflight> {
+        use crate::resources::{self, EngineKind, Footprint};
+        let parts = crate::model::particles(&self.case, &self.units, None)?;
+        let np = parts.as_ref().map_or(0, |p| p.particles.len());
+        let coupling = self.case.particles.as_ref().map(|s| s.coupling);
+        let cells = (self.units.nx as u64).saturating_mul(self.units.ny as u64);
+        let fp = Footprint {
+            cells,
+            particles: coupling.map(|c| (np as u64, c)),
+            restart,
+            auto: false,
+        };
+        let f64 = self.case.numerical.precision == "f64";
+        let cpu_host = resources::host_bytes(&fp, EngineKind::Cpu);
+        let cuda_host = resources::host_bytes(&fp, EngineKind::Cuda { f64 });
+        let (nx, ny) = (self.units.nx, self.units.ny);
+        let np_opt = coupling.map(|_| np);
+        let cuda_device = if f64 {
+            crate::cuda::CudaEngine::<f64>::bytes_needed(nx, ny, np_opt)
+        } else {
+            crate::cuda::CudaEngine::<f32>::bytes_needed(nx, ny, np_opt)
+        } as u64;
+        let pf = Preflight {
+            particles: np,
+            cpu_host,
+            cuda_host,
+            cuda_device,
+            available: resources::available_host_bytes(),
+        };
+        let need = match backend {
+            Backend::Cpu => cpu_host,
+            Backend::Cuda => cuda_host,
+            // the CPU need is checked again if the CUDA engine does not open
+            Backend::Auto => cuda_host.min(cpu_host),
+        };
+        pf.ensure_host(need, &format!("{nx} x {ny} lattice"))?;
+        Ok(pf)
+    }
+}
+
+impl Preflight {
+    /// Refuses `need` host bytes when this process cannot have them.
+    pub fn ensure_host(&self, need: u64, what: &str) -> Result<()> {
+        use crate::resources::gib;
+        if let Some((free, limit)) = &self.available {
+            if need > *free {
+                bail!(
+                    "the {what} needs {} of memory; {} is free here ({limit}). Lower numerical.cells_across, \
+                     or run on a machine with more memory",
+                    gib(need),
+                    gib(*free)
+                );
+            }
+        }
+        Ok(())
     }
 }
 
@@ -143,14 +250,65 @@ fn particles_from_arrays(a: &[(String, Vec<f64>)]) -> Result<Particles> {
 }
 
 /// Builds the engine's start: fresh from the case, or from a checkpoint. Returns
-/// the init and the step it starts at.
+/// the init and the step it starts at. A checkpoint of another case is refused
+/// (see [`start_checked`]).
 pub fn start(prep: &Prepared, restart: Option<&Path>) -> Result<(EngineInit, u64)> {
+    start_checked(prep, restart, false).map(|(i, s, _)| (i, s))
+}
+
+/// [`start`], also returning the precision the checkpoint was written in. The
+/// checkpoint must come from a run of the same case (`identity`: physics and
+/// numerics, not the run length or the output) with the same particles, or
+/// from none; with `changed_case` a restart into a changed case goes ahead and
+/// the differences are logged.
+pub fn start_checked(
+    prep: &Prepared,
+    restart: Option<&Path>,
+    changed_case: bool,
+) -> Result<(EngineInit, u64, Option<String>)> {
     let mut init = crate::model::engine_init(&prep.case, &prep.units)?;
     let Some(path) = restart else {
-        return Ok((init, 0));
+        return Ok((init, 0, None));
     };
     let ck =
         output::read_checkpoint(path).with_context(|| format!("--restart {}", path.display()))?;
+    let mut differs: Vec<String> = match Case::parse(&ck.case_text) {
+        Ok(old) => crate::identity::diff(&old, &prep.case),
+        Err(e) => vec![format!("the checkpoint's case does not parse here ({e})")],
+    };
+    let ck_np = ck
+        .particles
+        .iter()
+        .find(|(n, _)| n == "x")
+        .map(|(_, x)| x.len() / 2);
+    let np = init.particles.as_ref().map(|p| p.particles.len());
+    match (ck_np, np) {
+        (Some(a), None) => differs.push(format!(
+            "the checkpoint holds {a} particles, the case has none (they would be dropped)"
+        )),
+        (None, Some(b)) => differs.push(format!(
+            "the checkpoint holds no particles, the case inserts {b}"
+        )),
+        (Some(a), Some(b)) if a != b => {
+            differs.push(format!("the checkpoint holds {a} particles, the case {b}"))
+        }
+        _ => {}
+    }
+    if !differs.is_empty() {
+        if !changed_case {
+            bail!(
+                "--restart {}: the checkpoint is of another case: {}. Restart with the case that wrote it, \
+                 or pass --restart-into-changed-case to continue into this one",
+                path.display(),
+                differs.join("; ")
+            );
+        }
+        tracing::warn!(
+            "--restart-into-changed-case: continuing {} into a changed case: {}",
+            path.display(),
+            differs.join("; ")
+        );
+    }
     if (ck.nx, ck.ny) != (prep.units.nx, prep.units.ny) {
         bail!(
             "--restart {}: the checkpoint holds a {} x {} lattice, the case needs {} x {}",
@@ -182,7 +340,7 @@ pub fn start(prep: &Prepared, restart: Option<&Path>) -> Result<(EngineInit, u64
             }
         }
     }
-    Ok((init, ck.step))
+    Ok((init, ck.step, Some(ck.precision)))
 }
 
 /// Runs the time loop on `engine` from `start_step`.
@@ -197,7 +355,23 @@ pub fn run(
     let case = &prep.case;
     let u = &prep.units;
     let total = u.steps;
+    if let Some(s) = opts.steps {
+        if s <= start_step {
+            bail!(
+                "--steps {s}: the run would stop before its first step (it starts at step {start_step}); give a later step"
+            );
+        }
+    }
+    if start_step >= total {
+        bail!(
+            "the run starts at step {start_step}, at or after the case's last step {total}: nothing to run; \
+             raise numerical.steps or numerical.time to continue it"
+        );
+    }
     let end = opts.steps.unwrap_or(total).min(total).max(start_step);
+    // the folder first: a second run into it, an unwritable folder or another
+    // case's output stop the run before its first step
+    let _folder = crate::folder::take(&prep.out_dir, &prep.case, &prep.case_text, opts.other_case)?;
     let nx = u.nx;
     let n = u.nx * u.ny;
     let flags = crate::model::flags(engine.params());
@@ -222,6 +396,16 @@ pub fn run(
     let check_every = case.numerical.check_every;
     let ck_path = prep.out_dir.join("checkpoint.h5");
     let probes_every = case.output.probes_every;
+    let particle_check = spec.map(|s| ParticleCheck {
+        domain: crate::particles::dem::Domain {
+            nx: u.nx as f64,
+            ny: u.ny as f64,
+            periodic_x: case.numerical.boundary_x == crate::case::BoundaryX::Periodic || s.recycle,
+        },
+        walls: case.numerical.boundary_y == BoundaryY::Walls,
+        contacts: s.coupling == Coupling::FourWay,
+        wall_contacts: s.wall_contacts,
+    });
     let mut probes = Probes::open(&prep.out_dir, start_step, u, &case.output.profiles_at)?;
     let mut frames = Vec::new();
     let bar = opts.progress.then(|| {
@@ -275,6 +459,26 @@ pub fn run(
                      Output up to the last good frame is kept in {}. Lower numerical.lattice_velocity or raise the resolution.",
                     bad.rho, bad.ux, bad.uy, case.numerical.rho_range, prep.out_dir.display()
                 );
+            }
+        }
+        if particles_on && (step % check_every == 0 || output_now) {
+            if let Some(pc) = &particle_check {
+                if let Some(p) = engine.particles()? {
+                    if let Some(bad) = crate::particles::check::first_bad(
+                        &p,
+                        &pc.domain,
+                        pc.walls,
+                        pc.contacts,
+                        pc.wall_contacts,
+                    ) {
+                        probes.save()?;
+                        bail!(
+                            "{} at step {step}. Output up to the last good frame is kept in {}.",
+                            describe_bad(&bad, &p, u),
+                            prep.out_dir.display()
+                        );
+                    }
+                }
             }
         }
         if probe_now {
@@ -342,6 +546,57 @@ pub fn run(
         mlups: fluid_steps as f64 * n as f64 / seconds.max(1e-12) / 1e6,
         frames,
     })
+}
+
+/// What the particle check needs of the case.
+struct ParticleCheck {
+    domain: crate::particles::dem::Domain,
+    walls: bool,
+    contacts: bool,
+    wall_contacts: bool,
+}
+
+/// A bad particle state in words, SI units.
+fn describe_bad(bad: &crate::particles::check::Bad, p: &Particles, u: &Units) -> String {
+    use crate::particles::check::{Bad, MAX_OVERLAP};
+    let at = |i: usize| {
+        format!(
+            "x = ({:e}, {:e}) m, v = ({:e}, {:e}) m/s, omega = {:e} rad/s",
+            u.length(p.x[i][0]),
+            u.length(p.x[i][1]),
+            u.velocity(p.v[i][0]),
+            u.velocity(p.v[i][1]),
+            u.angular(p.omega[i])
+        )
+    };
+    let fix = "raise particles.stiffness(_lattice) or particles.substeps, or check the forces (physical.gravity, densities)";
+    match *bad {
+        Bad::NotFinite { id } => format!(
+            "particle {id} is no longer finite ({}): the particle dynamics went unstable; {fix}",
+            at(id)
+        ),
+        Bad::Outside { id } => format!(
+            "particle {id} left the domain [0, {:e}] x [0, {:e}] m other than through the x wrap ({}); {fix}",
+            u.length(u.nx as f64),
+            u.length(u.ny as f64),
+            at(id)
+        ),
+        Bad::Overlap { i, j, overlap } => format!(
+            "particles {i} and {j} overlap by {:.0} % of the smaller radius, more than {:.0} %: the contact failed \
+             (particle {i}: {}; particle {j}: {}); {fix}",
+            100.0 * overlap,
+            100.0 * MAX_OVERLAP,
+            at(i),
+            at(j)
+        ),
+        Bad::WallOverlap { id, wall, overlap } => format!(
+            "particle {id} overlaps the wall y = {} by {:.0} % of its radius, more than {:.0} % ({}); {fix}",
+            if wall == 0 { "0".to_string() } else { format!("{:e} m", u.length(u.ny as f64)) },
+            100.0 * overlap,
+            100.0 * MAX_OVERLAP,
+            at(id)
+        ),
+    }
 }
 
 fn write_frame(

@@ -3,7 +3,9 @@
 //! nu = U W / Re, and either the lattice velocity u_lb (then dt = u_lb dx / U) or
 //! tau (then dt = (tau - 1/2)/3 dx^2 / nu). Forces are per unit depth (2D).
 
-use crate::case::{invalid, Case, CaseError, Drive, VelocityKind};
+use crate::case::{
+    invalid, num, Case, CaseError, Drive, VelocityKind, MAX_CELLS_PER_AXIS, MAX_STEPS, MAX_TAU,
+};
 
 /// The derived numbers of a case.
 #[derive(Debug, Clone, Copy)]
@@ -42,11 +44,20 @@ impl Units {
         let ny = nm.cells_across;
         let dx = ph.width / ny as f64;
         let nx_f = ph.length / dx;
+        if !(nx_f.is_finite() && nx_f <= MAX_CELLS_PER_AXIS as f64) {
+            return Err(invalid(
+                "physical.length",
+                num(ph.length),
+                format!(
+                    "gives {nx_f:e} cells along x (dx = width / cells_across = {dx:e} m); at most {MAX_CELLS_PER_AXIS} are possible"
+                ),
+            ));
+        }
         let nx = nx_f.round() as usize;
         if (nx_f - nx as f64).abs() > 1e-6 * nx_f.max(1.0) {
             return Err(invalid(
                 "physical.length",
-                ph.length,
+                num(ph.length),
                 format!(
                     "must be a whole number of cells dx = width / cells_across = {dx:e} m (got {nx_f:.4} cells)"
                 ),
@@ -55,7 +66,7 @@ impl Units {
         if nx < 3 {
             return Err(invalid(
                 "physical.length",
-                ph.length,
+                num(ph.length),
                 format!("gives {nx} cells along x; at least 3 are needed"),
             ));
         }
@@ -79,6 +90,22 @@ impl Units {
                 "numerical.lattice_velocity",
                 nm.lattice_velocity.unwrap_or(f64::NAN),
                 format!("gives tau = {tau}: must give tau > 0.5; raise lattice_velocity or cells_across"),
+            ));
+        }
+        if tau > MAX_TAU {
+            return Err(invalid(
+                "numerical.lattice_velocity",
+                nm.lattice_velocity.unwrap_or(f64::NAN),
+                format!(
+                    "gives tau = {tau:e}, above {MAX_TAU}: lower lattice_velocity or cells_across"
+                ),
+            ));
+        }
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(invalid(
+                "physical.velocity",
+                num(ph.velocity),
+                format!("gives a time step dt = {dt:e} s: the case's scales are out of range"),
             ));
         }
         let u_lb = ph.velocity * dt / dx;
@@ -107,9 +134,30 @@ impl Units {
         }
         let steps = match (nm.steps, nm.time) {
             (Some(s), _) => s,
-            (_, Some(t)) => (t / dt).round().max(1.0) as u64,
+            (_, Some(t)) => {
+                let s = (t / dt).round().max(1.0);
+                if !(s <= MAX_STEPS as f64) {
+                    return Err(invalid(
+                        "numerical.time",
+                        num(t),
+                        format!(
+                            "gives {s:e} steps of dt = {dt:e} s; at most {MAX_STEPS:e} are allowed: shorten the time or coarsen the lattice"
+                        ),
+                    ));
+                }
+                s as u64
+            }
             _ => unreachable!("validated"),
         };
+        if let Some(p) = &case.particles {
+            if p.insert_after > 0 && p.insert_after >= steps {
+                return Err(invalid(
+                    "particles.insert_after",
+                    p.insert_after,
+                    format!("must be below the run's {steps} steps: the particles would never be inserted"),
+                ));
+            }
+        }
         let force_x = if case.drive() == Drive::BodyForce {
             8.0 * nu_lb * u_max_lb / (ny as f64 * ny as f64)
         } else {

@@ -31,8 +31,9 @@
 //!   pair list (and carried over across rebuilds) and per particle per wall,
 //!   and reset to 0 when the bodies separate. The tangential force exerts
 //!   the torque `r x F` on both bodies.
-//! * walls `y = 0` and `y = ny` (stationary): the same model with the wall
-//!   as an infinitely heavy body, `m_eff = m`.
+//! * walls `y = 0` and `y = ny`, moving in x at `wall_velocity`: the same
+//!   model with the wall as an infinitely heavy body, `m_eff = m`, and the
+//!   tangential velocity taken relative to the wall.
 //! * `m_eff = m_i m_j / (m_i + m_j)`; when one body is `Fixed`,
 //!   `Prescribed` or `Rotating` it is treated as infinitely heavy, `m_eff` =
 //!   the other's mass.
@@ -149,6 +150,9 @@ pub struct DemParams {
     pub friction: f64,
     /// Contacts with the channel walls `y = 0` and `y = ny`.
     pub walls: bool,
+    /// x velocities of the walls `y = 0` and `y = ny`: the tangential contact
+    /// velocity is taken relative to the wall.
+    pub wall_velocity: [f64; 2],
     /// Gravitational acceleration.
     pub gravity: [f64; 2],
     /// Subtract the weight of the displaced fluid (fluid density 1):
@@ -778,7 +782,7 @@ impl Dem {
                 if cg > 0.0 {
                     f_n -= cg * (p.mass(i) * k).sqrt() * vn;
                 }
-                let vt = -ny_sign * p.v[i][0] - p.omega[i] * r;
+                let vt = -ny_sign * (p.v[i][0] - self.params.wall_velocity[w]) - p.omega[i] * r;
                 let f_t = tangential_force(kt, mu, f_n, &mut self.wall_history[i][w], vt, dt);
                 self.contact_force[i][0] += -ny_sign * f_t;
                 self.contact_force[i][1] += ny_sign * f_n;
@@ -814,6 +818,7 @@ mod tests {
             tangential_stiffness: 0.0,
             friction: 0.0,
             walls: false,
+            wall_velocity: [0.0; 2],
             gravity: [0.0; 2],
             buoyancy: false,
             skin: 0.5,
@@ -862,6 +867,7 @@ mod tests {
             tangential_stiffness: 0.5,
             friction: 0.3,
             walls: true,
+            wall_velocity: [0.0; 2],
             gravity: [0.0; 2],
             buoyancy: false,
             skin,
@@ -1359,6 +1365,77 @@ mod tests {
         let got = 3.0 - p.x[0][1];
         assert!((got / want - 1.0).abs() < 1e-9, "{got} vs {want}");
         assert!((dem.max_overlap(&p, &d) - want / 3.0).abs() < 1e-9);
+    }
+
+    /// A disk resting under gravity on the bottom wall, which moves at u_w,
+    /// with Coulomb friction: while it slips, the friction mu N drags it along,
+    /// so its centre accelerates at mu g' (g' the buoyant gravity over the
+    /// density) and it spins up at 2 mu g' / r (I = m r^2 / 2), until the
+    /// contact point moves with the wall (v + omega r = u_w; rolling from rest:
+    /// v = u_w / 3). With the wall at rest nothing moves.
+    #[test]
+    fn friction_of_a_moving_wall_drags_the_disk_along() {
+        let run = |u_w: f64| {
+            let mut prm = params(0.5, 10);
+            prm.walls = true;
+            prm.wall_velocity = [u_w, 0.0];
+            prm.friction = 0.4;
+            prm.tangential_stiffness = 0.5;
+            prm.gravity = [0.0, -1e-4];
+            prm.restitution = Some(0.1);
+            prm.buoyancy = true;
+            let mut p = Particles::default();
+            let (r, rho) = (4.0, 3.0);
+            // at the rest overlap of the buoyant weight: delta = (rho - 1) pi r^2 g / k
+            let delta = (rho - 1.0) * PI * r * r * 1e-4 / 0.5;
+            p.push([20.0, r - delta], [0.0; 2], 0.0, r, rho, Motion::Free);
+            let d = Domain {
+                nx: 100.0,
+                ny: 40.0,
+                periodic_x: true,
+            };
+            let mut dem = Dem::new(prm);
+            let mut v = Vec::new();
+            for _ in 0..400 {
+                dem.step(&mut p, &d);
+                v.push((p.v[0][0], p.omega[0]));
+            }
+            (v, r, rho)
+        };
+        let (still, _, _) = run(0.0);
+        assert!(still
+            .iter()
+            .all(|&(v, w)| v.abs() < 1e-12 && w.abs() < 1e-12));
+        let u_w = 0.01;
+        let (v, r, rho) = run(u_w);
+        // slipping phase: a = mu g (rho - 1) / rho and alpha = 2 a / r (the
+        // friction at the contact point below the centre spins the disk up in +z)
+        let a = 0.4 * 1e-4 * (rho - 1.0) / rho;
+        let slope = (v[40].0 - v[20].0) / 20.0;
+        assert!(
+            (slope - a).abs() < 0.02 * a,
+            "slip acceleration {slope:e}, Coulomb {a:e}"
+        );
+        let spin = (v[40].1 - v[20].1) / 20.0;
+        assert!(
+            (spin - 2.0 * a / r).abs() < 0.02 * 2.0 * a / r,
+            "spin-up {spin:e}, Coulomb {:e}",
+            2.0 * a / r
+        );
+        // then it rolls on the wall: the contact point v + omega r moves with
+        // the wall, v = u_w / 3
+        // (averaged over the last 150 steps: the stuck tangential spring, undamped,
+        // rings about the rolling state)
+        let tail = &v[v.len() - 150..];
+        let vf = tail.iter().map(|t| t.0).sum::<f64>() / tail.len() as f64;
+        let wf = tail.iter().map(|t| t.1).sum::<f64>() / tail.len() as f64;
+        eprintln!("moving wall: slip a {slope:e} (Coulomb {a:e}), final v {vf:e} omega {wf:e}");
+        assert!((vf - u_w / 3.0).abs() < 0.02 * u_w, "final v {vf}");
+        assert!(
+            (vf + wf * r - u_w).abs() < 0.02 * u_w,
+            "contact slip {}",
+            vf + wf * r - u_w
+        );
     }
 
     #[test]

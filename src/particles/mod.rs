@@ -1,6 +1,7 @@
 //! Particles: 2D disks (per unit depth), their solid fraction on the lattice
 //! (`geometry`), contacts and integration (`dem`), the one-way drag laws (`drag`)
 //! and the seeded initial placement (`seed`).
+pub mod check;
 pub mod dem;
 pub mod drag;
 pub mod geometry;

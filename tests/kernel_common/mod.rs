@@ -112,6 +112,7 @@ pub fn particle_init(
             tangential_stiffness: 0.02,
             friction: 0.3,
             walls: p.boundary_y == BOUNDARY_Y_WALLS,
+            wall_velocity: [0.0; 2],
             gravity: [0.0, 0.0],
             buoyancy: true,
             skin: 2.0,
