@@ -244,6 +244,18 @@ fn real_main() -> Result<()> {
             for f in &rep.frames {
                 println!("wrote {}", f.display());
             }
+            if let Some(peak) = psc_lbm::resources::peak_resident_bytes() {
+                let estimate = if engine.describe().starts_with("cpu") {
+                    pf.cpu_host
+                } else {
+                    pf.cuda_host
+                };
+                println!(
+                    "peak memory {} (host; estimated before the run: {})",
+                    psc_lbm::resources::gib(peak),
+                    psc_lbm::resources::gib(estimate)
+                );
+            }
             match rep.ending {
                 Ending::Done => {}
                 Ending::StepLimit(ck) => println!("step limit: checkpoint {}", ck.display()),

@@ -473,7 +473,7 @@ pub fn run(
                     ) {
                         probes.save()?;
                         bail!(
-                            "{} at step {step}. Output up to the last good frame is kept in {}.",
+                            "particles unstable at step {step}: {}. Output up to the last good frame is kept in {}.",
                             describe_bad(&bad, &p, u),
                             prep.out_dir.display()
                         );

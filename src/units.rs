@@ -136,7 +136,7 @@ impl Units {
             (Some(s), _) => s,
             (_, Some(t)) => {
                 let s = (t / dt).round().max(1.0);
-                if !(s <= MAX_STEPS as f64) {
+                if !s.is_finite() || s > MAX_STEPS as f64 {
                     return Err(invalid(
                         "numerical.time",
                         num(t),

@@ -103,9 +103,9 @@ fn worst_pair(p: &Particles, d: &Domain) -> Option<Bad> {
     };
     let mut heads = vec![usize::MAX; nbx * nby];
     let mut next = vec![usize::MAX; n];
-    for i in 0..n {
+    for (i, nx) in next.iter_mut().enumerate() {
         let (bx, by) = bin(p.x[i]);
-        next[i] = heads[by * nbx + bx];
+        *nx = heads[by * nbx + bx];
         heads[by * nbx + bx] = i;
     }
     let mut worst: Option<Bad> = None;
