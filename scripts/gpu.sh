@@ -7,7 +7,8 @@
 #                           with this script, into carry/ (git-ignored). Prints the
 #                           command to run on the GPU machine.
 #   scripts/gpu.sh run      (on the GPU machine) runs `psc-lbm info`, the parity tests
-#                           (tests/cuda_parity.rs, PSC_LBM_REQUIRE_GPU=1, one thread)
+#                           (tests/cuda_parity.rs and tests/dem_moving_walls.rs,
+#                           PSC_LBM_REQUIRE_GPU=1, one thread)
 #                           two cases through `psc-lbm run --backend cuda` and
 #                           `psc-lbm bench --backend cuda`, logging to $OUT (or
 #                           ./gpu-logs) and printing a short summary last.
@@ -34,7 +35,7 @@ build)
   fi
   echo "nvcc: $CUDA_HOME/bin/nvcc" >&2
   cargo build --release --bin psc-lbm >&2
-  tests="$(cargo test --release --test cuda_parity --no-run --message-format=json 2>/dev/null |
+  tests="$(cargo test --release --test cuda_parity --test dem_moving_walls --no-run --message-format=json 2>/dev/null |
     python3 -c 'import json,sys
 for l in sys.stdin:
     try: m=json.loads(l)
@@ -44,7 +45,10 @@ for l in sys.stdin:
   [ -n "$tests" ] || { echo "no test binary found" >&2; exit 1; }
   mkdir -p carry
   objcopy --strip-debug target/release/psc-lbm carry/psc-lbm
-  for t in $tests; do objcopy --strip-debug "$t" carry/cuda_parity; done
+  for t in $tests; do
+    name="$(basename "$t")"
+    objcopy --strip-debug "$t" "carry/${name%-*}"
+  done
   cp scripts/gpu.sh scripts/gpu_session.sh carry/
   chmod +x carry/*
   du -sh carry/* >&2
@@ -64,6 +68,10 @@ run)
     status=$?
     set -e
     grep -E "^test |test result|relative|max |determinism|restart|poiseuille|worst|panicked|error" "$out/parity.txt" | tail -n 80 || true
+    if [ -x "$bin/dem_moving_walls" ]; then
+      PSC_LBM_REQUIRE_GPU=1 "$bin/dem_moving_walls" --test-threads=1 --nocapture >"$out/dem_moving_walls.txt" 2>&1 || status=1
+      grep -E "^test |test result|moving walls|panicked" "$out/dem_moving_walls.txt" || true
+    fi
   fi
   if [ "${PSC_LBM_SKIP_CLI:-0}" != 1 ] && [ -d "$here/cases" ]; then
     # end to end through the CLI: a fluid case and the paper's four-way case

@@ -184,9 +184,16 @@ pub struct Numerical {
     /// Inlet velocity profile. Default "parabolic" (the developed profile).
     #[serde(default = "default_profile")]
     pub inlet_profile: InletProfile,
-    /// What drives the flow. Default: "inlet" with an inlet, else "body-force" with walls.
+    /// What drives the flow. Default: "inlet" with an inlet, else "body-force" with
+    /// walls or with `body_force` given.
     #[serde(default)]
     pub drive: Option<Drive>,
+    /// The body force on the fluid as an acceleration (m/s^2, [x, y]), any
+    /// direction and any boundaries (periodic boxes, inclined channels), with
+    /// drive = "body-force". Absent: the force in x that gives the walled
+    /// channel's Poiseuille profile the case's velocity.
+    #[serde(default)]
+    pub body_force: Option<[f64; 2]>,
     /// Initial state. Default "poiseuille".
     #[serde(default = "default_initial")]
     pub initial: Initial,
@@ -633,11 +640,24 @@ impl Case {
                 "needs numerical.boundary_x = \"inlet-outlet\"",
             ));
         }
-        if drive == Drive::BodyForce && nm.boundary_y != BoundaryY::Walls {
+        if let Some(g) = nm.body_force {
+            for (k, &a) in g.iter().enumerate() {
+                finite(&format!("numerical.body_force[{k}]"), a)?;
+            }
+            if drive != Drive::BodyForce {
+                return Err(invalid(
+                    "numerical.body_force",
+                    format!("{g:?}"),
+                    "needs numerical.drive = \"body-force\"",
+                ));
+            }
+        }
+        if drive == Drive::BodyForce && nm.boundary_y != BoundaryY::Walls && nm.body_force.is_none()
+        {
             return Err(invalid(
                 "numerical.drive",
                 "\"body-force\"",
-                "needs numerical.boundary_y = \"walls\" (the force is set from the Poiseuille profile)",
+                "needs numerical.boundary_y = \"walls\" (the force is set from the Poiseuille profile), or numerical.body_force = [ax, ay] (m/s^2)",
             ));
         }
         if nm.boundary_x == BoundaryX::InletOutlet && drive != Drive::Inlet {
@@ -677,6 +697,7 @@ impl Case {
             match (self.numerical.boundary_x, self.numerical.boundary_y) {
                 (BoundaryX::InletOutlet, _) => Drive::Inlet,
                 (BoundaryX::Periodic, BoundaryY::Walls) => Drive::BodyForce,
+                _ if self.numerical.body_force.is_some() => Drive::BodyForce,
                 _ => Drive::None,
             },
         )

@@ -47,7 +47,7 @@ pub fn lbm_params(case: &Case, u: &Units) -> LbmParams {
         omega_minus,
         tau: u.tau,
         force_x: u.force_x,
-        force_y: 0.0,
+        force_y: u.force_y,
         u_inlet: match nm.inlet_profile {
             InletProfile::Parabolic => u.u_max_lb,
             InletProfile::Uniform => u.u_mean_lb,

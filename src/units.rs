@@ -4,7 +4,8 @@
 //! tau (then dt = (tau - 1/2)/3 dx^2 / nu). Forces are per unit depth (2D).
 
 use crate::case::{
-    invalid, num, Case, CaseError, Drive, VelocityKind, MAX_CELLS_PER_AXIS, MAX_STEPS, MAX_TAU,
+    invalid, num, Case, CaseError, Drive, InletProfile, VelocityKind, MAX_CELLS_PER_AXIS,
+    MAX_STEPS, MAX_TAU,
 };
 
 /// The derived numbers of a case.
@@ -33,8 +34,9 @@ pub struct Units {
     pub reynolds: f64,
     /// Steps to run.
     pub steps: u64,
-    /// Body force density in x, lattice units (drive = body-force), else 0.
+    /// Body force density in x and y, lattice units (drive = body-force), else 0.
     pub force_x: f64,
+    pub force_y: f64,
 }
 
 impl Units {
@@ -109,7 +111,13 @@ impl Units {
             ));
         }
         let u_lb = ph.velocity * dt / dx;
+        // A uniform inlet profile has one velocity, its mean and its maximum:
+        // the case's velocity is that, whatever velocity_kind says; the flow it
+        // develops into downstream is the Poiseuille profile of that mean.
+        let uniform_inlet =
+            case.drive() == Drive::Inlet && nm.inlet_profile == InletProfile::Uniform;
         let (u_max_lb, u_mean_lb) = match ph.velocity_kind {
+            _ if uniform_inlet => (u_lb * 1.5, u_lb),
             VelocityKind::Max => (u_lb, u_lb * 2.0 / 3.0),
             VelocityKind::Mean => (u_lb * 1.5, u_lb),
         };
@@ -158,10 +166,11 @@ impl Units {
                 ));
             }
         }
-        let force_x = if case.drive() == Drive::BodyForce {
-            8.0 * nu_lb * u_max_lb / (ny as f64 * ny as f64)
-        } else {
-            0.0
+        // lattice force density = lattice acceleration (the lattice density is 1)
+        let (force_x, force_y) = match (case.drive(), nm.body_force) {
+            (Drive::BodyForce, Some([ax, ay])) => (ax * dt * dt / dx, ay * dt * dt / dx),
+            (Drive::BodyForce, None) => (8.0 * nu_lb * u_max_lb / (ny as f64 * ny as f64), 0.0),
+            _ => (0.0, 0.0),
         };
         Ok(Units {
             dx,
@@ -178,6 +187,7 @@ impl Units {
             reynolds: u_lb * ny as f64 / nu_lb,
             steps,
             force_x,
+            force_y,
         })
     }
 
@@ -240,6 +250,7 @@ impl Units {
             ("reynolds", self.reynolds),
             ("steps", self.steps as f64),
             ("force_x_lb", self.force_x),
+            ("force_y_lb", self.force_y),
             ("rho_ref", self.rho),
         ]
         .into_iter()
