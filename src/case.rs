@@ -132,7 +132,8 @@ pub enum InletProfile {
 pub enum Drive {
     /// The velocity inlet (needs boundary_x = "inlet-outlet").
     Inlet,
-    /// A uniform body force in x, set so that the walled channel's Poiseuille profile
+    /// A uniform body force: `numerical.body_force` if given, else one in x set so
+    /// that the walled channel's Poiseuille profile
     /// has the case's velocity (F = 8 rho nu u_max / W^2).
     BodyForce,
     /// Nothing (decaying flows, moving walls).
@@ -182,6 +183,8 @@ pub struct Numerical {
     #[serde(default = "default_boundary_y")]
     pub boundary_y: BoundaryY,
     /// Inlet velocity profile. Default "parabolic" (the developed profile).
+    /// "uniform" sets every inlet node to the case's velocity (its mean and
+    /// maximum alike, whatever `physical.velocity_kind` says).
     #[serde(default = "default_profile")]
     pub inlet_profile: InletProfile,
     /// What drives the flow. Default: "inlet" with an inlet, else "body-force" with
