@@ -17,6 +17,10 @@ __host__ __device__ constexpr int CX(int i) {
 __host__ __device__ constexpr int CY(int i) {
   return (i == 2 || i == 5 || i == 6) ? 1 : ((i == 4 || i == 7 || i == 8) ? -1 : 0);
 }
+/* The direction mirrored in y, (c_x, -c_y): specular reflection at a free-slip wall. */
+__host__ __device__ constexpr int MIRROR_Y(int i) {
+  return i == 2 ? 4 : (i == 4 ? 2 : (i == 5 ? 8 : (i == 8 ? 5 : (i == 6 ? 7 : (i == 7 ? 6 : i)))));
+}
 __host__ __device__ constexpr int OPP(int i) {
   return i == 0 ? 0 : (i == 1 ? 3 : (i == 2 ? 4 : (i == 3 ? 1 : (i == 4 ? 2 : (i == 5 ? 7 : (i == 6 ? 8 : (i == 7 ? 5 : 6)))))));
 }
@@ -55,11 +59,12 @@ __device__ __forceinline__ T seq(int i, T drho, T rho, T ux, T uy) {
 template <typename T>
 struct Lp {
   int nx, ny;
-  bool io, walls, parabolic, write_macro, force;
+  bool io, walls, slip_b, slip_t, parabolic, write_macro, force;
   T wp, wm, fx, fy, u_inlet, rho_outlet, ub, ut;
   __device__ __forceinline__ explicit Lp(const LbmParams &p)
       : nx(p.nx), ny(p.ny), io(p.boundary_x == BOUNDARY_X_INLET_OUTLET),
-        walls(p.boundary_y == BOUNDARY_Y_WALLS), parabolic(p.inlet_profile == INLET_PARABOLIC),
+        walls(p.boundary_y == BOUNDARY_Y_WALLS), slip_b(p.slip_bottom != 0), slip_t(p.slip_top != 0),
+        parabolic(p.inlet_profile == INLET_PARABOLIC),
         write_macro(p.write_macro != 0), force(p.force_x != 0.0 || p.force_y != 0.0),
         wp(T(p.omega_plus)), wm(T(p.omega_minus)), fx(T(p.force_x)), fy(T(p.force_y)),
         u_inlet(T(p.u_inlet)), rho_outlet(T(p.rho_outlet)), ub(T(p.u_wall_bottom)),

@@ -111,12 +111,19 @@ __device__ __forceinline__ void pull_node(const Lp<T> &p, const T *__restrict__ 
   for (int i = 0; i < Q; i++) {
     int ys = y - CY(i);
     const bool out_y = ys < 0 || ys >= ny;
+    int plane = i;
     if (out_y && p.walls) {
-      const T uw = ys < 0 ? p.ub : p.ut;
-      fi[i] = __ldg(&f[I(OPP(i)) * n + cell]) + T(6) * W<T>(i) * T(CX(i)) * uw;
-      continue;
+      if (!(ys < 0 ? p.slip_b : p.slip_t)) {
+        const T uw = ys < 0 ? p.ub : p.ut;
+        fi[i] = __ldg(&f[I(OPP(i)) * n + cell]) + T(6) * W<T>(i) * T(CX(i)) * uw; /* half-way bounce-back */
+        continue;
+      }
+      /* free-slip: the mirrored population leaving (x - c_x, y) towards the wall comes back */
+      plane = MIRROR_Y(i);
+      ys = y;
+    } else if (out_y) {
+      ys = ys < 0 ? ys + ny : ys - ny;
     }
-    if (out_y) ys = ys < 0 ? ys + ny : ys - ny;
     int xs = x - CX(i);
     if (xs < 0 || xs >= nx) {
       if (p.io) {
@@ -125,7 +132,7 @@ __device__ __forceinline__ void pull_node(const Lp<T> &p, const T *__restrict__ 
       }
       xs = xs < 0 ? xs + nx : xs - nx;
     }
-    fi[i] = __ldg(&f[I(i) * n + I(ys) * I(nx) + I(xs)]);
+    fi[i] = __ldg(&f[I(plane) * n + I(ys) * I(nx) + I(xs)]);
   }
   if (p.io) {
     if (x == 0)

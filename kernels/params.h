@@ -37,6 +37,8 @@ typedef struct LbmParams {
   int32_t inlet_profile; /* INLET_* */
   int32_t psc_weight;  /* PSC_WEIGHT_* */
   int32_t write_macro; /* 1: also write rho and u this step */
+  int32_t slip_bottom; /* 1: the wall y = 0 is free-slip (specular reflection), 0: no-slip */
+  int32_t slip_top;    /* 1: the wall y = ny is free-slip, 0: no-slip */
   double omega_plus;   /* 1/tau */
   double omega_minus;  /* TRT antisymmetric rate (= omega_plus for BGK) */
   double tau;          /* relaxation time, for the PSC weighting B(eps, tau) */

@@ -7,7 +7,7 @@
 #                           with this script, into carry/ (git-ignored). Prints the
 #                           command to run on the GPU machine.
 #   scripts/gpu.sh run      (on the GPU machine) runs `psc-lbm info`, the parity tests
-#                           (tests/cuda_parity.rs and tests/dem_moving_walls.rs,
+#                           (tests/cuda_parity.rs, dem_moving_walls.rs, free_slip.rs,
 #                           PSC_LBM_REQUIRE_GPU=1, one thread)
 #                           two cases through `psc-lbm run --backend cuda` and
 #                           `psc-lbm bench --backend cuda`, logging to $OUT (or
@@ -35,7 +35,7 @@ build)
   fi
   echo "nvcc: $CUDA_HOME/bin/nvcc" >&2
   cargo build --release --bin psc-lbm >&2
-  tests="$(cargo test --release --test cuda_parity --test dem_moving_walls --no-run --message-format=json 2>/dev/null |
+  tests="$(cargo test --release --test cuda_parity --test dem_moving_walls --test free_slip --no-run --message-format=json 2>/dev/null |
     python3 -c 'import json,sys
 for l in sys.stdin:
     try: m=json.loads(l)
@@ -68,10 +68,11 @@ run)
     status=$?
     set -e
     grep -E "^test |test result|relative|max |determinism|restart|poiseuille|worst|panicked|error" "$out/parity.txt" | tail -n 80 || true
-    if [ -x "$bin/dem_moving_walls" ]; then
-      PSC_LBM_REQUIRE_GPU=1 "$bin/dem_moving_walls" --test-threads=1 --nocapture >"$out/dem_moving_walls.txt" 2>&1 || status=1
-      grep -E "^test |test result|moving walls|panicked" "$out/dem_moving_walls.txt" || true
-    fi
+    for t in dem_moving_walls free_slip; do
+      [ -x "$bin/$t" ] || continue
+      PSC_LBM_REQUIRE_GPU=1 "$bin/$t" --test-threads=1 --nocapture >"$out/$t.txt" 2>&1 || status=1
+      grep -E "^test |test result|gpu|panicked" "$out/$t.txt" || true
+    done
   fi
   if [ "${PSC_LBM_SKIP_CLI:-0}" != 1 ] && [ -d "$here/cases" ]; then
     # end to end through the CLI: a fluid case and the paper's four-way case

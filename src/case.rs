@@ -119,6 +119,17 @@ pub enum BoundaryY {
     Periodic,
 }
 
+/// What a wall (`boundary_y = "walls"`) does to the flow along it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WallKind {
+    /// Half-way bounce-back: no slip (moving with `physical.wall_velocity`).
+    NoSlip,
+    /// Half-way specular reflection: no flux through the wall, no shear stress
+    /// on it (a symmetry plane, or the far side of an unbounded flow).
+    FreeSlip,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum InletProfile {
@@ -182,6 +193,10 @@ pub struct Numerical {
     pub boundary_x: BoundaryX,
     #[serde(default = "default_boundary_y")]
     pub boundary_y: BoundaryY,
+    /// The walls y = 0 and y = W with boundary_y = "walls": "no-slip" or
+    /// "free-slip" each. Default both "no-slip" (the channel).
+    #[serde(default = "default_walls")]
+    pub walls: [WallKind; 2],
     /// Inlet velocity profile. Default "parabolic" (the developed profile).
     /// "uniform" sets every inlet node to the case's velocity (its mean and
     /// maximum alike, whatever `physical.velocity_kind` says).
@@ -231,6 +246,9 @@ fn default_boundary_x() -> BoundaryX {
 }
 fn default_boundary_y() -> BoundaryY {
     BoundaryY::Walls
+}
+fn default_walls() -> [WallKind; 2] {
+    [WallKind::NoSlip; 2]
 }
 fn default_profile() -> InletProfile {
     InletProfile::Parabolic
@@ -652,6 +670,30 @@ impl Case {
                     "numerical.body_force",
                     format!("{g:?}"),
                     "needs numerical.drive = \"body-force\"",
+                ));
+            }
+        }
+        let slip = nm.walls.map(|w| w == WallKind::FreeSlip);
+        if slip.contains(&true) {
+            if nm.boundary_y != BoundaryY::Walls {
+                return Err(invalid(
+                    "numerical.walls",
+                    format!("{:?}", nm.walls),
+                    "a free-slip wall needs numerical.boundary_y = \"walls\"",
+                ));
+            }
+            if drive == Drive::Inlet && nm.inlet_profile == InletProfile::Parabolic {
+                return Err(invalid(
+                    "numerical.inlet_profile",
+                    "\"parabolic\" with a free-slip wall",
+                    "the parabolic inlet is the no-slip channel's profile: give inlet_profile = \"uniform\"",
+                ));
+            }
+            if slip == [true, true] && drive == Drive::BodyForce && nm.body_force.is_none() {
+                return Err(invalid(
+                    "numerical.drive",
+                    "\"body-force\" between two free-slip walls",
+                    "no force gives a steady flow without a no-slip wall: give numerical.body_force = [ax, ay] (m/s^2)",
                 ));
             }
         }

@@ -22,6 +22,8 @@ pub const W: [f64; Q] = [
 ];
 /// Index of the opposite velocity, c_opp(i) = -c_i.
 pub const OPP: [usize; Q] = [0, 3, 4, 1, 2, 7, 8, 5, 6];
+/// The direction mirrored in y, (c_x, -c_y): specular reflection at a free-slip wall.
+pub const MIRROR_Y: [usize; Q] = [0, 1, 4, 3, 2, 8, 7, 6, 5];
 /// Squared lattice speed of sound.
 pub const CS2: f64 = 1.0 / 3.0;
 

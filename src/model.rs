@@ -3,7 +3,7 @@
 
 use crate::case::{
     invalid, BoundaryX, BoundaryY, Case, CaseError, Collision, Coupling, FractionMethod, Initial,
-    InletProfile, PscWeight,
+    InletProfile, PscWeight, WallKind,
 };
 use crate::engine::{EngineInit, ParticleInit};
 use crate::lattice::{feq, trt_omega_minus, Q};
@@ -43,6 +43,8 @@ pub fn lbm_params(case: &Case, u: &Units) -> LbmParams {
             _ => PSC_WEIGHT_NOBLE,
         },
         write_macro: 0,
+        slip_bottom: (nm.walls[0] == WallKind::FreeSlip) as i32,
+        slip_top: (nm.walls[1] == WallKind::FreeSlip) as i32,
         omega_plus: omega,
         omega_minus,
         tau: u.tau,
@@ -83,14 +85,25 @@ pub fn initial_fields(case: &Case, u: &Units, p: &LbmParams) -> Result<(Vec<f64>
         Initial::Poiseuille => {
             // u(y) = u_max 4 y (h - y) / h^2 and, with an outlet, the matching linear
             // pressure: d rho / dx = -3 * 8 nu u_max / h^2 (dp/dx = -12 mu U / W^2).
-            let grad = 3.0 * 8.0 * u.nu_lb * u.u_max_lb / (h * h);
+            // With one free-slip wall, the half of a channel twice as wide (its
+            // maximum at the free-slip wall, d rho / dx = -3 * 2 nu u_max / h^2);
+            // between two, a plug without a pressure gradient.
+            let walls = p.boundary_y == BOUNDARY_Y_WALLS;
+            let slip = [p.slip_bottom != 0, p.slip_top != 0];
+            let coef = match (walls, slip) {
+                (true, [false, false]) => 8.0,
+                (true, [true, true]) | (false, _) => 0.0,
+                _ => 2.0,
+            };
+            let grad = 3.0 * coef * u.nu_lb * u.u_max_lb / (h * h);
             let io = p.boundary_x == BOUNDARY_X_INLET_OUTLET;
             for y in 0..ny {
                 let yc = y as f64 + 0.5;
-                let ux = if p.boundary_y == BOUNDARY_Y_WALLS {
-                    u.u_max_lb * 4.0 * yc * (h - yc) / (h * h)
-                } else {
-                    u.u_mean_lb
+                let ux = match (walls, slip) {
+                    (true, [false, false]) => u.u_max_lb * 4.0 * yc * (h - yc) / (h * h),
+                    (true, [false, true]) => u.u_max_lb * yc * (2.0 * h - yc) / (h * h),
+                    (true, [true, false]) => u.u_max_lb * (h - yc) * (h + yc) / (h * h),
+                    _ => u.u_mean_lb,
                 };
                 for x in 0..nx {
                     let c = y * nx + x;

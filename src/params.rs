@@ -27,6 +27,8 @@ pub struct LbmParams {
     pub inlet_profile: i32,
     pub psc_weight: i32,
     pub write_macro: i32,
+    pub slip_bottom: i32,
+    pub slip_top: i32,
     pub omega_plus: f64,
     pub omega_minus: f64,
     pub tau: f64,
@@ -39,7 +41,7 @@ pub struct LbmParams {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of LbmParams"][::std::mem::size_of::<LbmParams>() - 104usize];
+    ["Size of LbmParams"][::std::mem::size_of::<LbmParams>() - 112usize];
     ["Alignment of LbmParams"][::std::mem::align_of::<LbmParams>() - 8usize];
     ["Offset of field: LbmParams::nx"][::std::mem::offset_of!(LbmParams, nx) - 0usize];
     ["Offset of field: LbmParams::ny"][::std::mem::offset_of!(LbmParams, ny) - 4usize];
@@ -55,20 +57,23 @@ const _: () = {
         [::std::mem::offset_of!(LbmParams, psc_weight) - 24usize];
     ["Offset of field: LbmParams::write_macro"]
         [::std::mem::offset_of!(LbmParams, write_macro) - 28usize];
+    ["Offset of field: LbmParams::slip_bottom"]
+        [::std::mem::offset_of!(LbmParams, slip_bottom) - 32usize];
+    ["Offset of field: LbmParams::slip_top"][::std::mem::offset_of!(LbmParams, slip_top) - 36usize];
     ["Offset of field: LbmParams::omega_plus"]
-        [::std::mem::offset_of!(LbmParams, omega_plus) - 32usize];
+        [::std::mem::offset_of!(LbmParams, omega_plus) - 40usize];
     ["Offset of field: LbmParams::omega_minus"]
-        [::std::mem::offset_of!(LbmParams, omega_minus) - 40usize];
-    ["Offset of field: LbmParams::tau"][::std::mem::offset_of!(LbmParams, tau) - 48usize];
-    ["Offset of field: LbmParams::force_x"][::std::mem::offset_of!(LbmParams, force_x) - 56usize];
-    ["Offset of field: LbmParams::force_y"][::std::mem::offset_of!(LbmParams, force_y) - 64usize];
-    ["Offset of field: LbmParams::u_inlet"][::std::mem::offset_of!(LbmParams, u_inlet) - 72usize];
+        [::std::mem::offset_of!(LbmParams, omega_minus) - 48usize];
+    ["Offset of field: LbmParams::tau"][::std::mem::offset_of!(LbmParams, tau) - 56usize];
+    ["Offset of field: LbmParams::force_x"][::std::mem::offset_of!(LbmParams, force_x) - 64usize];
+    ["Offset of field: LbmParams::force_y"][::std::mem::offset_of!(LbmParams, force_y) - 72usize];
+    ["Offset of field: LbmParams::u_inlet"][::std::mem::offset_of!(LbmParams, u_inlet) - 80usize];
     ["Offset of field: LbmParams::rho_outlet"]
-        [::std::mem::offset_of!(LbmParams, rho_outlet) - 80usize];
+        [::std::mem::offset_of!(LbmParams, rho_outlet) - 88usize];
     ["Offset of field: LbmParams::u_wall_bottom"]
-        [::std::mem::offset_of!(LbmParams, u_wall_bottom) - 88usize];
+        [::std::mem::offset_of!(LbmParams, u_wall_bottom) - 96usize];
     ["Offset of field: LbmParams::u_wall_top"]
-        [::std::mem::offset_of!(LbmParams, u_wall_top) - 96usize];
+        [::std::mem::offset_of!(LbmParams, u_wall_top) - 104usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

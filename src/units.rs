@@ -4,8 +4,8 @@
 //! tau (then dt = (tau - 1/2)/3 dx^2 / nu). Forces are per unit depth (2D).
 
 use crate::case::{
-    invalid, num, Case, CaseError, Drive, InletProfile, VelocityKind, MAX_CELLS_PER_AXIS,
-    MAX_STEPS, MAX_TAU,
+    invalid, num, BoundaryY, Case, CaseError, Drive, InletProfile, VelocityKind, WallKind,
+    MAX_CELLS_PER_AXIS, MAX_STEPS, MAX_TAU,
 };
 
 /// The derived numbers of a case.
@@ -116,7 +116,10 @@ impl Units {
         // develops into downstream is the Poiseuille profile of that mean.
         let uniform_inlet =
             case.drive() == Drive::Inlet && nm.inlet_profile == InletProfile::Uniform;
+        // between two free-slip walls the flow is a plug: one velocity
+        let plug = nm.boundary_y == BoundaryY::Walls && nm.walls == [WallKind::FreeSlip; 2];
         let (u_max_lb, u_mean_lb) = match ph.velocity_kind {
+            _ if plug => (u_lb, u_lb),
             _ if uniform_inlet => (u_lb * 1.5, u_lb),
             VelocityKind::Max => (u_lb, u_lb * 2.0 / 3.0),
             VelocityKind::Mean => (u_lb * 1.5, u_lb),
@@ -169,7 +172,13 @@ impl Units {
         // lattice force density = lattice acceleration (the lattice density is 1)
         let (force_x, force_y) = match (case.drive(), nm.body_force) {
             (Drive::BodyForce, Some([ax, ay])) => (ax * dt * dt / dx, ay * dt * dt / dx),
-            (Drive::BodyForce, None) => (8.0 * nu_lb * u_max_lb / (ny as f64 * ny as f64), 0.0),
+            // the no-slip channel: u_max = F W^2 / (8 nu); with one free-slip wall it
+            // is the half of a channel twice as wide: u_max = F W^2 / (2 nu)
+            (Drive::BodyForce, None) => {
+                let half = nm.walls.contains(&WallKind::FreeSlip);
+                let c = if half { 2.0 } else { 8.0 };
+                (c * nu_lb * u_max_lb / (ny as f64 * ny as f64), 0.0)
+            }
             _ => (0.0, 0.0),
         };
         Ok(Units {

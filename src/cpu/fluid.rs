@@ -8,7 +8,7 @@
 //! is a branch-free loop over nine shifted slices that the compiler vectorises,
 //! and the two end columns take the scalar path with the x boundary.
 
-use crate::lattice::{CX, CY, OPP, Q, W};
+use crate::lattice::{CX, CY, MIRROR_Y, OPP, Q, W};
 use crate::params::{LbmParams, BOUNDARY_X_INLET_OUTLET, BOUNDARY_Y_WALLS, INLET_PARABOLIC};
 use rayon::prelude::*;
 
@@ -225,7 +225,17 @@ fn row_sources(p: &LbmParams, y: usize) -> [Source; Q] {
     std::array::from_fn(|i| {
         let ys = y as i64 - CY[i] as i64;
         if ys < 0 || ys >= ny as i64 {
-            if walls {
+            let slip = if ys < 0 { p.slip_bottom } else { p.slip_top } != 0;
+            if walls && slip {
+                // free-slip: specular reflection, the mirrored population that
+                // left (x - c_x, y) towards the wall
+                Source {
+                    plane: MIRROR_Y[i],
+                    row: y,
+                    bounce: false,
+                    add: 0.0,
+                }
+            } else if walls {
                 let uw = if ys < 0 {
                     p.u_wall_bottom
                 } else {
@@ -521,6 +531,8 @@ mod tests {
             inlet_profile: INLET_PARABOLIC,
             psc_weight: 0,
             write_macro: 1,
+            slip_bottom: 0,
+            slip_top: 0,
             omega_plus: 1.0 / 0.8,
             omega_minus: 1.0 / 0.8,
             tau: 0.8,

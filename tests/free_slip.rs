@@ -1,0 +1,224 @@
+//! Free-slip walls (`numerical.walls`, half-way specular reflection), on the
+//! CPU reference, the host-compiled kernels and the card.
+//!
+//! * A plug flow between two free-slip walls stays a plug: specular reflection
+//!   keeps the tangential momentum, so a uniform state is an exact solution
+//!   (1e-13 of U: round-off over the run).
+//! * A body-force channel with one free-slip wall is the half of a channel twice
+//!   as wide: u = u_max y (2W - y) / W^2 with its maximum at the free-slip wall.
+//!   TRT with Lambda = 3/16 puts half-way bounce-back exactly at the wall for
+//!   Poiseuille flow, and the specular wall is exactly the symmetry plane, so the
+//!   profile is exact once steady (1e-9: the decay of the start after 20 viscous
+//!   times).
+//! * The kernels' stream_collide with free-slip walls follows the CPU's one step
+//!   on random populations to the tolerances of tests/host_kernels.rs (f64
+//!   1e-14 relative, f32 2e-6) and on the card those of tests/cuda_parity.rs
+//!   (1e-12, 1e-5).
+use psc_lbm::case::Case;
+use psc_lbm::cpu::fluid::{self, Macro};
+use psc_lbm::cpu::CpuEngine;
+use psc_lbm::cuda::host::{self, HostReal};
+use psc_lbm::cuda::{store, unstore};
+use psc_lbm::engine::Engine;
+use psc_lbm::lattice::Q;
+use psc_lbm::params::*;
+use psc_lbm::sim::{self, Prepared};
+use std::path::Path;
+
+#[path = "kernel_common/mod.rs"]
+mod kernel_common;
+use kernel_common::*;
+
+fn run(text: &str) -> (Prepared, Vec<f64>) {
+    let case = Case::parse(text).unwrap();
+    let prep = Prepared::new(case, text.to_string(), Path::new("t.toml"), None).unwrap();
+    let (init, _) = sim::start(&prep, None).unwrap();
+    let mut e = CpuEngine::new(init).unwrap();
+    for s in 0..prep.units.steps {
+        e.stream_collide(s + 1 == prep.units.steps).unwrap();
+    }
+    (prep, e.macro_fields().unwrap().1)
+}
+
+const CHANNEL: &str = r#"
+[physical]
+width = 0.016
+length = 0.008
+velocity = 1.0e-4
+velocity_kind = "max"
+viscosity = 1.0e-6
+[numerical]
+cells_across = 16
+collision = "trt"
+tau = 1.0
+boundary_x = "periodic"
+boundary_y = "walls"
+"#;
+
+#[test]
+fn a_plug_between_free_slip_walls_stays_a_plug() {
+    let text = format!(
+        "{CHANNEL}walls = [\"free-slip\", \"free-slip\"]\ndrive = \"none\"\nsteps = 2000\n"
+    );
+    let (prep, u) = run(&text);
+    let want = 1.0e-4;
+    let worst = u
+        .chunks(2)
+        .map(|c| {
+            (prep.units.velocity(c[0]) - want)
+                .abs()
+                .max(prep.units.velocity(c[1]).abs())
+        })
+        .fold(0.0, f64::max);
+    eprintln!("plug between free-slip walls: worst deviation {worst:e} m/s of {want:e}");
+    assert!(worst < 1e-13 * want, "{worst:e}");
+}
+
+#[test]
+fn one_free_slip_wall_gives_the_half_parabola() {
+    for walls in [["no-slip", "free-slip"], ["free-slip", "no-slip"]] {
+        let text = format!(
+            "{CHANNEL}walls = [\"{}\", \"{}\"]\ninitial = \"rest\"\nsteps = 30000\n",
+            walls[0], walls[1]
+        );
+        let (prep, u) = run(&text);
+        let un = &prep.units;
+        let (nx, ny) = (un.nx, un.ny);
+        let h = ny as f64;
+        let mut worst = 0.0f64;
+        for y in 0..ny {
+            let yc = y as f64 + 0.5;
+            // distance from the no-slip wall
+            let s = if walls[0] == "no-slip" { yc } else { h - yc };
+            let want = 1.0e-4 * s * (2.0 * h - s) / (h * h);
+            worst = worst.max((un.velocity(u[2 * (y * nx + nx / 2)]) - want).abs() / 1.0e-4);
+        }
+        eprintln!("walls {walls:?}: half-parabola error {worst:e} of u_max");
+        assert!(worst < 1e-9, "{walls:?}: {worst:e}");
+    }
+}
+
+fn cpu_step(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
+    let n = (p.nx * p.ny) as usize;
+    let mut g = vec![0.0; Q * n];
+    let (mut rho, mut u) = (vec![0.0; n], vec![0.0; 2 * n]);
+    let out = Macro {
+        rho: &mut rho,
+        u: &mut u,
+    };
+    fluid::stream_collide(p, f, &mut g, Some(out));
+    [g, rho, u]
+}
+
+fn host_step<T: HostReal>(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
+    let n = (p.nx * p.ny) as usize;
+    let fs: Vec<T> = store(f);
+    let mut g = vec![T::default(); Q * n];
+    let (mut rho, mut u) = (vec![T::default(); n], vec![T::default(); 2 * n]);
+    host::stream_collide(p, &fs, &mut g, &mut rho, &mut u).unwrap();
+    let wide = |v: Vec<T>| -> Vec<f64> { v.into_iter().map(Into::into).collect() };
+    [unstore::<T>(wide(g)), wide(rho), wide(u)]
+}
+
+/// Free-slip on either or both walls, periodic and inlet-outlet x, both
+/// operators, with the body force and a moving no-slip wall where there is one.
+fn slip_params() -> Vec<LbmParams> {
+    let mut v = Vec::new();
+    for (sb, st) in [(1, 0), (0, 1), (1, 1)] {
+        for bx in [BOUNDARY_X_PERIODIC, BOUNDARY_X_INLET_OUTLET] {
+            for col in [COLLISION_BGK, COLLISION_TRT] {
+                let mut p = params(37, 23, col, bx, BOUNDARY_Y_WALLS, true);
+                p.slip_bottom = sb;
+                p.slip_top = st;
+                p.inlet_profile = INLET_UNIFORM;
+                p.u_wall_top = 0.01;
+                p.write_macro = 1;
+                v.push(p);
+            }
+        }
+    }
+    v
+}
+
+#[test]
+fn host_kernels_reflect_as_the_cpu_does() {
+    if !host::available() {
+        eprintln!("skipped: {}", host::NOT_BUILT);
+        return;
+    }
+    for p in slip_params() {
+        let f = random_f((p.nx * p.ny) as usize, 7);
+        let want = cpu_step(&p, &f);
+        let g64 = host_step::<f64>(&p, &f);
+        let g32 = host_step::<f32>(&p, &f);
+        for k in 0..3 {
+            let (e64, e32) = (rel_l2(&g64[k], &want[k]), rel_l2(&g32[k], &want[k]));
+            assert!(
+                e64 < 1e-14,
+                "slip {}/{} field {k}: f64 {e64:e}",
+                p.slip_bottom,
+                p.slip_top
+            );
+            assert!(
+                e32 < 2e-6,
+                "slip {}/{} field {k}: f32 {e32:e}",
+                p.slip_bottom,
+                p.slip_top
+            );
+        }
+    }
+    eprintln!(
+        "free-slip: host kernels match the CPU in {} configurations",
+        slip_params().len()
+    );
+}
+
+/// The same on the card (f64 to 1e-12, f32 to 1e-5 relative, as
+/// tests/cuda_parity.rs holds every boundary kind).
+#[test]
+fn gpu_kernels_reflect_as_the_cpu_does() {
+    use psc_lbm::cuda::{self, CudaEngine};
+    use psc_lbm::engine::EngineInit;
+    let why = if !cuda::built_with_kernels() {
+        Some(cuda::NOT_BUILT.to_string())
+    } else {
+        match cuda::devices() {
+            Ok(d) if !d.is_empty() => None,
+            Ok(_) => Some("the driver reports no device".into()),
+            Err(e) => Some(format!("{e:#}")),
+        }
+    };
+    if let Some(w) = why {
+        assert!(
+            std::env::var("PSC_LBM_REQUIRE_GPU").map_or(true, |v| v != "1"),
+            "PSC_LBM_REQUIRE_GPU=1 but no GPU: {w}"
+        );
+        eprintln!("skipped: {w}");
+        return;
+    }
+    let (mut w64, mut w32) = (0.0f64, 0.0f64);
+    for p in slip_params() {
+        let f = random_f((p.nx * p.ny) as usize, 7);
+        let want = cpu_step(&p, &f)[0].clone();
+        let init = || EngineInit {
+            params: p,
+            f: f.clone(),
+            particles: None,
+        };
+        let mut a = CudaEngine::<f64>::new(init(), 0).unwrap();
+        a.stream_collide(true).unwrap();
+        let mut b = CudaEngine::<f32>::new(init(), 0).unwrap();
+        b.stream_collide(true).unwrap();
+        let (e64, e32) = (
+            rel_l2(&a.f().unwrap(), &want),
+            rel_l2(&b.f().unwrap(), &want),
+        );
+        w64 = w64.max(e64);
+        w32 = w32.max(e32);
+    }
+    eprintln!(
+        "gpu free-slip: {} configurations, f relative L2 f64 {w64:.2e}, f32 {w32:.2e}",
+        slip_params().len()
+    );
+    assert!(w64 < 1e-12 && w32 < 1e-5, "{w64:e} {w32:e}");
+}
