@@ -53,6 +53,9 @@ def load(run_dir):
     d["frame"] = path
     probes = os.path.join(run_dir, "probes.csv")
     d["probes"] = np.genfromtxt(probes, delimiter=",", names=True) if os.path.exists(probes) else None
+    if d["probes"] is not None and d["probes"].dtype.names:
+        # column names carry their units (dp_pa, time_s); older files have none
+        d["probes"].dtype.names = tuple(re.sub(r"_(s|pa|m_per_s)$", "", n) for n in d["probes"].dtype.names)
     log = os.path.join(run_dir, "run.log")
     d["log"] = open(log).read() if os.path.exists(log) else ""
     # a run resumed from its checkpoint (scripts/paper.sh) logs one "ran" line per part

@@ -11,10 +11,11 @@ use std::path::{Path, PathBuf};
 /// An input error: which key, what value, what is allowed.
 #[derive(Debug, thiserror::Error)]
 pub enum CaseError {
-    #[error("cannot read case file {path}: {source}")]
+    /// The reason is part of the message, not a `source`: printed once by `{:#}`.
+    #[error("cannot read case file {path}: {error}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("case file {path}: {message}")]
     Parse { path: PathBuf, message: String },
@@ -443,14 +444,38 @@ pub struct OutputSpec {
     /// time-average them. 0 (default): no probes.
     #[serde(default)]
     pub probes_every: u64,
+    /// Datasets of each frame file, from "rho", "u", "u3" (u as f32 with a zero z,
+    /// for viewers), "flags", "solid_fraction", "particles". Default (empty): all.
+    /// The XDMF index lists what is there; restarts need none of them (checkpoints).
+    #[serde(default)]
+    pub fields: Vec<String>,
+    /// gzip level of the frame fields, 0 (none) to 9. Default 0: writing stays far
+    /// below a second at 1000 x 4000; level 1 costs a few times that and saves most
+    /// of the space on smooth fields (see docs/CPU_NOTES.md).
+    #[serde(default)]
+    pub compression: u8,
+}
+
+impl OutputSpec {
+    /// The frame content this section asks for.
+    pub fn frame_options(&self) -> crate::output::FrameOptions {
+        let mut o = crate::output::FrameOptions {
+            compression: self.compression,
+            ..Default::default()
+        };
+        if !self.fields.is_empty() {
+            o.fields = self.fields.clone();
+        }
+        o
+    }
 }
 
 impl Case {
     /// Reads, parses and validates a case file.
     pub fn load(path: &Path) -> Result<(Case, String), CaseError> {
-        let text = std::fs::read_to_string(path).map_err(|source| CaseError::Read {
+        let text = std::fs::read_to_string(path).map_err(|error| CaseError::Read {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         let case = Self::parse(&text).map_err(|e| match e {
             CaseError::Parse { message, .. } => CaseError::Parse {
@@ -626,6 +651,22 @@ impl Case {
                     format!("must lie in [0, physical.length = {}] (m)", ph.length),
                 ));
             }
+        }
+        for f in &self.output.fields {
+            if !crate::output::FRAME_FIELDS.contains(&f.as_str()) {
+                return Err(invalid(
+                    "output.fields",
+                    format!("{f:?}"),
+                    format!("each one of {}", crate::output::FRAME_FIELDS.join(", ")),
+                ));
+            }
+        }
+        if self.output.compression > 9 {
+            return Err(invalid(
+                "output.compression",
+                self.output.compression,
+                "must be 0 (none) to 9 (gzip level)",
+            ));
         }
         if let Some(p) = &self.particles {
             p.validate()?;

@@ -3,7 +3,8 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use psc_lbm::case::Case;
 use psc_lbm::sim::{self, Ending, Prepared, RunOptions};
-use std::path::PathBuf;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -16,12 +17,21 @@ use std::sync::Arc;
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
+    /// More log output: -v debug, -vv trace (RUST_LOG, when set, decides instead).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+    /// Only warnings, errors and the one line of what ran: no table, no progress bar, no file list.
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum Backend {
+    /// the CUDA engine if a device and the kernels are there, else the CPU engine
     Auto,
+    /// the f64 CPU reference engine (all cores)
     Cpu,
+    /// the CUDA engine (fp32 unless the case asks for numerical.precision = "f64")
     Cuda,
 }
 
@@ -31,6 +41,7 @@ enum Cmd {
     Run {
         /// The TOML case file.
         case: PathBuf,
+        /// Engine to run on.
         #[arg(long, value_enum, default_value = "auto")]
         backend: Backend,
         /// CUDA device ordinal.
@@ -47,11 +58,15 @@ enum Cmd {
         restart: Option<PathBuf>,
     },
     /// Print the derived lattice numbers of a case without running it.
-    Check { case: PathBuf },
+    Check {
+        /// The TOML case file.
+        case: PathBuf,
+    },
     /// Build features and the CUDA devices this machine has.
     Info,
     /// Benchmark the engines (MLUPS) on the 4000 x 1000 channel.
     Bench {
+        /// Engine to measure (auto: as cpu).
         #[arg(long, value_enum, default_value = "cpu")]
         backend: Backend,
         /// Steps per measurement.
@@ -61,21 +76,76 @@ enum Cmd {
 }
 
 fn main() {
+    let cli = Cli::parse();
+    let level = match (cli.quiet, cli.verbose) {
+        (true, _) => "warn",
+        (false, 0) => "info",
+        (false, 1) => "debug",
+        (false, _) => "trace",
+    };
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level)),
         )
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .init();
-    if let Err(e) = real_main() {
+    if let Err(e) = real_main(cli) {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
 }
 
-fn real_main() -> Result<()> {
-    let cli = Cli::parse();
+/// The end of a run: every file of the output folder written since `since`, by kind.
+fn written_files(dir: &Path, frames: &[PathBuf], since: std::time::SystemTime) -> Vec<String> {
+    let mut lines = Vec::new();
+    let name = |p: &Path| {
+        p.file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+    };
+    match frames {
+        [] => {}
+        [one] => lines.push(format!("{}  (fields, HDF5)", name(one))),
+        [first, .., last] if frames.len() > 4 => lines.push(format!(
+            "{} .. {}  ({} frames, HDF5)",
+            name(first),
+            name(last),
+            frames.len()
+        )),
+        _ => lines.push(format!(
+            "{}  ({} frames, HDF5)",
+            frames
+                .iter()
+                .map(|f| name(f))
+                .collect::<Vec<_>>()
+                .join(", "),
+            frames.len()
+        )),
+    }
+    for (file, what) in [
+        ("fields.xdmf", "index of the frames: open it in ParaView"),
+        ("profiles.csv", "u(y) at output.profiles_at"),
+        (
+            "probes.csv",
+            "pressure drop and centre velocity against time",
+        ),
+        ("checkpoint.h5", "restart with --restart"),
+    ] {
+        let fresh = std::fs::metadata(dir.join(file))
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t >= since);
+        if fresh {
+            lines.push(format!("{file}  ({what})"));
+        }
+    }
+    lines
+}
+
+fn real_main(cli: Cli) -> Result<()> {
+    let quiet = cli.quiet;
+    let wall = std::time::Instant::now();
+    let since = std::time::SystemTime::now() - std::time::Duration::from_secs(1);
     match cli.cmd {
         Cmd::Check { case } => {
             let (c, text) = Case::load(&case)?;
@@ -116,7 +186,9 @@ fn real_main() -> Result<()> {
         } => {
             let (c, text) = Case::load(&case)?;
             let prep = Prepared::new(c, text, &case, out)?;
-            print!("{}", psc_lbm::report::check_table(&prep));
+            if !quiet {
+                print!("{}", psc_lbm::report::check_table(&prep));
+            }
             let (init, start) = sim::start(&prep, restart.as_deref())?;
             let frozen = init
                 .particles
@@ -134,7 +206,9 @@ fn real_main() -> Result<()> {
                     }
                 },
             };
-            println!("engine: {}", engine.describe());
+            if !quiet {
+                println!("engine: {}", engine.describe());
+            }
             let stop = Arc::new(AtomicBool::new(false));
             {
                 let s = stop.clone();
@@ -153,7 +227,7 @@ fn real_main() -> Result<()> {
                 steps,
                 out: None,
                 restart,
-                progress: true,
+                progress: !quiet,
             };
             let rep = sim::run(&prep, engine.as_mut(), start, &opts, frozen, stop)?;
             let frozen_note = if rep.fluid_steps < rep.steps_run {
@@ -164,12 +238,21 @@ fn real_main() -> Result<()> {
             } else {
                 String::new()
             };
+            // this line's form is read by scripts/paper.sh and paper_report.py
             println!(
                 "ran {} steps (to step {}) in {:.2} s: {:.1} MLUPS{frozen_note}",
                 rep.steps_run, rep.last_step, rep.seconds, rep.mlups
             );
-            for f in &rep.frames {
-                println!("wrote {}", f.display());
+            if !quiet {
+                println!(
+                    "wall time {:.2} s (time loop {:.2} s); wrote into {}:",
+                    wall.elapsed().as_secs_f64(),
+                    rep.seconds,
+                    prep.out_dir.display()
+                );
+                for line in written_files(&prep.out_dir, &rep.frames, since) {
+                    println!("  {line}");
+                }
             }
             match rep.ending {
                 Ending::Done => {}

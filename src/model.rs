@@ -180,6 +180,21 @@ pub fn fraction_method(spec: &crate::case::ParticlesSpec) -> SolidFractionMethod
 
 /// Particles of a case, in lattice units, with velocities a fraction of the local
 /// fluid velocity. `vel` is the fluid velocity they are inserted into.
+/// How many particles `spec` seeds: `count`, or the number of particles of
+/// `volume_fraction` of `region_x` (not counting `placed`).
+pub fn seeded_count(spec: &crate::case::ParticlesSpec, case: &Case, u: &Units) -> usize {
+    let region = spec.region_x.unwrap_or([0.0, case.physical.length]);
+    let r = 0.5 * spec.diameter / u.dx;
+    match (spec.count, spec.volume_fraction) {
+        (Some(c), _) => c,
+        (_, Some(phi)) => {
+            let area = (region[1] - region[0]) / u.dx * u.ny as f64;
+            (phi * area / (std::f64::consts::PI * r * r)).round() as usize
+        }
+        _ => 0,
+    }
+}
+
 pub fn particles(case: &Case, u: &Units, vel: &[f64]) -> Result<Option<ParticleInit>, CaseError> {
     let Some(spec) = &case.particles else {
         return Ok(None);
@@ -217,14 +232,7 @@ pub fn particles(case: &Case, u: &Units, vel: &[f64]) -> Result<Option<ParticleI
             ),
         ));
     }
-    let count = match (spec.count, spec.volume_fraction) {
-        (Some(c), _) => c,
-        (_, Some(phi)) => {
-            let area = (region[1] - region[0]) / u.dx * ny as f64;
-            (phi * area / (std::f64::consts::PI * r * r)).round() as usize
-        }
-        _ => 0,
-    };
+    let count = seeded_count(spec, case, u);
     if count > 0 {
         let (x0, x1) = (region[0] / u.dx, region[1] / u.dx);
         let centres =

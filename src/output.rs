@@ -19,14 +19,17 @@
 //!     unit number given to [`Output::create`] (f64), and `case` (the TOML text).
 //! * `fields.xdmf`: rewritten after every frame; a temporal collection with, per frame, a
 //!   spatial collection (its `Time` repeated in each child grid) of the fluid grid
-//!   (`2DCoRectMesh`, origin 0, spacing dx, cell-centred `rho`, `u` (from `u3`), `flags`,
-//!   `solid_fraction`) and, when the frame
+//!   (`3DCoRectMesh` of 1 x ny x nx points, one at each cell centre: origin (dx/2, dx/2,
+//!   0), spacing dx; node-centred `rho`, `u` (from `u3`), `flags`, `solid_fraction`, each
+//!   seen as `[1, ny, nx, ..]` through a `Function` item) and, when the frame
 //!   has at least one particle, a `Polyvertex` grid of the particle centres with node
 //!   attributes `radius`, `v`, `force`, `omega`, `torque`. Paths in it are relative to the
 //!   output folder. [`Output::create`] indexes frames already in the folder (e.g. written
 //!   before a restart); writing step `s` drops index entries with step >= `s` first, so
-//!   the index always shows one consistent history.
-//! * `profiles.csv`: header `step,time,x,y,ux,uy`, then per call of
+//!   the index always shows one consistent history. Grid, vectors and particles lie in
+//!   the x-y plane (z = 0) as VTK's `vtkXdmfReader` (ParaView's XDMF reader) reads them:
+//!   tests/xdmf_vtk.rs reads the file back with it.
+//! * `profiles.csv`: header `step,time_s,x_m,y_m,ux_m_per_s,uy_m_per_s`, then per call of
 //!   [`Output::write_profiles`] one row per y cell for every requested x. The whole file
 //!   is kept in memory and rewritten atomically on each call (loaded back by
 //!   [`Output::create`] if present; rows with step >= the new step are dropped first).
@@ -89,7 +92,10 @@ pub struct Grid {
 const RESERVED_ATTRS: [&str; 5] = ["step", "time", "nx", "ny", "case"];
 const XDMF_NAME: &str = "fields.xdmf";
 const PROFILES_NAME: &str = "profiles.csv";
-const PROFILES_HEADER: &str = "step,time,x,y,ux,uy";
+/// Column names with their units (`_s` seconds, `_m` metres, `_m_per_s`).
+const PROFILES_HEADER: &str = "step,time_s,x_m,y_m,ux_m_per_s,uy_m_per_s";
+/// The header of earlier versions (same columns, same units), still read on restart.
+const PROFILES_HEADER_UNITLESS: &str = "step,time,x,y,ux,uy";
 const CHECKPOINT_FORMAT: &str = "psc-lbm-checkpoint";
 const CHECKPOINT_VERSION: u64 = 1;
 
@@ -100,9 +106,72 @@ struct FrameEntry {
     time: f64,
     /// file name relative to the output folder
     file: String,
+    /// the fluid datasets of the XDMF grid the file holds (`rho`, `u3`, `flags`)
+    fields: Vec<&'static str>,
     solid_fraction: bool,
     /// `Some(np)` when the file has a `particles` group
     particles: Option<usize>,
+}
+
+/// The datasets a frame may hold; `u3` is the viewer's copy of `u` (see the module
+/// doc) and `particles` the particle group.
+pub const FRAME_FIELDS: [&str; 6] = ["rho", "u", "u3", "flags", "solid_fraction", "particles"];
+
+/// What goes into each frame file: which of [`FRAME_FIELDS`] and how compressed.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameOptions {
+    /// names from [`FRAME_FIELDS`]; a field the frame does not have is skipped
+    pub fields: Vec<String>,
+    /// gzip level 0 (none) to 9 of the field datasets (chunked by rows)
+    pub compression: u8,
+}
+
+impl Default for FrameOptions {
+    /// Every field, uncompressed: a 1000 x 4000 frame writes in well under a second.
+    fn default() -> Self {
+        FrameOptions {
+            fields: FRAME_FIELDS.iter().map(|s| s.to_string()).collect(),
+            compression: 0,
+        }
+    }
+}
+
+impl FrameOptions {
+    /// Refuses unknown field names and levels above 9, naming the key.
+    pub fn check(&self) -> Result<()> {
+        for f in &self.fields {
+            ensure!(
+                FRAME_FIELDS.contains(&f.as_str()),
+                "output.fields: unknown field {f:?}; allowed: {}",
+                FRAME_FIELDS.join(", ")
+            );
+        }
+        ensure!(
+            self.compression <= 9,
+            "output.compression = {}: must be 0 (none) to 9 (gzip level)",
+            self.compression
+        );
+        Ok(())
+    }
+
+    fn has(&self, name: &str) -> bool {
+        self.fields.iter().any(|f| f == name)
+    }
+}
+
+/// Units of the datasets of a frame file (the `units` attribute of each).
+fn units_of(name: &str) -> &'static str {
+    match name {
+        "rho" => "kg/m^3",
+        "u" | "u3" | "v" | "v3" => "m/s",
+        "flags" => "1 (0 fluid, 1 solid wall)",
+        "solid_fraction" => "1",
+        "x" | "radius" => "m",
+        "omega" => "rad/s",
+        "force" | "force3" => "N/m (per unit depth)",
+        "torque" => "N (N m per unit depth)",
+        _ => "",
+    }
 }
 
 /// The writer of one run's output folder.
@@ -116,6 +185,7 @@ pub struct Output {
     /// complete content of profiles.csv (header included once anything was written)
     profiles: String,
     profiles_last_step: Option<u64>,
+    options: FrameOptions,
 }
 
 impl Output {
@@ -193,7 +263,15 @@ impl Output {
             frames,
             profiles,
             profiles_last_step,
+            options: FrameOptions::default(),
         })
+    }
+
+    /// Sets the fields and the compression of the frames written from now on.
+    pub fn set_frame_options(&mut self, options: FrameOptions) -> Result<()> {
+        options.check()?;
+        self.options = options;
+        Ok(())
     }
 
     /// Writes dir/fields_{step:09}.h5 (see the module doc for its content), then rewrites
@@ -204,15 +282,23 @@ impl Output {
         self.check_frame(frame)
             .with_context(|| format!("frame for {}", path.display()))?;
         let grid = self.grid;
+        let opts = &self.options;
         write_h5_atomic(&path, |h5| {
-            write_frame_content(h5, grid, frame, &self.attrs, &self.case_text)
+            write_frame_content(h5, grid, frame, &self.attrs, &self.case_text, opts)
         })?;
         let entry = FrameEntry {
             step: frame.step,
             time: frame.time,
             file,
-            solid_fraction: frame.solid_fraction.is_some(),
-            particles: frame.particles.map(|p| p.x.len()),
+            fields: ["rho", "u3", "flags"]
+                .into_iter()
+                .filter(|f| opts.has(f))
+                .collect(),
+            solid_fraction: frame.solid_fraction.is_some() && opts.has("solid_fraction"),
+            particles: frame
+                .particles
+                .filter(|_| opts.has("particles"))
+                .map(|p| p.x.len()),
         };
         self.frames.retain(|e| e.step < frame.step);
         self.frames.push(entry);
@@ -221,7 +307,7 @@ impl Output {
         Ok(path)
     }
 
-    /// Appends rows to dir/profiles.csv: header `step,time,x,y,ux,uy` once, then for every
+    /// Appends rows to dir/profiles.csv: header [`PROFILES_HEADER`] once, then for every
     /// requested x position (m; the nearest cell column, written as that column's centre)
     /// one row per y cell (y = cell centre in m), velocities in m/s. The file content is
     /// kept in memory and the whole file rewritten atomically; rows already there with a
@@ -337,6 +423,7 @@ fn write_frame_content(
     frame: &Frame,
     attrs: &[(String, f64)],
     case_text: &str,
+    opts: &FrameOptions,
 ) -> Result<()> {
     let Grid { nx, ny, dx } = grid;
     put_attr(h5, "step", &frame.step)?;
@@ -349,40 +436,117 @@ fn write_frame_content(
     }
     put_str_attr(h5, "case", case_text)?;
 
-    put_dataset(h5, "rho", ArrayView::from_shape((ny, nx), frame.rho)?)?;
-    put_dataset(h5, "u", ArrayView::from_shape((ny, nx, 2), frame.u)?)?;
-    let u3 = pad_to_3(frame.u.chunks_exact(2).map(|c| [c[0], c[1]]), |v| v as f32);
-    put_dataset(h5, "u3", ArrayView::from_shape((ny, nx, 3), &u3[..])?)?;
-    // flags compress to almost nothing for little cost; the f64 fields are left raw
-    // so that a 1000 x 4000 frame stays far below a second to write.
-    h5.new_dataset_builder()
-        .chunk((ny.min(64), nx))
-        .deflate(1)
-        .with_data(ArrayView::from_shape((ny, nx), frame.flags)?)
-        .create("flags")
-        .context("dataset flags")?;
-    if let Some(sf) = frame.solid_fraction {
-        put_dataset(h5, "solid_fraction", ArrayView::from_shape((ny, nx), sf)?)?;
+    // Fields: chunked by rows and gzip-compressed at `opts.compression` (0: stored
+    // raw, so that a 1000 x 4000 frame stays far below a second to write). flags
+    // compress to almost nothing for little cost and always are.
+    let level = opts.compression;
+    let rows = ny.min(64);
+    if opts.has("rho") {
+        put_field(
+            h5,
+            "rho",
+            ArrayView::from_shape((ny, nx), frame.rho)?,
+            level,
+            &[rows, nx],
+        )?;
     }
-    if let Some(p) = frame.particles {
+    if opts.has("u") {
+        put_field(
+            h5,
+            "u",
+            ArrayView::from_shape((ny, nx, 2), frame.u)?,
+            level,
+            &[rows, nx, 2],
+        )?;
+    }
+    if opts.has("u3") {
+        let u3 = pad_to_3(frame.u.chunks_exact(2).map(|c| [c[0], c[1]]), |v| v as f32);
+        put_field(
+            h5,
+            "u3",
+            ArrayView::from_shape((ny, nx, 3), &u3[..])?,
+            level,
+            &[rows, nx, 3],
+        )?;
+    }
+    if opts.has("flags") {
+        put_field(
+            h5,
+            "flags",
+            ArrayView::from_shape((ny, nx), frame.flags)?,
+            level.max(1),
+            &[rows, nx],
+        )?;
+    }
+    if let Some(sf) = frame.solid_fraction.filter(|_| opts.has("solid_fraction")) {
+        put_field(
+            h5,
+            "solid_fraction",
+            ArrayView::from_shape((ny, nx), sf)?,
+            level,
+            &[rows, nx],
+        )?;
+    }
+    if let Some(p) = frame.particles.filter(|_| opts.has("particles")) {
         let np = p.x.len();
         let g = h5.create_group("particles").context("group particles")?;
-        put_dataset(&g, "x", ArrayView::from_shape((np, 2), p.x.as_flattened())?)?;
-        put_dataset(&g, "v", ArrayView::from_shape((np, 2), p.v.as_flattened())?)?;
-        put_dataset(&g, "omega", ArrayView::from_shape(np, p.omega)?)?;
-        put_dataset(&g, "radius", ArrayView::from_shape(np, p.radius)?)?;
-        put_dataset(
+        put_field(
+            &g,
+            "x",
+            ArrayView::from_shape((np, 2), p.x.as_flattened())?,
+            0,
+            &[],
+        )?;
+        put_field(
+            &g,
+            "v",
+            ArrayView::from_shape((np, 2), p.v.as_flattened())?,
+            0,
+            &[],
+        )?;
+        put_field(&g, "omega", ArrayView::from_shape(np, p.omega)?, 0, &[])?;
+        put_field(&g, "radius", ArrayView::from_shape(np, p.radius)?, 0, &[])?;
+        put_field(
             &g,
             "force",
             ArrayView::from_shape((np, 2), p.force.as_flattened())?,
+            0,
+            &[],
         )?;
-        put_dataset(&g, "torque", ArrayView::from_shape(np, p.torque)?)?;
+        put_field(&g, "torque", ArrayView::from_shape(np, p.torque)?, 0, &[])?;
         let v3 = pad_to_3(p.v.iter().copied(), |v| v);
-        put_dataset(&g, "v3", ArrayView::from_shape((np, 3), &v3[..])?)?;
+        put_field(&g, "v3", ArrayView::from_shape((np, 3), &v3[..])?, 0, &[])?;
         let f3 = pad_to_3(p.force.iter().copied(), |v| v);
-        put_dataset(&g, "force3", ArrayView::from_shape((np, 3), &f3[..])?)?;
+        put_field(
+            &g,
+            "force3",
+            ArrayView::from_shape((np, 3), &f3[..])?,
+            0,
+            &[],
+        )?;
     }
     Ok(())
+}
+
+/// A field dataset with its `units`, chunked by `chunk` and gzip level `level` (0: raw).
+fn put_field<T: hdf5::H5Type, D: ndarray::Dimension>(
+    group: &hdf5::Group,
+    name: &str,
+    data: ArrayView<T, D>,
+    level: u8,
+    chunk: &[usize],
+) -> Result<()> {
+    let b = group.new_dataset_builder();
+    let ds = if level > 0 && !data.is_empty() {
+        b.chunk(chunk.to_vec())
+            .deflate(level)
+            .with_data(data)
+            .create(name)
+    } else {
+        b.with_data(data).create(name)
+    }
+    .with_context(|| format!("dataset {name}"))?;
+    put_str_attr(&ds, "units", units_of(name))
 }
 
 /// `[a, b]` pairs to a flat `[a, b, 0]` array, converted by `conv`.
@@ -437,9 +601,10 @@ fn frame_entry(path: &Path, name: &str, grid: Grid) -> Result<Option<FrameEntry>
     if nx != grid.nx as u64 || ny != grid.ny as u64 || dx != grid.dx {
         return Ok(None);
     }
-    for ds in ["rho", "u3", "flags"] {
-        ensure!(h5.link_exists(ds), "no dataset {ds}");
-    }
+    let fields: Vec<&'static str> = ["rho", "u3", "flags"]
+        .into_iter()
+        .filter(|ds| h5.link_exists(ds))
+        .collect();
     let particles = if h5.link_exists("particles") {
         Some(
             h5.dataset("particles/x")?
@@ -455,6 +620,7 @@ fn frame_entry(path: &Path, name: &str, grid: Grid) -> Result<Option<FrameEntry>
         step: get_attr(&h5, "step")?,
         time: get_attr(&h5, "time")?,
         file: name.to_string(),
+        fields,
         solid_fraction: h5.link_exists("solid_fraction"),
         particles,
     }))
@@ -463,6 +629,7 @@ fn frame_entry(path: &Path, name: &str, grid: Grid) -> Result<Option<FrameEntry>
 /// The XDMF index of `frames` (see the module doc).
 fn xdmf_text(grid: Grid, frames: &[FrameEntry]) -> String {
     let Grid { nx, ny, dx } = grid;
+    let h = 0.5 * dx;
     let mut s = String::new();
     let w = &mut s;
     // `writeln!` into a String cannot fail; the results are ignored below.
@@ -484,48 +651,52 @@ fn xdmf_text(grid: Grid, frames: &[FrameEntry]) -> String {
         let _ = writeln!(w, "        <Time Value=\"{:e}\"/>", e.time);
         let _ = writeln!(w, "        <Grid Name=\"fluid\" GridType=\"Uniform\">");
         let _ = writeln!(w, "          <Time Value=\"{:e}\"/>", e.time);
+        // A 3D mesh one point thick in z with a point at each cell centre, sizes and
+        // origin in XDMF's order (z, y, x). VTK's XDMF reader puts a `2DCoRectMesh`
+        // in the y-z plane, away from the particles (`XY` geometry, z = 0) and across
+        // the in-plane vectors; and it reads no cell data on a grid one point thick,
+        // so the values are the points' (node-centred), as the lattice's sites are.
         let _ = writeln!(
             w,
-            "          <Topology TopologyType=\"2DCoRectMesh\" Dimensions=\"{} {}\"/>",
-            ny + 1,
-            nx + 1
+            "          <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"1 {ny} {nx}\"/>"
         );
-        let _ = writeln!(w, "          <Geometry GeometryType=\"ORIGIN_DXDY\">");
+        let _ = writeln!(w, "          <Geometry GeometryType=\"ORIGIN_DXDYDZ\">");
         let _ = writeln!(
             w,
-            "            <DataItem Name=\"origin\" Dimensions=\"2\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">0 0</DataItem>"
+            "            <DataItem Name=\"origin\" Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">0 {h:e} {h:e}</DataItem>"
         );
         let _ = writeln!(
             w,
-            "            <DataItem Name=\"spacing\" Dimensions=\"2\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">{dx:e} {dx:e}</DataItem>"
+            "            <DataItem Name=\"spacing\" Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">{dx:e} {dx:e} {dx:e}</DataItem>"
         );
         let _ = writeln!(w, "          </Geometry>");
         let cell_dims = format!("{ny} {nx}");
-        xdmf_attr(w, "rho", "Scalar", "Cell", &cell_dims, "Float", 8, f, "rho");
-        xdmf_attr(
-            w,
-            "u",
-            "Vector",
-            "Cell",
-            &format!("{ny} {nx} 3"),
-            "Float",
-            4,
-            f,
-            "u3",
-        );
-        xdmf_attr(
-            w, "flags", "Scalar", "Cell", &cell_dims, "UChar", 1, f, "flags",
-        );
+        let fluid_attr =
+            |w: &mut String,
+             name: &str,
+             kind: &str,
+             dims: &str,
+             ty: &str,
+             prec: usize,
+             ds: &str| { xdmf_grid_attr(w, name, kind, dims, ty, prec, f, ds) };
+        let has = |name: &str| e.fields.contains(&name);
+        if has("rho") {
+            fluid_attr(w, "rho", "Scalar", &cell_dims, "Float", 8, "rho");
+        }
+        if has("u3") {
+            fluid_attr(w, "u", "Vector", &format!("{ny} {nx} 3"), "Float", 4, "u3");
+        }
+        if has("flags") {
+            fluid_attr(w, "flags", "Scalar", &cell_dims, "UChar", 1, "flags");
+        }
         if e.solid_fraction {
-            xdmf_attr(
+            fluid_attr(
                 w,
                 "solid_fraction",
                 "Scalar",
-                "Cell",
                 &cell_dims,
                 "Float",
                 8,
-                f,
                 "solid_fraction",
             );
         }
@@ -615,6 +786,41 @@ fn xdmf_text(grid: Grid, frames: &[FrameEntry]) -> String {
     s
 }
 
+/// A node-centred attribute of the fluid grid: the HDF5 dataset `[ny, nx, ..]`
+/// seen as `[1, ny, nx, ..]` (a `Function` item), the rank of the 3D mesh, which
+/// VTK's reader needs.
+#[allow(clippy::too_many_arguments)]
+fn xdmf_grid_attr(
+    w: &mut String,
+    name: &str,
+    kind: &str,
+    dims: &str,
+    number_type: &str,
+    precision: usize,
+    file: &str,
+    dataset: &str,
+) {
+    let _ = writeln!(
+        w,
+        "          <Attribute Name=\"{name}\" AttributeType=\"{kind}\" Center=\"Node\">"
+    );
+    let _ = writeln!(
+        w,
+        "            <DataItem ItemType=\"Function\" Function=\"$0\" Dimensions=\"1 {dims}\">"
+    );
+    xdmf_data_item(
+        w,
+        "              ",
+        dims,
+        number_type,
+        precision,
+        file,
+        dataset,
+    );
+    let _ = writeln!(w, "            </DataItem>");
+    let _ = writeln!(w, "          </Attribute>");
+}
+
 #[allow(clippy::too_many_arguments)]
 fn xdmf_attr(
     w: &mut String,
@@ -666,8 +872,9 @@ fn load_profiles(path: &Path) -> Result<(String, Option<u64>)> {
         return Ok((content, None));
     }
     let mut lines = content.lines();
+    let header = lines.next();
     ensure!(
-        lines.next() == Some(PROFILES_HEADER),
+        header == Some(PROFILES_HEADER) || header == Some(PROFILES_HEADER_UNITLESS),
         "{} exists but does not start with the header {PROFILES_HEADER:?}; move it away",
         path.display()
     );
@@ -680,7 +887,10 @@ fn load_profiles(path: &Path) -> Result<(String, Option<u64>)> {
             .with_context(|| format!("{} line {}: no step in {line:?}", path.display(), i + 2))?;
         last = Some(last.map_or(step, |l: u64| l.max(step)));
     }
-    let mut content = content;
+    let mut content = match content.split_once('\n') {
+        Some((_, rows)) => format!("{PROFILES_HEADER}\n{rows}"),
+        None => format!("{PROFILES_HEADER}\n"),
+    };
     if !content.ends_with('\n') {
         content.push('\n');
     }
@@ -1213,6 +1423,83 @@ mod tests {
         assert!(h5.link_exists("rho"));
     }
 
+    /// Every dataset of a frame names its units; `FrameOptions` selects the
+    /// datasets and compresses them, and the XDMF index lists only what is there.
+    #[test]
+    fn datasets_carry_units_and_frame_options_select_and_compress() {
+        let dir = scratch("units");
+        let mut out = Output::create(&dir, GRID, CASE, &attrs()).unwrap();
+        let fl = fields(GRID, 0.0);
+        let p = particles(2);
+        let frame = Frame {
+            step: 1,
+            time: 1e-6,
+            rho: &fl.rho,
+            u: &fl.u,
+            flags: &fl.flags,
+            solid_fraction: Some(&fl.sf),
+            particles: Some(pframe(&p)),
+        };
+        out.write_frame(&frame).unwrap();
+        let h5 = hdf5::File::open(dir.join("fields_000000001.h5")).unwrap();
+        for (ds, unit) in [
+            ("rho", "kg/m^3"),
+            ("u", "m/s"),
+            ("u3", "m/s"),
+            ("flags", "1 (0 fluid, 1 solid wall)"),
+            ("solid_fraction", "1"),
+            ("particles/x", "m"),
+            ("particles/v", "m/s"),
+            ("particles/v3", "m/s"),
+            ("particles/omega", "rad/s"),
+            ("particles/radius", "m"),
+            ("particles/force", "N/m (per unit depth)"),
+            ("particles/force3", "N/m (per unit depth)"),
+            ("particles/torque", "N (N m per unit depth)"),
+        ] {
+            let d = h5.dataset(ds).unwrap();
+            assert_eq!(get_str_attr(&d, "units").unwrap(), unit, "{ds}");
+        }
+        assert!(h5.dataset("rho").unwrap().filters().is_empty());
+
+        out.set_frame_options(FrameOptions {
+            fields: vec!["u".into(), "particles".into()],
+            compression: 4,
+        })
+        .unwrap();
+        out.write_frame(&Frame { step: 2, ..frame }).unwrap();
+        let h5 = hdf5::File::open(dir.join("fields_000000002.h5")).unwrap();
+        for absent in ["rho", "u3", "flags", "solid_fraction"] {
+            assert!(!h5.link_exists(absent), "{absent}");
+        }
+        let u = h5.dataset("u").unwrap();
+        assert_eq!(u.filters(), [hdf5::filters::Filter::Deflate(4)]);
+        assert_eq!(u.read_raw::<f64>().unwrap(), fl.u);
+        assert!(h5.link_exists("particles/x"));
+        check_xdmf(&dir);
+        let xml = fs::read_to_string(dir.join("fields.xdmf")).unwrap();
+        assert_eq!(
+            xml.matches("Name=\"rho\"").count(),
+            1,
+            "rho listed for step 1 only"
+        );
+        assert_eq!(xml.matches("Name=\"radius\"").count(), 2);
+
+        for bad in [
+            FrameOptions {
+                fields: vec!["velocity".into()],
+                compression: 0,
+            },
+            FrameOptions {
+                compression: 10,
+                ..FrameOptions::default()
+            },
+        ] {
+            let e = out.set_frame_options(bad).unwrap_err().to_string();
+            assert!(e.starts_with("output."), "{e}");
+        }
+    }
+
     #[test]
     fn frame_with_wrong_lengths_is_refused_and_names_the_file() {
         let dir = scratch("badframe");
@@ -1277,6 +1564,20 @@ mod tests {
             rest = &rest[start..];
             let open_end = rest.find('>').unwrap();
             let tag = &rest[..open_end];
+            if tag.contains("ItemType=\"Function\"") {
+                // `$0` of one HDF item: the same values with a leading 1 in the shape
+                let inner = data_items(&rest[open_end + 1..]);
+                let want: Vec<usize> = std::iter::once(1).chain(inner[0].0.clone()).collect();
+                assert!(tag.contains(&format!(
+                    "Dimensions=\"{}\"",
+                    want.iter()
+                        .map(|d| d.to_string())
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                )));
+                rest = &rest[open_end..];
+                continue;
+            }
             let close = rest.find("</DataItem>").unwrap();
             let text = rest[open_end + 1..close].trim().to_string();
             let attr = |key: &str| {
@@ -1381,11 +1682,12 @@ mod tests {
         assert_eq!(xml.matches("TopologyType=\"Polyvertex\"").count(), 1);
         assert_eq!(xml.matches("Name=\"solid_fraction\"").count(), 1);
         assert_eq!(
-            xml.matches("TopologyType=\"2DCoRectMesh\" Dimensions=\"4 6\"")
+            xml.matches("TopologyType=\"3DCoRectMesh\" Dimensions=\"1 3 5\"")
                 .count(),
             3
         );
-        assert!(xml.contains(">2e-6 2e-6</DataItem>"));
+        assert!(xml.contains(">0 1e-6 1e-6</DataItem>"));
+        assert!(xml.contains(">2e-6 2e-6 2e-6</DataItem>"));
         for name in ["rho", "u", "flags", "radius", "v", "force"] {
             assert!(
                 xml.contains(&format!("<Attribute Name=\"{name}\"")),
@@ -1667,7 +1969,7 @@ mod tests {
         assert_eq!(path, dir.join("profiles.csv"));
         out.write_profiles(20, 1.0, &u, &[1.0]).unwrap();
         let text = fs::read_to_string(&path).unwrap();
-        assert!(text.starts_with("step,time,x,y,ux,uy\n"));
+        assert!(text.starts_with("step,time_s,x_m,y_m,ux_m_per_s,uy_m_per_s\n"));
         assert_eq!(text.matches("step,time").count(), 1);
         let rows = parse_csv(&text);
         assert_eq!(rows.len(), 2 * 3 + 3);

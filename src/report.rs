@@ -1,4 +1,5 @@
 //! Human-readable summaries: the derived lattice numbers of a case (`check`).
+use crate::case::{BoundaryX, BoundaryY, Collision, Coupling, Drive, VelocityKind};
 use crate::sim::Prepared;
 use std::fmt::Write;
 
@@ -48,18 +49,40 @@ pub fn check_table(prep: &Prepared) -> String {
         "  Mach           {:.4} (limit {})",
         u.mach, c.numerical.mach_limit
     );
+    // Reynolds numbers on both velocities, whatever the case gave (velocity_kind)
+    let width = u.ny as f64 * u.dx;
+    let (mean, max) = (u.velocity(u.u_mean_lb), u.velocity(u.u_max_lb));
+    let given = match c.physical.velocity_kind {
+        VelocityKind::Mean => "mean",
+        VelocityKind::Max => "max",
+    };
     let _ = writeln!(
         s,
-        "  Re             {:.4} ({:?} velocity)",
-        u.reynolds, c.physical.velocity_kind
+        "  Re channel     {:.4} on the mean velocity and the width (U_mean W / nu); {:.4} on the max (the case gives the {given})",
+        mean * width / u.nu,
+        max * width / u.nu
     );
-    let _ = writeln!(s, "  collision      {:?}", c.numerical.collision);
     let _ = writeln!(
         s,
-        "  boundaries     x {:?}, y {:?}, drive {:?}",
-        c.numerical.boundary_x,
-        c.numerical.boundary_y,
-        c.drive()
+        "  collision      {}",
+        collision_name(c.numerical.collision)
+    );
+    let _ = writeln!(
+        s,
+        "  boundaries     x: {}; y: {}; driven by {}",
+        match c.numerical.boundary_x {
+            BoundaryX::Periodic => "periodic",
+            BoundaryX::InletOutlet => "velocity inlet and pressure outlet",
+        },
+        match c.numerical.boundary_y {
+            BoundaryY::Walls => "walls (half-way bounce-back)",
+            BoundaryY::Periodic => "periodic",
+        },
+        match c.drive() {
+            Drive::Inlet => "the inlet",
+            Drive::BodyForce => "a body force",
+            Drive::None => "nothing (initial state only)",
+        }
     );
     let _ = writeln!(
         s,
@@ -72,14 +95,54 @@ pub fn check_table(prep: &Prepared) -> String {
     }
     if let Some(p) = &c.particles {
         let d = p.diameter / u.dx;
+        let count = crate::model::seeded_count(p, c, u) + p.placed.len();
+        let area = c.physical.length * width;
+        let phi = count as f64 * std::f64::consts::PI * 0.25 * p.diameter * p.diameter / area;
+        let ratio = p.density / c.physical.density;
+        let mu = c.physical.density * u.nu;
+        // Stokes relaxation time of a sphere (the drag law's, in this 2D model)
+        let tau_p = p.density * p.diameter * p.diameter / (18.0 * mu);
         let _ = writeln!(
             s,
-            "  particles      {:?}, diameter {:.3} cells, density ratio {:.1}",
-            p.coupling,
-            d,
-            p.density / c.physical.density
+            "  particles      {}, {count} of diameter {:.3e} m = {:.3} cells, density ratio {ratio:.1}",
+            coupling_name(p.coupling),
+            p.diameter,
+            d
+        );
+        let _ = writeln!(
+            s,
+            "  Re particle    {:.4} on the mean velocity and the diameter (U_mean d / nu); {:.4} on the max",
+            mean * p.diameter / u.nu,
+            max * p.diameter / u.nu
+        );
+        let _ = writeln!(
+            s,
+            "  loading        area fraction {:.1} ppm ({phi:.3e}), mass loading {:.4} (particle / fluid mass)",
+            phi * 1e6,
+            phi * ratio
+        );
+        let _ = writeln!(
+            s,
+            "  Stokes number  {:.4} = tau_p U_mean / W, tau_p = rho_p d^2 / (18 mu) = {tau_p:.3e} s ({:.4} on d)",
+            tau_p * mean / width,
+            tau_p * mean / p.diameter
         );
     }
     let _ = writeln!(s, "  output         {}", prep.out_dir.display());
     s
+}
+
+fn collision_name(c: Collision) -> &'static str {
+    match c {
+        Collision::Bgk => "BGK (single relaxation time)",
+        Collision::Trt => "TRT (two relaxation times)",
+    }
+}
+
+fn coupling_name(c: Coupling) -> &'static str {
+    match c {
+        Coupling::OneWay => "one-way (drag law in the frozen flow)",
+        Coupling::TwoWay => "two-way (PSC, no contacts)",
+        Coupling::FourWay => "four-way (PSC and DEM contacts)",
+    }
 }

@@ -214,6 +214,7 @@ pub fn run(
             .filter(|(k, _)| k != "dx" && k != "nx" && k != "ny")
             .collect::<Vec<_>>(),
     )?;
+    out.set_frame_options(case.output.frame_options())?;
     let spec = case.particles.as_ref();
     let coupling = spec.map(|s| s.coupling);
     let insert_after = spec.map_or(0, |s| s.insert_after);
@@ -228,7 +229,7 @@ pub fn run(
         let b = indicatif::ProgressBar::new(end - start_step);
         b.set_style(
             indicatif::ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:40}] {pos}/{len} steps  {per_sec}  {msg}",
+                "{elapsed_precise} [{bar:40}] {pos}/{len} steps  {per_sec}  ETA {eta_precise}  {msg}",
             )
             .unwrap(),
         );
@@ -450,13 +451,18 @@ struct Probes {
 impl Probes {
     fn open(dir: &Path, start_step: u64, u: &Units, xs: &[f64]) -> Result<Self> {
         let path = dir.join("probes.csv");
-        let mut header = "step,time,p_inlet,p_outlet,dp".to_string();
+        // column names carry their units; `unitless` is the header of earlier
+        // versions (same columns), whose rows a restart keeps as well
+        let mut header = "step,time_s,p_inlet_pa,p_outlet_pa,dp_pa".to_string();
+        let mut unitless = "step,time,p_inlet,p_outlet,dp".to_string();
         for k in 0..xs.len() {
-            header.push_str(&format!(",u_centre_{k}"));
+            header.push_str(&format!(",u_centre_{k}_m_per_s"));
+            unitless.push_str(&format!(",u_centre_{k}"));
         }
         let mut text = header.clone() + "\n";
         if let Ok(old) = std::fs::read_to_string(&path) {
-            if old.lines().next() == Some(header.as_str()) {
+            let first = old.lines().next();
+            if first == Some(header.as_str()) || first == Some(unitless.as_str()) {
                 for line in old.lines().skip(1) {
                     let s: Option<u64> = line.split(',').next().and_then(|v| v.parse().ok());
                     if s.is_some_and(|s| s <= start_step) {

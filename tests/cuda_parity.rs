@@ -4,9 +4,9 @@
 //! determinism; Poiseuille on the GPU; restart bit for bit; PSC mapping, collision
 //! and force reduction; two- and four-way particle runs.
 //!
-//! Without a CUDA device (or a build without kernels) every test prints
-//! "skipped: no CUDA device" and passes, unless PSC_LBM_REQUIRE_GPU=1, which makes
-//! it fail. Run on the GPU machine: scripts/gpu.sh.
+//! Without a CUDA device (or a build without kernels) every test is reported as
+//! ignored, with the reason printed above the results (tests/harness), unless
+//! PSC_LBM_REQUIRE_GPU=1, which makes them fail. Run on the GPU machine: scripts/gpu.sh.
 use psc_lbm::case::{Coupling, DragLaw};
 use psc_lbm::cpu::CpuEngine;
 use psc_lbm::cuda::{self, CudaEngine, CudaOptions, Real};
@@ -19,6 +19,9 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
+#[macro_use]
+#[path = "harness/mod.rs"]
+mod harness;
 #[path = "kernel_common/mod.rs"]
 mod kernel_common;
 use kernel_common::*;
@@ -26,27 +29,19 @@ use kernel_common::*;
 /// One GPU test at a time (they share the device and print tables).
 static GPU: Mutex<()> = Mutex::new(());
 
-fn gpu() -> Option<std::sync::MutexGuard<'static, ()>> {
-    let guard = GPU.lock().unwrap_or_else(|e| e.into_inner());
-    let why = if !cuda::built_with_kernels() {
-        Some(cuda::NOT_BUILT.to_string())
-    } else {
-        match cuda::devices() {
-            Ok(d) if !d.is_empty() => None,
-            Ok(_) => Some("the driver reports no device".into()),
-            Err(e) => Some(format!("{e:#}")),
-        }
-    };
-    match why {
-        None => Some(guard),
-        Some(w) => {
-            assert!(
-                std::env::var("PSC_LBM_REQUIRE_GPU").map_or(true, |v| v != "1"),
-                "PSC_LBM_REQUIRE_GPU=1 but no CUDA device: {w}"
-            );
-            eprintln!("skipped: no CUDA device ({w})");
-            None
-        }
+fn gpu() -> std::sync::MutexGuard<'static, ()> {
+    GPU.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Why these tests cannot run here, or None where a CUDA device is usable.
+fn no_gpu() -> Option<String> {
+    if !cuda::built_with_kernels() {
+        return Some(cuda::NOT_BUILT.to_string());
+    }
+    match cuda::devices() {
+        Ok(d) if !d.is_empty() => None,
+        Ok(_) => Some("the driver reports no device".into()),
+        Err(e) => Some(format!("{e:#}")),
     }
 }
 
@@ -90,9 +85,8 @@ fn one_step<T: Real>(p: LbmParams, f: &[f64]) -> [f64; 3] {
     ]
 }
 
-#[test]
 fn stream_collide_matches_cpu_every_boundary_and_operator() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     // 37 x 23: not a multiple of any block size; corners, walls, inlet, outlet.
     let (nx, ny) = (37, 23);
     let f = random_f((nx * ny) as usize, 7);
@@ -125,9 +119,8 @@ fn stream_collide_matches_cpu_every_boundary_and_operator() {
 }
 
 /// The same on a lattice wider than a block and with the uniform inlet.
-#[test]
 fn stream_collide_matches_cpu_on_a_larger_lattice() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     let (nx, ny) = (301, 77);
     let f = random_f((nx * ny) as usize, 11);
     let mut p = params(
@@ -227,9 +220,8 @@ fn run_steps(e: &mut dyn Engine, steps: u64) {
     }
 }
 
-#[test]
 fn thousand_steps_of_the_channel_match_cpu() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     for (collision, tol32) in [("bgk", 1e-4), ("trt", 1e-4)] {
         let text = case_text("", 1000, "f32").replace(
             "collision = \"bgk\"",
@@ -264,9 +256,8 @@ fn thousand_steps_of_the_channel_match_cpu() {
     }
 }
 
-#[test]
 fn two_gpu_runs_are_bit_identical() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     let prep = prepared(&case_text("", 1000, "f32"), "determinism");
     let (ini, _) = sim::start(&prep, None).unwrap();
     let runs: Vec<Vec<f64>> = (0..2)
@@ -285,9 +276,8 @@ fn two_gpu_runs_are_bit_identical() {
 
 /// Body-force Poiseuille flow between walls from rest, TRT (Lambda = 3/16 puts
 /// the half-way walls exactly): the steady GPU profile against the parabola.
-#[test]
 fn poiseuille_profile_on_the_gpu() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     let text = r#"
 title = "poiseuille body force"
 [physical]
@@ -336,9 +326,8 @@ every = 0
 
 /// A run stopped at a step limit and restarted from its checkpoint ends with the
 /// same f as an uninterrupted run, bit for bit (f32 and f64).
-#[test]
 fn restart_on_the_gpu_is_bit_identical() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     for prec in ["f32", "f64"] {
         let stop = Arc::new(AtomicBool::new(false));
         let text = case_text("check_every = 50", 1000, prec);
@@ -391,9 +380,8 @@ fn methods() -> [SolidFractionMethod; 3] {
     ]
 }
 
-#[test]
 fn map_solid_fraction_matches_cpu() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     let (nx, ny) = (90, 40);
     let f = random_f(nx * ny, 3);
     for bx in [BOUNDARY_X_PERIODIC, BOUNDARY_X_INLET_OUTLET] {
@@ -456,9 +444,8 @@ fn map_solid_fraction_matches_cpu() {
 
 /// One step with particles: stream_collide + psc_collide, then the reduced force
 /// and torque on each particle.
-#[test]
 fn psc_collide_and_reduce_match_cpu() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     let (nx, ny) = (90, 40);
     let f = random_f(nx * ny, 5);
     let mut worst = [0.0f64; 4];
@@ -552,9 +539,8 @@ fn coupled_step(e: &mut dyn Engine, s: u64, steps: u64, coupling: Coupling) {
 /// Short coupled runs: one-way (frozen flow, drag), two-way (walls only) and
 /// four-way (contacts), trajectories of the GPU engine (GPU DEM and host DEM)
 /// against the CPU's.
-#[test]
 fn coupled_runs_follow_the_cpu() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     let (nx, ny) = (90, 40);
     let mut p = params(
         nx as i32,
@@ -640,9 +626,8 @@ fn coupled_runs_follow_the_cpu() {
 
 /// The GPU DEM alone against particles::dem::Dem: settling disks under gravity
 /// in a box with walls, dashpot, tangential springs and held forces.
-#[test]
 fn gpu_dem_matches_cpu_dem() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     let (nx, ny) = (64, 48);
     for periodic in [true, false] {
         let p = params(
@@ -695,9 +680,8 @@ fn gpu_dem_matches_cpu_dem() {
 /// barrier) against the one-block DEM (the same operations in the same order)
 /// and against particles::dem::Dem, on 720 settling disks
 /// (3 blocks of 256 threads) with rebuilds of the pair list.
-#[test]
 fn gpu_dem_grid_matches_block_and_cpu() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     let (nx, ny) = (300, 160);
     let p = params(
         nx,
@@ -769,9 +753,8 @@ fn gpu_dem_grid_matches_block_and_cpu() {
 
 /// Four-way run on the GPU stopped, restarted from (f, particles, DEM history)
 /// and continued equals the uninterrupted run bit for bit.
-#[test]
 fn particle_restart_on_the_gpu_is_bit_identical() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     let (nx, ny) = (90, 40);
     let p = params(
         nx as i32,
@@ -836,34 +819,56 @@ fn particle_restart_on_the_gpu_is_bit_identical() {
 mod particles_common;
 use particles_common::{collision, cylinder, momentum, Backend};
 
-#[test]
 fn gpu_fluid_plus_particle_momentum_is_conserved_to_round_off() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     momentum::fluid_plus_particle_momentum_is_conserved_to_round_off(Backend::Cuda("f64"));
 }
 
-#[test]
 fn gpu_body_force_adds_exactly_f_times_the_fluid_fraction_per_step() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     momentum::body_force_adds_exactly_f_times_the_fluid_fraction_per_step(Backend::Cuda("f64"));
 }
 
-#[test]
 fn gpu_fixed_cylinder_drag_at_10_cells_per_diameter() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     cylinder::fixed_cylinder_drag_at_10_cells_per_diameter(Backend::Cuda("f32"));
 }
 
-#[test]
 fn gpu_four_way_collision_matches_the_spring_dashpot() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     collision::four_way_collision_through_the_engine_matches_the_spring_dashpot(Backend::Cuda(
         "f32",
     ));
 }
 
-#[test]
 fn gpu_two_way_coupling_has_no_particle_contacts() {
-    let Some(_g) = gpu() else { return };
+    let _g = gpu();
     collision::two_way_coupling_has_no_particle_contacts(Backend::Cuda("f32"));
+}
+
+fn main() {
+    let tests = tests!["a CUDA device" => [
+        stream_collide_matches_cpu_every_boundary_and_operator,
+        stream_collide_matches_cpu_on_a_larger_lattice,
+        thousand_steps_of_the_channel_match_cpu,
+        two_gpu_runs_are_bit_identical,
+        poiseuille_profile_on_the_gpu,
+        restart_on_the_gpu_is_bit_identical,
+        map_solid_fraction_matches_cpu,
+        psc_collide_and_reduce_match_cpu,
+        coupled_runs_follow_the_cpu,
+        gpu_dem_matches_cpu_dem,
+        gpu_dem_grid_matches_block_and_cpu,
+        particle_restart_on_the_gpu_is_bit_identical,
+        gpu_fluid_plus_particle_momentum_is_conserved_to_round_off,
+        gpu_body_force_adds_exactly_f_times_the_fluid_fraction_per_step,
+        gpu_fixed_cylinder_drag_at_10_cells_per_diameter,
+        gpu_four_way_collision_matches_the_spring_dashpot,
+        gpu_two_way_coupling_has_no_particle_contacts,
+    ]];
+    harness::run(
+        tests,
+        |_| no_gpu(),
+        &[("a CUDA device", "PSC_LBM_REQUIRE_GPU")],
+    )
 }

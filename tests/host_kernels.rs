@@ -37,6 +37,8 @@ use psc_lbm::particles::{drag, particle_domain};
 mod kernel_common;
 use kernel_common::*;
 
+/// Every test is ignored, with the reason, in a build without the host kernels
+/// (decided by build.rs); this guard stays for `--include-ignored`.
 fn built() -> bool {
     if !host::available() {
         eprintln!("skipped: {}", host::NOT_BUILT);
@@ -70,6 +72,10 @@ fn cpu_step(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
 /// Every boundary kind, both operators, with and without the body force, on a
 /// lattice of odd sizes: one step of f, rho and u.
 #[test]
+#[cfg_attr(
+    not(psc_lbm_host_kernels),
+    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
+)]
 fn stream_collide_kernel_matches_cpu_every_boundary_and_operator() {
     if !built() {
         return;
@@ -118,6 +124,10 @@ fn stream_collide_kernel_matches_cpu_every_boundary_and_operator() {
 /// fill_equilibrium writes feq(1, u_inlet(y), 0); check_stability finds the
 /// first bad cell, whichever kind of bad it is.
 #[test]
+#[cfg_attr(
+    not(psc_lbm_host_kernels),
+    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
+)]
 fn fill_equilibrium_and_check_stability_kernels() {
     if !built() {
         return;
@@ -181,6 +191,10 @@ fn fill_equilibrium_and_check_stability_kernels() {
 /// for every method, with a disk across the periodic seam and cells that three
 /// disks reach (the overflow rule), mapped twice (the clearing of the first).
 #[test]
+#[cfg_attr(
+    not(psc_lbm_host_kernels),
+    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
+)]
 fn mapping_kernels_match_cpu() {
     if !built() {
         return;
@@ -254,6 +268,10 @@ fn mapping_kernels_match_cpu() {
 /// of the kernels against the CPU engine, both operators, periodic and
 /// inlet/outlet, both weightings.
 #[test]
+#[cfg_attr(
+    not(psc_lbm_host_kernels),
+    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
+)]
 fn psc_kernels_match_cpu_engine() {
     if !built() {
         return;
@@ -360,6 +378,10 @@ fn coupled_kernel_step<T: HostReal>(
 /// from rest, against the CPU reference: f64 stays at round-off; the f32
 /// drift is printed with its size and bounded.
 #[test]
+#[cfg_attr(
+    not(psc_lbm_host_kernels),
+    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
+)]
 fn a_channel_run_of_the_kernels_follows_cpu() {
     if !built() {
         return;
@@ -427,6 +449,10 @@ fn a_channel_run_of_the_kernels_follows_cpu() {
 /// block and as a grid of one, against particles::dem::Dem over 200 steps with
 /// pair-list rebuilds; then a restart from the CPU's tangential history.
 #[test]
+#[cfg_attr(
+    not(psc_lbm_host_kernels),
+    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
+)]
 fn dem_kernels_match_cpu_dem() {
     if !built() {
         return;
@@ -498,6 +524,10 @@ fn dem_kernels_match_cpu_dem() {
 /// The one-way drag kernel against drag::drag_forces for the three laws, on
 /// random fields, periodic and walled.
 #[test]
+#[cfg_attr(
+    not(psc_lbm_host_kernels),
+    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
+)]
 fn drag_kernel_matches_cpu() {
     if !built() {
         return;

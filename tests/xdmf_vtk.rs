@@ -1,0 +1,236 @@
+//! fields.xdmf as ParaView sees it: a run with particles is read back with VTK's
+//! own XDMF reader (vtkXdmfReader, PyPI `vtk`, installed by scripts/vtk-venv into
+//! target/vtk-venv; scripts/xdmf_read.py prints what it read). The fluid grid, its
+//! vectors and the particles must share the x-y plane: one grid point per lattice
+//! cell at its centre, bounds [dx/2, L - dx/2] x [dx/2, W - dx/2] x [0, 0],
+//! 3-component `u` with the values of the frame in the frame's cell order, and the
+//! particle centres at their (x, y, 0), inside the grid.
+//!
+//! Where VTK cannot be installed (no network, no wheel for this platform) the test
+//! is reported as ignored with the reason (tests/harness), unless
+//! PSC_LBM_REQUIRE_VTK=1 (set by .ci/run), which makes it fail.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+#[macro_use]
+#[path = "harness/mod.rs"]
+mod harness;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The python of target/vtk-venv (installed on first use), or why there is none.
+fn vtk_python() -> Result<PathBuf, String> {
+    let out = Command::new(root().join("scripts/vtk-venv"))
+        .output()
+        .map_err(|e| format!("scripts/vtk-venv: {e}"))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err
+            .lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .unwrap_or("");
+        return Err(format!("scripts/vtk-venv could not install vtk: {last}"));
+    }
+    Ok(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
+}
+
+/// The quick section of the paper's four-way channel (800 x 200 cells, dx = 1 um,
+/// 5-cell particles), 3 particles inserted after 60 steps, frames at 100 and 200.
+const CASE: &str = r#"title = "XDMF read-back"
+[physical]
+width = 0.2e-3
+length = 0.8e-3
+velocity = 1.377
+velocity_kind = "mean"
+reynolds = 91.1
+density = 1.205
+[numerical]
+cells_across = 200
+collision = "bgk"
+lattice_velocity = 0.05
+boundary_x = "inlet-outlet"
+boundary_y = "walls"
+inlet_profile = "parabolic"
+initial = "poiseuille"
+steps = 200
+[particles]
+coupling = "four-way"
+diameter = 5.0e-6
+density = 1050.0
+count = 3
+seed = 2024
+substeps = 10
+stiffness_lattice = 500.0
+insert_after = 60
+[output]
+every = 100
+"#;
+
+fn xdmf_read_back() {
+    let py = vtk_python().expect("checked by main");
+    let dir = std::env::temp_dir().join(format!("psc-lbm-xdmf-vtk-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let case = dir.join("case.toml");
+    std::fs::write(&case, CASE).unwrap();
+    let out_dir = dir.join("out");
+    let run = Command::new(env!("CARGO_BIN_EXE_psc-lbm"))
+        .args(["run", "--backend", "cpu", "-q"])
+        .arg(&case)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let read = Command::new(&py)
+        .arg(root().join("scripts/xdmf_read.py"))
+        .arg(out_dir.join("fields.xdmf"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&read.stdout).to_string();
+    assert!(
+        read.status.success(),
+        "xdmf_read.py failed:\n{text}\n{}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    // what VTK read, in the test's output
+    for l in text
+        .lines()
+        .filter(|l| l.starts_with("block ") || l.starts_with("time "))
+    {
+        println!("  vtkXdmfReader: {l}");
+    }
+
+    let (nx, ny, dx) = (800usize, 200usize, 1.0e-6);
+    let n = nx * ny;
+    let recs: Vec<Vec<&str>> = text
+        .lines()
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    let num = |s: &str| -> f64 { s.parse().unwrap_or_else(|_| panic!("not a number: {s}")) };
+    let close = |a: f64, b: f64, tol: f64| (a - b).abs() <= tol;
+
+    // the last time step: 200 steps of dt
+    let time = recs
+        .iter()
+        .find(|r| r[0] == "time")
+        .expect("no time steps read");
+    let frame = out_dir.join("fields_000000200.h5");
+    let h5 = hdf5::File::open(&frame).unwrap();
+    let t200: f64 = h5.attr("time").unwrap().read_scalar().unwrap();
+    assert!(
+        close(num(time[1]), t200, 1e-12 * t200),
+        "time {} vs {t200}",
+        time[1]
+    );
+
+    let blocks: Vec<&Vec<&str>> = recs.iter().filter(|r| r[0] == "block").collect();
+    assert_eq!(
+        blocks.len(),
+        2,
+        "expected the fluid grid and the particles: {blocks:?}"
+    );
+    let fluid = blocks
+        .iter()
+        .find(|b| b[1] == "fluid")
+        .expect("no block fluid");
+    let parts = blocks
+        .iter()
+        .find(|b| b[1] == "particles")
+        .expect("no block particles");
+    // fluid: one VTK point per lattice cell, at its centre, in the x-y plane (z = 0)
+    assert_eq!(fluid[3].parse::<usize>().unwrap(), n, "fluid points");
+    let b: Vec<f64> = fluid[5..11].iter().map(|s| num(s)).collect();
+    let h = 0.5 * dx;
+    let want = [h, nx as f64 * dx - h, h, ny as f64 * dx - h, 0.0, 0.0];
+    for k in 0..6 {
+        assert!(
+            close(b[k], want[k], 1e-9 * dx),
+            "fluid bounds {b:?}, expected {want:?}"
+        );
+    }
+    // point data: rho, u (3 components), flags, solid_fraction; one tuple per cell
+    for (name, comps) in [("rho", 1), ("u", 3), ("flags", 1), ("solid_fraction", 1)] {
+        let a = recs
+            .iter()
+            .find(|r| r[0] == "array" && r[1] == "fluid" && r[2] == "point" && r[3] == name)
+            .unwrap_or_else(|| panic!("no point array {name}"));
+        assert_eq!(a[4].parse::<usize>().unwrap(), comps, "{name} components");
+        assert_eq!(a[5].parse::<usize>().unwrap(), n, "{name} tuples");
+    }
+    // the values: VTK's point k is the frame's cell k (x fastest), u in the plane
+    let (_, _, rho, u) = psc_lbm::output::read_fields(&frame).unwrap();
+    let mut seen = 0;
+    for r in recs
+        .iter()
+        .filter(|r| r[0] == "value" && r[1] == "fluid" && r[2] == "point")
+    {
+        let k: usize = r[4].parse().unwrap();
+        let v: Vec<f64> = r[5..].iter().map(|s| num(s)).collect();
+        match r[3] {
+            "u" => {
+                assert_eq!(v.len(), 3);
+                for (c, want) in [u[2 * k], u[2 * k + 1], 0.0].into_iter().enumerate() {
+                    assert!(
+                        close(v[c], want, 1e-6 * want.abs() + 1e-12),
+                        "u[{k}] = {v:?}"
+                    );
+                }
+                seen += 1;
+            }
+            "rho" => assert!(close(v[0], rho[k], 1e-12 * rho[k]), "rho[{k}] = {v:?}"),
+            _ => {}
+        }
+    }
+    assert!(seen >= 3, "u values read back: {seen}");
+    // particles: 3 vertices at the frame's centres, z = 0, inside the fluid grid
+    assert_eq!(parts[3].parse::<usize>().unwrap(), 3, "particle points");
+    let x = h5
+        .dataset("particles/x")
+        .unwrap()
+        .read_raw::<f64>()
+        .unwrap();
+    let points: Vec<&Vec<&str>> = recs
+        .iter()
+        .filter(|r| r[0] == "point" && r[1] == "particles")
+        .collect();
+    assert_eq!(points.len(), 3);
+    for p in points {
+        let i: usize = p[2].parse().unwrap();
+        let (px, py, pz) = (num(p[3]), num(p[4]), num(p[5]));
+        assert!(
+            close(px, x[2 * i], 1e-12) && close(py, x[2 * i + 1], 1e-12),
+            "particle {i}: ({px}, {py}) vs {:?}",
+            &x[2 * i..2 * i + 2]
+        );
+        assert_eq!(pz, 0.0, "particle {i} out of the plane");
+        assert!(
+            (b[0]..=b[1]).contains(&px) && (b[2]..=b[3]).contains(&py),
+            "particle {i} outside the grid"
+        );
+    }
+    for name in ["radius", "v", "force"] {
+        assert!(
+            recs.iter()
+                .any(|r| r[0] == "array" && r[1] == "particles" && r[2] == "point" && r[3] == name),
+            "no particle array {name}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn main() {
+    let vtk = std::sync::OnceLock::new();
+    harness::run(
+        tests!["VTK" => [xdmf_read_back]],
+        |_| vtk.get_or_init(vtk_python).clone().err(),
+        &[("VTK", "PSC_LBM_REQUIRE_VTK")],
+    )
+}
