@@ -46,6 +46,8 @@ for l in sys.stdin:
   objcopy --strip-debug target/release/psc-lbm carry/psc-lbm
   for t in $tests; do objcopy --strip-debug "$t" carry/cuda_parity; done
   cp scripts/gpu.sh scripts/gpu_session.sh carry/
+  # the case files, so that carry/ alone runs anywhere (`carry/psc-lbm run carry/cases/...`)
+  rm -rf carry/cases && cp -r cases carry/cases
   chmod +x carry/*
   du -sh carry/* >&2
   echo 'run(command: "bash carry/gpu.sh run", carry: ["carry"], timeout_s: 600)'
@@ -65,14 +67,16 @@ run)
     set -e
     grep -E "^test |test result|relative|max |determinism|restart|poiseuille|worst|panicked|error" "$out/parity.txt" | tail -n 80 || true
   fi
-  if [ "${PSC_LBM_SKIP_CLI:-0}" != 1 ] && [ -d "$here/cases" ]; then
+  cases_dir="$here/cases"
+  [ -d "$bin/cases" ] && cases_dir="$bin/cases"  # carry/ copied on its own
+  if [ "${PSC_LBM_SKIP_CLI:-0}" != 1 ] && [ -d "$cases_dir" ]; then
     # end to end through the CLI: a fluid case and the paper's four-way case
     # (4000 fluid steps, then 500 with the 64 particles), output under /tmp
     for c in "cases/poiseuille.toml:" "cases/paper/fourway_64.toml:--steps 4500"; do
       f="${c%%:*}"; a="${c#*:}"
-      [ -f "$here/$f" ] || continue
+      [ -f "$cases_dir/${f#cases/}" ] || continue
       # shellcheck disable=SC2086
-      "$bin/psc-lbm" run "$here/$f" --backend cuda --out "/tmp/psc-run-$(basename "$f" .toml)" $a \
+      "$bin/psc-lbm" run "$cases_dir/${f#cases/}" --backend cuda --out "/tmp/psc-run-$(basename "$f" .toml)" $a \
         >"$out/run-$(basename "$f" .toml).txt" 2>&1 || status=1
       grep -E "engine:|ran |error|unstable" "$out/run-$(basename "$f" .toml).txt" || true
     done

@@ -10,7 +10,10 @@
 #
 # Full size needs the CUDA engine (about a minute per four-way run on an H100);
 # --quick runs a 0.2 mm x 0.8 mm section of the channel (same dx, Re and particle
-# size) that finishes on a CPU in minutes, for checking the pipeline.
+# size, particle counts scaled to its area, 1/25) that finishes on a CPU in
+# minutes, for checking the pipeline. Its runs and its report go under
+# out/paper-quick/ (report in out/paper-quick/report/, stamped as a pipeline
+# check), never into docs/paper, unless --out / --doc say otherwise.
 # On the GPU machine (no Rust there): build here, carry target/release/psc-lbm and
 # the repo, and run e.g.
 #   scripts/paper.sh --bin carry/psc-lbm --backend cuda --parts main,sweep
@@ -18,8 +21,8 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="$here/target/release/psc-lbm"
 backend=auto
-out="$here/out/paper"
-doc="$here/docs/paper"
+out=""
+doc=""
 parts="main,sweep,res,report"
 quick=0
 while [ $# -gt 0 ]; do
@@ -33,6 +36,15 @@ while [ $# -gt 0 ]; do
     *) echo "unknown argument $1" >&2; exit 2 ;;
   esac
 done
+if [ "$quick" = 1 ]; then
+  out="${out:-$here/out/paper-quick}"; doc="${doc:-$out/report}"
+else
+  out="${out:-$here/out/paper}"; doc="${doc:-$here/docs/paper}"
+fi
+if [ "$quick" = 1 ] && [ "$(cd "$(dirname "$doc")" 2>/dev/null && pwd)/$(basename "$doc")" = "$here/docs/paper" ]; then
+  echo "--quick writes a pipeline check, not the study's report: give another --doc than docs/paper" >&2
+  exit 2
+fi
 [ -x "$bin" ] || (cd "$here" && cargo build --release)
 mkdir -p "$out/cases"
 has() { [[ ",$parts," == *",$1,"* ]]; }
@@ -129,9 +141,15 @@ if has sweep; then
   fluid_case "$out/cases/sweep_fluid.toml"
   two_flow_throughs "$out/cases/sweep_fluid.toml"
   run_case sweep_fluid "$out/cases/sweep_fluid.toml"
+  done_counts=" "
   for n in ${PAPER_SWEEP_COUNTS:-1 5 20 163 600}; do  # e.g. PAPER_SWEEP_COUNTS="163 600"
+    # --quick scales 1, 5 and 20 all to 1 particle: each particle count runs once,
+    # named by the count it runs
+    n="$(scale "$n")"
+    [[ "$done_counts" == *" $n "* ]] && continue
+    done_counts="$done_counts$n "
     for m in oneway fourway; do
-      variant "$here/cases/paper/${m}_64.toml" "$out/cases/sweep_${m}_$n.toml" "s/^count = 64/count = $(scale $n)/"
+      variant "$here/cases/paper/${m}_64.toml" "$out/cases/sweep_${m}_$n.toml" "s/^count = 64/count = $n/"
       two_flow_throughs "$out/cases/sweep_${m}_$n.toml"
       run_case "sweep_${m}_$n" "$out/cases/sweep_${m}_$n.toml"
     done
@@ -173,5 +191,5 @@ if has report; then
   python3 -c "import h5py, matplotlib" 2>/dev/null || py="$("$here/scripts/py-venv")"
   xs="0.5e-3,1.0e-3,1.5e-3,2.0e-3,2.5e-3,3.0e-3,3.5e-3"
   [ "$quick" = 1 ] && xs="0.1e-3,0.2e-3,0.4e-3,0.6e-3"
-  PAPER_XS="$xs" "$py" "$here/scripts/paper_report.py" "$out" "$doc"
+  PAPER_QUICK="$quick" PAPER_XS="$xs" "$py" "$here/scripts/paper_report.py" "$out" "$doc"
 fi

@@ -12,6 +12,9 @@ fields_*.h5 frames and run.log) and writes into DOC:
   report.md               the numbers, with what agrees with the paper and what does not
 
 Usage: paper_report.py OUT DOC
+       paper_report.py --figures-from-csv DOC   (redraws fig6*.png and dp_*.png from the
+                                                 CSV files in DOC; fig5 needs the frames)
+PAPER_QUICK=1 (scripts/paper.sh --quick) stamps the report as a pipeline check.
 """
 import csv
 import glob
@@ -26,6 +29,29 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.collections import PatchCollection  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+plt.rcParams.update({"font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "legend.fontsize": 9.5})
+
+MODELS = {"oneway": "one-way", "twoway": "two-way", "fourway": "four-way"}
+
+
+def label(name, count=None):
+    """What a run folder of scripts/paper.sh is, in words (for legends)."""
+    if name in ("fluid_ref", "sweep_fluid"):
+        return "fluid only (reference)"
+    if name == "fluid_ref64":
+        return "fluid only, f64"
+    m = re.match(r"(?:sweep_)?(oneway|twoway|fourway)_(\d+|64|800ppm)$", name)
+    if m:
+        n = count if count is not None else {"64": 64, "800ppm": 163}.get(m.group(2), m.group(2))
+        return f"{MODELS[m.group(1)]}, {n} particle{'' if str(n) == '1' else 's'}"
+    m = re.match(r"res_(\d+)_(oneway|fourway|fluid)$", name)
+    if m:
+        what = "fluid only" if m.group(2) == "fluid" else MODELS[m.group(2)]
+        return f"{what}, {m.group(1)} cells per diameter"
+    return name
 
 
 def last_frame(run_dir):
@@ -206,64 +232,154 @@ def compare(one, four, xs):
 
 
 def fig5(one, four, path):
-    fig, axes = plt.subplots(2, 1, figsize=(10, 5.6), constrained_layout=True)
-    vmax = max(np.hypot(one["u"][..., 0], one["u"][..., 1]).max(), np.hypot(four["u"][..., 0], four["u"][..., 1]).max())
-    for ax, d, name in zip(axes, (one, four), ("one-way", "four-way")):
-        nx, ny, dx = geometry(d)
-        mag = np.hypot(d["u"][..., 0], d["u"][..., 1])
-        step = max(1, nx // 1000)
-        im = ax.imshow(mag[::step, ::step], origin="lower", extent=(0, nx * dx * 1e3, 0, ny * dx * 1e3),
-                       cmap="viridis", vmin=0, vmax=vmax, aspect="auto")
-        if len(d["pr"]):
-            ax.scatter(d["px"][:, 0] * 1e3, d["px"][:, 1] * 1e3, s=6, c="white", edgecolors="black", linewidths=0.3)
-        ax.set_title(f"{name}: |u| with particles ({len(d['pr'])}, drawn enlarged)")
+    """|u| of the four-way run with its particles, the change against one-way
+    (u_four-way - u_one-way, x component) over the channel, and a close-up of the
+    change around one particle; particles drawn to scale (circles of their radius)."""
+    nx, ny, dx = geometry(four)
+    L, W = nx * dx * 1e3, ny * dx * 1e3
+    mag = np.hypot(four["u"][..., 0], four["u"][..., 1])
+    diff = four["u"][..., 0] - one["u"][..., 0]
+    step = max(1, nx // 1000)
+    fig = plt.figure(figsize=(11, 8.2), constrained_layout=True)
+    gs = fig.add_gridspec(3, 2, height_ratios=[1, 1, 1.5])
+    ax_u, ax_d = fig.add_subplot(gs[0, :]), fig.add_subplot(gs[1, :])
+    lim = float(np.percentile(np.abs(diff), 99.5)) or 1e-12
+
+    def particles(ax, lw=0.0):
+        if len(four["pr"]):
+            circles = [Circle((x * 1e3, y * 1e3), r * 1e3) for (x, y), r in zip(four["px"], four["pr"])]
+            ax.add_collection(PatchCollection(circles, facecolor="white", edgecolor="black", linewidths=lw))
+
+    im = ax_u.imshow(mag[::step, ::step], origin="lower", extent=(0, L, 0, W), cmap="viridis", vmin=0, aspect="equal")
+    particles(ax_u)
+    ax_u.set_title(f"four-way: |u| and the {len(four['pr'])} particles (white, to scale)")
+    fig.colorbar(im, ax=ax_u, label="|u| (m/s)", shrink=0.9)
+    im = ax_d.imshow(diff[::step, ::step], origin="lower", extent=(0, L, 0, W), cmap="RdBu_r", vmin=-lim, vmax=lim, aspect="equal")
+    particles(ax_d)
+    ax_d.set_title("change of the flow by the particles: u_x four-way - u_x one-way")
+    fig.colorbar(im, ax=ax_d, label="delta u_x (m/s)", shrink=0.9)
+    for ax in (ax_u, ax_d):
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
-    fig.colorbar(im, ax=axes, label="|u| (m/s)")
+    if len(four["pr"]):
+        # close-up: 24 diameters around the particle nearest the channel's middle
+        k = int(np.argmin(np.hypot(four["px"][:, 0] - 0.5 * L * 1e-3, four["px"][:, 1] - 0.5 * W * 1e-3)))
+        r = float(four["pr"][k])
+        cx, cy = four["px"][k]
+        half = 24 * r
+        i0, i1 = max(0, int((cx - half) / dx)), min(nx, int((cx + half) / dx) + 1)
+        j0, j1 = max(0, int((cy - half) / dx)), min(ny, int((cy + half) / dx) + 1)
+        ext = (i0 * dx * 1e6, i1 * dx * 1e6, j0 * dx * 1e6, j1 * dx * 1e6)
+        for col, (field, cmap, title, unit) in enumerate((
+                (mag, "viridis", "|u| near one particle", "|u| (m/s)"),
+                (diff, "RdBu_r", "u_x four-way - one-way near it", "delta u_x (m/s)"))):
+            ax = fig.add_subplot(gs[2, col])
+            sub = field[j0:j1, i0:i1]
+            kw = dict(vmin=-np.abs(sub).max(), vmax=np.abs(sub).max()) if cmap == "RdBu_r" else {}
+            im = ax.imshow(sub, origin="lower", extent=ext, cmap=cmap, aspect="equal", **kw)
+            ax.add_collection(PatchCollection(
+                [Circle((x * 1e6, y * 1e6), rr * 1e6) for (x, y), rr in zip(four["px"], four["pr"])],
+                facecolor="none", edgecolor="black", linewidths=1.0))
+            ax.set_xlim(ext[0], ext[1])
+            ax.set_ylim(ext[2], ext[3])
+            ax.set_title(title)
+            ax.set_xlabel("x (um)")
+            ax.set_ylabel("y (um)")
+            fig.colorbar(im, ax=ax, label=unit, shrink=0.9)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def profiles_of(one, four, xs):
+    """y (m) and, per cross-section x, (u one-way, u four-way, u analytic) in m/s."""
+    nx, ny, dx = geometry(one)
+    y = (np.arange(ny) + 0.5) * dx
+    return y, {x: (centre_profile(one, x), centre_profile(four, x), analytic(one, y)) for x in xs}
+
+
+def fig6_draw(y, prof, path, title):
+    """u(y) of one-way and four-way at each cross-section, and the difference
+    u_four-way - u_one-way against y, where the 0.1-1 % effect shows."""
+    fig, (ax, axd) = plt.subplots(1, 2, figsize=(11, 5.2), sharey=True, constrained_layout=True)
+    xs = sorted(prof)
+    first = prof[xs[0]]
+    ax.plot(first[2], y * 1e3, "k-", lw=3, alpha=0.3, label="analytic Poiseuille")
+    for k, x in enumerate(xs):
+        a, b, _ = prof[x]
+        c = plt.cm.plasma(k / max(1, len(xs) - 1) * 0.85)
+        ax.plot(a, y * 1e3, "--", color=c, lw=1)
+        ax.plot(b, y * 1e3, "-", color=c, lw=1)
+        axd.plot((b - a) * 1e3, y * 1e3, "-", color=c, lw=1.3, label=f"x = {x * 1e3:.1f} mm")
+    ax.plot([], [], "k--", lw=1, label="one-way (frozen flow)")
+    ax.plot([], [], "k-", lw=1, label="four-way (PSC + DEM)")
+    ax.set_xlabel("u_x (m/s)")
+    ax.set_ylabel("y (mm)")
+    ax.set_title("velocity profiles")
+    ax.legend(loc="lower right")
+    axd.axvline(0, color="k", lw=0.6)
+    axd.set_xlabel("u_x four-way - u_x one-way (mm/s)")
+    axd.set_title("change by the particles, per cross-section")
+    axd.legend(title="cross-section", loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.suptitle(title)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 def fig6(one, four, xs, path, csv_path):
-    nx, ny, dx = geometry(one)
-    y = (np.arange(ny) + 0.5) * dx
-    fig, ax = plt.subplots(figsize=(7, 5))
-    ax.plot(analytic(one, y), y * 1e3, "k-", lw=2.5, alpha=0.35, label="analytic Poiseuille")
+    y, prof = profiles_of(one, four, xs)
     with open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["x_m", "y_m", "u_one_way", "u_four_way", "u_analytic"])
-        for k, x in enumerate(xs):
-            a, b = centre_profile(one, x), centre_profile(four, x)
-            c = plt.cm.plasma(k / max(1, len(xs) - 1) * 0.85)
-            ax.plot(a, y * 1e3, "--", color=c, lw=1)
-            ax.plot(b, y * 1e3, "-", color=c, lw=1, label=f"x = {x * 1e3:.1f} mm")
-            for j in range(ny):
-                w.writerow([x, y[j], a[j], b[j], analytic(one, y[j])])
-    ax.set_xlabel("u (m/s)  (dashed: one-way, solid: four-way)")
-    ax.set_ylabel("y (mm)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+        for x in xs:
+            a, b, c = prof[x]
+            for j in range(len(y)):
+                w.writerow([x, y[j], a[j], b[j], c[j]])
+    fig6_draw(y, prof, path, f"Fig. 6 analogue: {len(four['pr'])} particles, last frame")
+
+
+def fig6_from_csv(csv_path, path, title):
+    """fig6 redrawn from its CSV (x_m, y_m, u_one_way, u_four_way, u_analytic)."""
+    v = np.genfromtxt(csv_path, delimiter=",", names=True)
+    prof, y = {}, None
+    for x in np.unique(v["x_m"]):
+        r = v[v["x_m"] == x]
+        r = r[np.argsort(r["y_m"])]
+        y = r["y_m"]
+        prof[float(x)] = (r["u_one_way"], r["u_four_way"], r["u_analytic"])
+    fig6_draw(y, prof, path, title)
+
+
+def run_order(name):
+    """Legend order: the fluid-only runs first, then by particle count."""
+    n = {"64": 64, "800ppm": 163}.get(name.rsplit("_", 1)[-1])
+    m = re.search(r"_(\d+)$", name)
+    return (0 if "fluid" in name else 1, n if n is not None else int(m.group(1)) if m else 0, name)
+
+
+def fig_dp_draw(series, dt, insert_s, path):
+    """series: (label, steps, dp) per run."""
+    fig, ax = plt.subplots(figsize=(9, 4), constrained_layout=True)
+    for name, st, dp in series:
+        ax.plot(np.asarray(st) * dt * 1e3, dp, lw=1, label=name)
+    if insert_s is not None:
+        ax.axvline(insert_s * 1e3, color="k", lw=0.6, ls=":", label="particles inserted")
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel("pressure drop, inlet to outlet (Pa)")
+    ax.legend()
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
 def fig_dp(runs, path):
     """Pressure drop against time (probes.csv) of the given runs, with the
     particles' insertion marked: the ringing the time averages must see past."""
-    runs = [r for r in runs if r.get("probes") is not None]
+    runs = sorted((r for r in runs if r.get("probes") is not None), key=lambda r: run_order(os.path.basename(r["dir"])))
     if not runs:
         return
-    fig, ax = plt.subplots(figsize=(8, 3.6), constrained_layout=True)
     dt = scalar(runs[0], "dt")
-    for r in runs:
-        p = r["probes"]
-        ax.plot(np.atleast_1d(p["step"]) * dt * 1e3, np.atleast_1d(p["dp"]), lw=1, label=os.path.basename(r["dir"]))
-    ax.axvline(insert_step(runs[-1]) * dt * 1e3, color="k", lw=0.5, ls=":")
-    ax.set_xlabel("t (ms)")
-    ax.set_ylabel("pressure drop (Pa)")
-    ax.legend(fontsize=7)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    series = [(label(os.path.basename(r["dir"]), len(r["pr"]) or None), np.atleast_1d(r["probes"]["step"]),
+               np.atleast_1d(r["probes"]["dp"])) for r in runs]
+    fig_dp_draw(series, dt, insert_step(runs[-1]) * dt, path)
     with open(path.replace(".png", ".csv"), "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["run", "step", "dp_pa"])
@@ -272,13 +388,54 @@ def fig_dp(runs, path):
                 w.writerow([os.path.basename(r["dir"]), int(st), float(v)])
 
 
+# the paper's channel (cases/paper): dt and the insertion step, for redrawing
+# dp_*.png from their CSV, which hold steps only
+PAPER_DT, PAPER_INSERT = 3.631082e-8, 4000
+
+
+def figures_from_csv(doc):
+    for sfx, what in (("", "64 particles (314 ppm)"), ("_800ppm", "163 particles (800 ppm)")):
+        c = os.path.join(doc, f"fig6{sfx}.csv")
+        if os.path.exists(c):
+            fig6_from_csv(c, os.path.join(doc, f"fig6{sfx}.png"), f"Fig. 6 analogue: {what}, last frame")
+    for name in ("dp_main", "dp_sweep"):
+        c = os.path.join(doc, f"{name}.csv")
+        if not os.path.exists(c):
+            continue
+        rows = list(csv.DictReader(open(c)))
+        runs = sorted(dict.fromkeys(r["run"] for r in rows), key=run_order)
+        series = [(label(run), [int(r["step"]) for r in rows if r["run"] == run],
+                   [float(r["dp_pa"]) for r in rows if r["run"] == run]) for run in runs]
+        fig_dp_draw(series, PAPER_DT, PAPER_INSERT * PAPER_DT, os.path.join(doc, f"{name}.png"))
+
+
+def shown(path):
+    """A folder as the report names it: relative to the repository, never the
+    machine's absolute path."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    full = os.path.abspath(path)
+    if full == here or full.startswith(here + os.sep):
+        return os.path.relpath(full, here)
+    return os.path.basename(os.path.normpath(full))
+
+
 def main():
+    if sys.argv[1] == "--figures-from-csv":
+        figures_from_csv(sys.argv[2])
+        return
     out, doc = sys.argv[1], sys.argv[2]
+    quick = os.environ.get("PAPER_QUICK") == "1"
     os.makedirs(doc, exist_ok=True)
     xs = [float(v) for v in os.environ.get("PAPER_XS", "0.5e-3,1.0e-3,1.5e-3,2.0e-3,2.5e-3,3.0e-3,3.5e-3").split(",")]
     head = ["# The paper's study, reproduced: one-way against four-way", ""]
+    if quick:
+        head = ["# Pipeline check (`scripts/paper.sh --quick`): not the paper's study", "",
+                "**These numbers check that the pipeline runs; they are not results.** Each case ran on a "
+                "0.2 mm x 0.8 mm section of the channel (200 x 800 cells, same dx, Re and particle size), "
+                "3000 steps with the particles inserted after 500, and particle counts scaled to the section's "
+                "area (1/25): the tables give the counts that ran. The study's report is docs/paper/report.md.", ""]
     head += ["Generated by `scripts/paper.sh` (`scripts/paper_report.py`). Each section is also kept as "
-             "`section_*.md` beside this file; a section whose runs are not in `" + out + "` is taken from "
+             "`section_*.md` beside this file; a section whose runs are not in `" + shown(out) + "` is taken from "
              "that file, so phases run in separate GPU calls make one report.", ""]
     lines = []
     runs = {}
@@ -292,7 +449,8 @@ def main():
         if not (one and four):
             continue
         vf, ml = fractions(four)
-        lines += [f"## {len(four['pr'])} particles ({vf * 1e6:.0f} ppm area fraction, mass loading {ml:.3f})", ""]
+        scaled = f" (quick: the paper's {'64-particle' if tag == '64' else '800 ppm'} case scaled to the section)" if quick else ""
+        lines += [f"## {len(four['pr'])} particles ({vf * 1e6:.0f} ppm area fraction, mass loading {ml:.3f}){scaled}", ""]
         lines += [f"Frames: `{os.path.relpath(one['frame'], out)}`, `{os.path.relpath(four['frame'], out)}`.", ""]
         lines += ["| x (mm) | centre u one-way (m/s) | centre u four-way | change | wall-side u one-way | four-way | change |",
                   "|---|---|---|---|---|---|---|"]
@@ -352,6 +510,8 @@ def main():
             sweep.append((vf, ml, len(r["pr"]), dc, dp, dpf))
     if sweep:
         sweep.sort()
+        # one row per particle count (runs of the same count are the same run)
+        sweep = [row for k, row in enumerate(sweep) if k == 0 or row[2] != sweep[k - 1][2]]
         with open(os.path.join(doc, "sweep.csv"), "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["volume_fraction", "mass_loading", "particles", "centre_change", "pressure_drop_change", "pressure_drop_change_fit"])

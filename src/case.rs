@@ -449,9 +449,10 @@ pub struct OutputSpec {
     /// The XDMF index lists what is there; restarts need none of them (checkpoints).
     #[serde(default)]
     pub fields: Vec<String>,
-    /// gzip level of the frame fields, 0 (none) to 9. Default 0: writing stays far
-    /// below a second at 1000 x 4000; level 1 costs a few times that and saves most
-    /// of the space on smooth fields (see docs/CPU_NOTES.md).
+    /// gzip level of the frame fields, 0 (none) to 9. Default 0: fastest to write.
+    /// Measured on the 1000 x 4000 channel (fluid only, 2 steps after the analytic
+    /// start, 2-core CPU): 144 MB a frame raw; level 1: 69 MB and about 2.5 s more
+    /// to write; level 4: 69 MB, about 3.9 s more.
     #[serde(default)]
     pub compression: u8,
 }
