@@ -4,7 +4,9 @@
 //! This module owns every file a run writes into its output folder:
 //!
 //! * `fields_{step:09}.h5` (one per [`Output::write_frame`]), all arrays in SI units
-//!   except `flags`, shapes in C order with `cell = y * nx + x`:
+//!   except `flags`, each with a `units` string attribute, shapes in C order with
+//!   `cell = y * nx + x`; [`FrameOptions`] (the case's `output.fields` and
+//!   `output.compression`) picks the datasets and their gzip level:
 //!   - `rho` `[ny, nx]` f64 (kg/m^3), `u` `[ny, nx, 2]` f64 (m/s), `flags` `[ny, nx]` u8,
 //!     `solid_fraction` `[ny, nx]` f64 (only when given);
 //!   - `u3` `[ny, nx, 3]` f32: the velocity again with a zero z component, for
