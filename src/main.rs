@@ -4,7 +4,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use psc_lbm::case::Case;
 use psc_lbm::sim::{self, Ending, Prepared, RunOptions};
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -95,51 +95,6 @@ fn main() {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
-}
-
-/// The end of a run: every file of the output folder written since `since`, by kind.
-fn written_files(dir: &Path, frames: &[PathBuf], since: std::time::SystemTime) -> Vec<String> {
-    let mut lines = Vec::new();
-    let name = |p: &Path| {
-        p.file_name()
-            .map_or(String::new(), |n| n.to_string_lossy().into_owned())
-    };
-    match frames {
-        [] => {}
-        [one] => lines.push(format!("{}  (fields, HDF5)", name(one))),
-        [first, .., last] if frames.len() > 4 => lines.push(format!(
-            "{} .. {}  ({} frames, HDF5)",
-            name(first),
-            name(last),
-            frames.len()
-        )),
-        _ => lines.push(format!(
-            "{}  ({} frames, HDF5)",
-            frames
-                .iter()
-                .map(|f| name(f))
-                .collect::<Vec<_>>()
-                .join(", "),
-            frames.len()
-        )),
-    }
-    for (file, what) in [
-        ("fields.xdmf", "index of the frames: open it in ParaView"),
-        ("profiles.csv", "u(y) at output.profiles_at"),
-        (
-            "probes.csv",
-            "pressure drop and centre velocity against time",
-        ),
-        ("checkpoint.h5", "restart with --restart"),
-    ] {
-        let fresh = std::fs::metadata(dir.join(file))
-            .and_then(|m| m.modified())
-            .is_ok_and(|t| t >= since);
-        if fresh {
-            lines.push(format!("{file}  ({what})"));
-        }
-    }
-    lines
 }
 
 fn real_main(cli: Cli) -> Result<()> {
@@ -250,7 +205,7 @@ fn real_main(cli: Cli) -> Result<()> {
                     rep.seconds,
                     prep.out_dir.display()
                 );
-                for line in written_files(&prep.out_dir, &rep.frames, since) {
+                for line in psc_lbm::report::written_files(&prep.out_dir, &rep.frames, since) {
                     println!("  {line}");
                 }
             }

@@ -1,7 +1,9 @@
-//! Human-readable summaries: the derived lattice numbers of a case (`check`).
+//! Human-readable summaries: the derived lattice numbers of a case (`check`) and
+//! the files a run wrote (the end of `run`).
 use crate::case::{BoundaryX, BoundaryY, Collision, Coupling, Drive, VelocityKind};
 use crate::sim::Prepared;
 use std::fmt::Write;
+use std::path::{Path, PathBuf};
 
 /// The table `psc-lbm check` prints and `run` prints at start.
 pub fn check_table(prep: &Prepared) -> String {
@@ -145,4 +147,49 @@ fn coupling_name(c: Coupling) -> &'static str {
         Coupling::TwoWay => "two-way (PSC, no contacts)",
         Coupling::FourWay => "four-way (PSC and DEM contacts)",
     }
+}
+
+/// The end of a run: every file of the output folder written since `since`, by kind.
+pub fn written_files(dir: &Path, frames: &[PathBuf], since: std::time::SystemTime) -> Vec<String> {
+    let mut lines = Vec::new();
+    let name = |p: &Path| {
+        p.file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+    };
+    match frames {
+        [] => {}
+        [one] => lines.push(format!("{}  (fields, HDF5)", name(one))),
+        [first, .., last] if frames.len() > 4 => lines.push(format!(
+            "{} .. {}  ({} frames, HDF5)",
+            name(first),
+            name(last),
+            frames.len()
+        )),
+        _ => lines.push(format!(
+            "{}  ({} frames, HDF5)",
+            frames
+                .iter()
+                .map(|f| name(f))
+                .collect::<Vec<_>>()
+                .join(", "),
+            frames.len()
+        )),
+    }
+    for (file, what) in [
+        ("fields.xdmf", "index of the frames: open it in ParaView"),
+        ("profiles.csv", "u(y) at output.profiles_at"),
+        (
+            "probes.csv",
+            "pressure drop and centre velocity against time",
+        ),
+        ("checkpoint.h5", "restart with --restart"),
+    ] {
+        let fresh = std::fs::metadata(dir.join(file))
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t >= since);
+        if fresh {
+            lines.push(format!("{file}  ({what})"));
+        }
+    }
+    lines
 }
