@@ -284,9 +284,9 @@ def fig5(one, four, path):
             ax.set_ylim(ext[2], ext[3])
             ax.set_title(title)
             ax.set_xlabel("x (um)")
-            ax.set_ylabel("y (um)")
-            fig.colorbar(im, ax=ax, label=unit, shrink=0.9)
-    fig.savefig(path, dpi=110)
+            ax.set_ylabel("y (um)", labelpad=2)
+            fig.colorbar(im, ax=ax, label=unit, shrink=0.9, pad=0.12)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -329,7 +329,7 @@ def fig6(one, four, xs, path, csv_path):
     y, prof = profiles_of(one, four, xs)
     with open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["x_m", "y_m", "u_one_way", "u_four_way", "u_analytic"])
+        w.writerow(["x_m", "y_m", "u_one_way_m_per_s", "u_four_way_m_per_s", "u_analytic_m_per_s"])
         for x in xs:
             a, b, c = prof[x]
             for j in range(len(y)):
@@ -338,8 +338,10 @@ def fig6(one, four, xs, path, csv_path):
 
 
 def fig6_from_csv(csv_path, path, title):
-    """fig6 redrawn from its CSV (x_m, y_m, u_one_way, u_four_way, u_analytic)."""
+    """fig6 redrawn from its CSV (x_m, y_m, u_one_way_m_per_s, u_four_way_m_per_s,
+    u_analytic_m_per_s)."""
     v = np.genfromtxt(csv_path, delimiter=",", names=True)
+    v.dtype.names = tuple(n.removesuffix("_m_per_s") for n in v.dtype.names)  # files before the units
     prof, y = {}, None
     for x in np.unique(v["x_m"]):
         r = v[v["x_m"] == x]
