@@ -51,22 +51,22 @@ fn quick_report_goes_under_out_and_is_stamped() {
     assert!(!text.contains(&abs), "the report names {abs}");
 }
 
+/// Why there is no python with h5py and matplotlib, or None.
+fn no_python() -> Option<String> {
+    match Command::new(root().join("scripts/py-venv")).output() {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(format!(
+            "scripts/py-venv could not install numpy, h5py, matplotlib: {}",
+            String::from_utf8_lossy(&o.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        )),
+        Err(e) => Some(format!("scripts/py-venv: {e}")),
+    }
+}
+
 fn main() {
-    let python = std::sync::OnceLock::new();
-    let have_python = || -> Option<String> {
-        let out = Command::new(root().join("scripts/py-venv")).output();
-        match out {
-            Ok(o) if o.status.success() => None,
-            Ok(o) => Some(format!(
-                "scripts/py-venv could not install numpy, h5py, matplotlib: {}",
-                String::from_utf8_lossy(&o.stderr)
-                    .lines()
-                    .last()
-                    .unwrap_or("")
-            )),
-            Err(e) => Some(format!("scripts/py-venv: {e}")),
-        }
-    };
     harness::run(
         tests![
             "nothing" => [quick_refuses_docs_paper],
@@ -74,7 +74,7 @@ fn main() {
         ],
         |req| match req {
             "nothing" => None,
-            _ => python.get_or_init(have_python).clone(),
+            _ => no_python(),
         },
         &[],
     )

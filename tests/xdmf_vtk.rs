@@ -227,10 +227,9 @@ fn xdmf_read_back() {
 }
 
 fn main() {
-    let vtk = std::sync::OnceLock::new();
     harness::run(
         tests!["VTK" => [xdmf_read_back]],
-        |_| vtk.get_or_init(vtk_python).clone().err(),
+        |_| vtk_python().err(),
         &[("VTK", "PSC_LBM_REQUIRE_VTK")],
     )
 }
