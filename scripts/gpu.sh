@@ -7,8 +7,7 @@
 #                           with this script, into carry/ (git-ignored). Prints the
 #                           command to run on the GPU machine.
 #   scripts/gpu.sh run      (on the GPU machine) runs `psc-lbm info`, the parity tests
-#                           (tests/cuda_parity.rs, dem_moving_walls.rs, free_slip.rs,
-#                           PSC_LBM_REQUIRE_GPU=1, one thread)
+#                           (tests/cuda_parity.rs, PSC_LBM_REQUIRE_GPU=1, one thread)
 #                           two cases through `psc-lbm run --backend cuda` and
 #                           `psc-lbm bench --backend cuda`, logging to $OUT (or
 #                           ./gpu-logs) and printing a short summary last.
@@ -35,7 +34,7 @@ build)
   fi
   echo "nvcc: $CUDA_HOME/bin/nvcc" >&2
   cargo build --release --bin psc-lbm >&2
-  tests="$(cargo test --release --test cuda_parity --test dem_moving_walls --test free_slip --no-run --message-format=json 2>/dev/null |
+  tests="$(cargo test --release --test cuda_parity --no-run --message-format=json 2>/dev/null |
     python3 -c 'import json,sys
 for l in sys.stdin:
     try: m=json.loads(l)
@@ -50,6 +49,8 @@ for l in sys.stdin:
     objcopy --strip-debug "$t" "carry/${name%-*}"
   done
   cp scripts/gpu.sh scripts/gpu_session.sh carry/
+  # the case files, so that carry/ alone runs anywhere (`carry/psc-lbm run carry/cases/...`)
+  rm -rf carry/cases && cp -r cases carry/cases
   chmod +x carry/*
   du -sh carry/* >&2
   echo 'run(command: "bash carry/gpu.sh run", carry: ["carry"], timeout_s: 600)'
@@ -68,20 +69,17 @@ run)
     status=$?
     set -e
     grep -E "^test |test result|relative|max |determinism|restart|poiseuille|worst|panicked|error" "$out/parity.txt" | tail -n 80 || true
-    for t in dem_moving_walls free_slip; do
-      [ -x "$bin/$t" ] || continue
-      PSC_LBM_REQUIRE_GPU=1 "$bin/$t" --test-threads=1 --nocapture >"$out/$t.txt" 2>&1 || status=1
-      grep -E "^test |test result|gpu|panicked" "$out/$t.txt" || true
-    done
   fi
-  if [ "${PSC_LBM_SKIP_CLI:-0}" != 1 ] && [ -d "$here/cases" ]; then
+  cases_dir="$here/cases"
+  [ -d "$bin/cases" ] && cases_dir="$bin/cases"  # carry/ copied on its own
+  if [ "${PSC_LBM_SKIP_CLI:-0}" != 1 ] && [ -d "$cases_dir" ]; then
     # end to end through the CLI: a fluid case and the paper's four-way case
     # (4000 fluid steps, then 500 with the 64 particles), output under /tmp
     for c in "cases/poiseuille.toml:" "cases/paper/fourway_64.toml:--steps 4500"; do
       f="${c%%:*}"; a="${c#*:}"
-      [ -f "$here/$f" ] || continue
+      [ -f "$cases_dir/${f#cases/}" ] || continue
       # shellcheck disable=SC2086
-      "$bin/psc-lbm" run "$here/$f" --backend cuda --out "/tmp/psc-run-$(basename "$f" .toml)" $a \
+      "$bin/psc-lbm" run "$cases_dir/${f#cases/}" --backend cuda --out "/tmp/psc-run-$(basename "$f" .toml)" $a \
         >"$out/run-$(basename "$f" .toml).txt" 2>&1 || status=1
       grep -E "engine:|ran |error|unstable" "$out/run-$(basename "$f" .toml).txt" || true
     done

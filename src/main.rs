@@ -3,6 +3,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use psc_lbm::case::Case;
 use psc_lbm::sim::{self, Ending, Prepared, RunOptions};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -16,12 +17,21 @@ use std::sync::Arc;
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
+    /// More log output: -v debug, -vv trace (RUST_LOG, when set, decides instead).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+    /// Only warnings, errors and the one line of what ran: no table, no progress bar, no file list.
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum Backend {
+    /// the CUDA engine if a device and the kernels are there, else the CPU engine
     Auto,
+    /// the f64 CPU reference engine (all cores)
     Cpu,
+    /// the CUDA engine (fp32 unless the case asks for numerical.precision = "f64")
     Cuda,
 }
 
@@ -31,6 +41,7 @@ enum Cmd {
     Run {
         /// The TOML case file.
         case: PathBuf,
+        /// Engine to run on.
         #[arg(long, value_enum, default_value = "auto")]
         backend: Backend,
         /// CUDA device ordinal.
@@ -58,6 +69,7 @@ enum Cmd {
     /// Validate a case as a run would, without running it: the derived lattice
     /// numbers, the particles, and the memory each engine needs.
     Check {
+        /// The TOML case file.
         case: PathBuf,
         /// The engine whose memory needs must fit this machine.
         #[arg(long, value_enum, default_value = "auto")]
@@ -67,6 +79,7 @@ enum Cmd {
     Info,
     /// Benchmark the engines (MLUPS) on the 4000 x 1000 channel.
     Bench {
+        /// Engine to measure (auto: as cpu).
         #[arg(long, value_enum, default_value = "cpu")]
         backend: Backend,
         /// Steps per measurement.
@@ -76,14 +89,22 @@ enum Cmd {
 }
 
 fn main() {
+    let cli = Cli::parse();
+    let level = match (cli.quiet, cli.verbose) {
+        (true, _) => "warn",
+        (false, 0) => "info",
+        (false, 1) => "debug",
+        (false, _) => "trace",
+    };
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level)),
         )
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .init();
-    if let Err(e) = real_main() {
+    if let Err(e) = real_main(cli) {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
@@ -118,8 +139,10 @@ macro_rules! outln {
     ($($t:tt)*) => { out(&format!("{}\n", format_args!($($t)*))) };
 }
 
-fn real_main() -> Result<()> {
-    let cli = Cli::parse();
+fn real_main(cli: Cli) -> Result<()> {
+    let quiet = cli.quiet;
+    let wall = std::time::Instant::now();
+    let since = std::time::SystemTime::now() - std::time::Duration::from_secs(1);
     match cli.cmd {
         Cmd::Check { case, backend } => {
             let (c, text) = Case::load(&case)?;
@@ -165,7 +188,9 @@ fn real_main() -> Result<()> {
             let (c, text) = Case::load(&case)?;
             let prep = Prepared::new(c, text, &case, out)?;
             let pf = prep.preflight(backend.into(), restart.is_some())?;
-            print!("{}", psc_lbm::report::check_table(&prep));
+            if !quiet {
+                print!("{}", psc_lbm::report::check_table(&prep));
+            }
             let (init, start, ck_precision) =
                 sim::start_checked(&prep, restart.as_deref(), restart_into_changed_case)?;
             let frozen = init
@@ -185,7 +210,9 @@ fn real_main() -> Result<()> {
                     }
                 },
             };
-            println!("engine: {}", engine.describe());
+            if !quiet {
+                println!("engine: {}", engine.describe());
+            }
             let engine_precision = if engine.describe().contains("f32") {
                 "f32"
             } else {
@@ -219,7 +246,7 @@ fn real_main() -> Result<()> {
                 steps,
                 out: None,
                 restart,
-                progress: true,
+                progress: !quiet,
                 other_case: if overwrite {
                     sim::OtherCase::Overwrite
                 } else if restart_into_changed_case {
@@ -237,14 +264,23 @@ fn real_main() -> Result<()> {
             } else {
                 String::new()
             };
+            // this line's form is read by scripts/paper.sh and paper_report.py
             println!(
                 "ran {} steps (to step {}) in {:.2} s: {:.1} MLUPS{frozen_note}",
                 rep.steps_run, rep.last_step, rep.seconds, rep.mlups
             );
-            for f in &rep.frames {
-                println!("wrote {}", f.display());
+            if !quiet {
+                println!(
+                    "wall time {:.2} s (time loop {:.2} s); wrote into {}:",
+                    wall.elapsed().as_secs_f64(),
+                    rep.seconds,
+                    prep.out_dir.display()
+                );
+                for line in psc_lbm::report::written_files(&prep.out_dir, &rep.frames, since) {
+                    println!("  {line}");
+                }
             }
-            if let Some(peak) = psc_lbm::resources::peak_resident_bytes() {
+            if let Some(peak) = psc_lbm::resources::peak_resident_bytes().filter(|_| !quiet) {
                 let estimate = if engine.describe().starts_with("cpu") {
                     pf.cpu_host
                 } else {

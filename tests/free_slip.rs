@@ -12,8 +12,8 @@
 //!   times).
 //! * The kernels' stream_collide with free-slip walls follows the CPU's one step
 //!   on random populations to the tolerances of tests/host_kernels.rs (f64
-//!   1e-14 relative, f32 2e-6) and on the card those of tests/cuda_parity.rs
-//!   (1e-12, 1e-5).
+//!   1e-14 relative, f32 2e-6); on the card, tests/cuda_parity.rs
+//!   `gpu_free_slip_matches_cpu` holds them to 1e-12 and 1e-5.
 use psc_lbm::case::Case;
 use psc_lbm::cpu::fluid::{self, Macro};
 use psc_lbm::cpu::CpuEngine;
@@ -120,27 +120,11 @@ fn host_step<T: HostReal>(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
     [unstore::<T>(wide(g)), wide(rho), wide(u)]
 }
 
-/// Free-slip on either or both walls, periodic and inlet-outlet x, both
-/// operators, with the body force and a moving no-slip wall where there is one.
-fn slip_params() -> Vec<LbmParams> {
-    let mut v = Vec::new();
-    for (sb, st) in [(1, 0), (0, 1), (1, 1)] {
-        for bx in [BOUNDARY_X_PERIODIC, BOUNDARY_X_INLET_OUTLET] {
-            for col in [COLLISION_BGK, COLLISION_TRT] {
-                let mut p = params(37, 23, col, bx, BOUNDARY_Y_WALLS, true);
-                p.slip_bottom = sb;
-                p.slip_top = st;
-                p.inlet_profile = INLET_UNIFORM;
-                p.u_wall_top = 0.01;
-                p.write_macro = 1;
-                v.push(p);
-            }
-        }
-    }
-    v
-}
-
 #[test]
+#[cfg_attr(
+    not(psc_lbm_host_kernels),
+    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
+)]
 fn host_kernels_reflect_as_the_cpu_does() {
     if !host::available() {
         eprintln!("skipped: {}", host::NOT_BUILT);
@@ -171,54 +155,4 @@ fn host_kernels_reflect_as_the_cpu_does() {
         "free-slip: host kernels match the CPU in {} configurations",
         slip_params().len()
     );
-}
-
-/// The same on the card (f64 to 1e-12, f32 to 1e-5 relative, as
-/// tests/cuda_parity.rs holds every boundary kind).
-#[test]
-fn gpu_kernels_reflect_as_the_cpu_does() {
-    use psc_lbm::cuda::{self, CudaEngine};
-    use psc_lbm::engine::EngineInit;
-    let why = if !cuda::built_with_kernels() {
-        Some(cuda::NOT_BUILT.to_string())
-    } else {
-        match cuda::devices() {
-            Ok(d) if !d.is_empty() => None,
-            Ok(_) => Some("the driver reports no device".into()),
-            Err(e) => Some(format!("{e:#}")),
-        }
-    };
-    if let Some(w) = why {
-        assert!(
-            std::env::var("PSC_LBM_REQUIRE_GPU").map_or(true, |v| v != "1"),
-            "PSC_LBM_REQUIRE_GPU=1 but no GPU: {w}"
-        );
-        eprintln!("skipped: {w}");
-        return;
-    }
-    let (mut w64, mut w32) = (0.0f64, 0.0f64);
-    for p in slip_params() {
-        let f = random_f((p.nx * p.ny) as usize, 7);
-        let want = cpu_step(&p, &f)[0].clone();
-        let init = || EngineInit {
-            params: p,
-            f: f.clone(),
-            particles: None,
-        };
-        let mut a = CudaEngine::<f64>::new(init(), 0).unwrap();
-        a.stream_collide(true).unwrap();
-        let mut b = CudaEngine::<f32>::new(init(), 0).unwrap();
-        b.stream_collide(true).unwrap();
-        let (e64, e32) = (
-            rel_l2(&a.f().unwrap(), &want),
-            rel_l2(&b.f().unwrap(), &want),
-        );
-        w64 = w64.max(e64);
-        w32 = w32.max(e32);
-    }
-    eprintln!(
-        "gpu free-slip: {} configurations, f relative L2 f64 {w64:.2e}, f32 {w32:.2e}",
-        slip_params().len()
-    );
-    assert!(w64 < 1e-12 && w32 < 1e-5, "{w64:e} {w32:e}");
 }

@@ -192,3 +192,24 @@ pub fn settling_disks(p: LbmParams) -> ParticleInit {
     }
     pi
 }
+
+/// Free-slip walls on either or both sides, periodic and inlet-outlet x, both
+/// operators, with the body force and a moving no-slip wall where there is one
+/// (37 x 23: not a multiple of any block size).
+pub fn slip_params() -> Vec<LbmParams> {
+    let mut v = Vec::new();
+    for (sb, st) in [(1, 0), (0, 1), (1, 1)] {
+        for bx in [BOUNDARY_X_PERIODIC, BOUNDARY_X_INLET_OUTLET] {
+            for col in [COLLISION_BGK, COLLISION_TRT] {
+                let mut p = params(37, 23, col, bx, BOUNDARY_Y_WALLS, true);
+                p.slip_bottom = sb;
+                p.slip_top = st;
+                p.inlet_profile = INLET_UNIFORM;
+                p.u_wall_top = 0.01;
+                p.write_macro = 1;
+                v.push(p);
+            }
+        }
+    }
+    v
+}
