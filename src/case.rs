@@ -228,7 +228,8 @@ pub struct Numerical {
     /// Density window outside which a run is stopped as unstable. Default [0.5, 2].
     #[serde(default = "default_rho_range")]
     pub rho_range: [f64; 2],
-    /// Steps between stability checks. Default 100.
+    /// Steps between stability checks (fluid density; particles: finite, in the
+    /// box, overlaps below half a radius). Default 100.
     #[serde(default = "default_check_every")]
     pub check_every: u64,
 }

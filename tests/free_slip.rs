@@ -15,13 +15,9 @@
 //!   1e-14 relative, f32 2e-6); on the card, tests/cuda_parity.rs
 //!   `gpu_free_slip_matches_cpu` holds them to 1e-12 and 1e-5.
 use psc_lbm::case::Case;
-use psc_lbm::cpu::fluid::{self, Macro};
 use psc_lbm::cpu::CpuEngine;
-use psc_lbm::cuda::host::{self, HostReal};
-use psc_lbm::cuda::{store, unstore};
+use psc_lbm::cuda::host;
 use psc_lbm::engine::Engine;
-use psc_lbm::lattice::Q;
-use psc_lbm::params::*;
 use psc_lbm::sim::{self, Prepared};
 use std::path::Path;
 
@@ -98,28 +94,6 @@ fn one_free_slip_wall_gives_the_half_parabola() {
     }
 }
 
-fn cpu_step(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
-    let n = (p.nx * p.ny) as usize;
-    let mut g = vec![0.0; Q * n];
-    let (mut rho, mut u) = (vec![0.0; n], vec![0.0; 2 * n]);
-    let out = Macro {
-        rho: &mut rho,
-        u: &mut u,
-    };
-    fluid::stream_collide(p, f, &mut g, Some(out));
-    [g, rho, u]
-}
-
-fn host_step<T: HostReal>(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
-    let n = (p.nx * p.ny) as usize;
-    let fs: Vec<T> = store(f);
-    let mut g = vec![T::default(); Q * n];
-    let (mut rho, mut u) = (vec![T::default(); n], vec![T::default(); 2 * n]);
-    host::stream_collide(p, &fs, &mut g, &mut rho, &mut u).unwrap();
-    let wide = |v: Vec<T>| -> Vec<f64> { v.into_iter().map(Into::into).collect() };
-    [unstore::<T>(wide(g)), wide(rho), wide(u)]
-}
-
 #[test]
 #[cfg_attr(
     not(psc_lbm_host_kernels),
@@ -133,8 +107,8 @@ fn host_kernels_reflect_as_the_cpu_does() {
     for p in slip_params() {
         let f = random_f((p.nx * p.ny) as usize, 7);
         let want = cpu_step(&p, &f);
-        let g64 = host_step::<f64>(&p, &f);
-        let g32 = host_step::<f32>(&p, &f);
+        let g64 = kernel_step::<f64>(&p, &f);
+        let g32 = kernel_step::<f32>(&p, &f);
         for k in 0..3 {
             let (e64, e32) = (rel_l2(&g64[k], &want[k]), rel_l2(&g32[k], &want[k]));
             assert!(

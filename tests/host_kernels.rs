@@ -22,7 +22,7 @@
 //! the 32-bit index limit, FMA, streams and events, the DEM's shared-memory
 //! staging. The parity tests on a card do.
 use psc_lbm::case::{Coupling, DragLaw};
-use psc_lbm::cpu::fluid::{self, Macro};
+use psc_lbm::cpu::fluid;
 use psc_lbm::cpu::{particle_states, psc, CpuEngine};
 use psc_lbm::cuda::host::{self, HostDem, HostPsc, HostReal};
 use psc_lbm::cuda::{store, unstore};
@@ -44,29 +44,6 @@ fn built() -> bool {
         eprintln!("skipped: {}", host::NOT_BUILT);
     }
     host::available()
-}
-
-/// One stream_collide of the host kernel in precision T: (f, rho, u) as f64.
-fn kernel_step<T: HostReal>(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
-    let n = (p.nx * p.ny) as usize;
-    let fs: Vec<T> = store(f);
-    let mut g = vec![T::default(); Q * n];
-    let (mut rho, mut u) = (vec![T::default(); n], vec![T::default(); 2 * n]);
-    host::stream_collide(p, &fs, &mut g, &mut rho, &mut u).unwrap();
-    let wide = |v: Vec<T>| -> Vec<f64> { v.into_iter().map(Into::into).collect() };
-    [unstore::<T>(wide(g)), wide(rho), wide(u)]
-}
-
-fn cpu_step(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
-    let n = (p.nx * p.ny) as usize;
-    let mut g = vec![0.0; Q * n];
-    let (mut rho, mut u) = (vec![0.0; n], vec![0.0; 2 * n]);
-    let out = Macro {
-        rho: &mut rho,
-        u: &mut u,
-    };
-    fluid::stream_collide(p, f, &mut g, Some(out));
-    [g, rho, u]
 }
 
 /// Every boundary kind, both operators, with and without the body force, on a

@@ -213,3 +213,27 @@ pub fn slip_params() -> Vec<LbmParams> {
     }
     v
 }
+
+/// One stream_collide of the host kernel in precision T: (f, rho, u) as f64.
+pub fn kernel_step<T: psc_lbm::cuda::host::HostReal>(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
+    let n = (p.nx * p.ny) as usize;
+    let fs: Vec<T> = psc_lbm::cuda::store(f);
+    let mut g = vec![T::default(); Q * n];
+    let (mut rho, mut u) = (vec![T::default(); n], vec![T::default(); 2 * n]);
+    psc_lbm::cuda::host::stream_collide(p, &fs, &mut g, &mut rho, &mut u).unwrap();
+    let wide = |v: Vec<T>| -> Vec<f64> { v.into_iter().map(Into::into).collect() };
+    [psc_lbm::cuda::unstore::<T>(wide(g)), wide(rho), wide(u)]
+}
+
+/// One stream_collide of the CPU reference: (f, rho, u).
+pub fn cpu_step(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
+    let n = (p.nx * p.ny) as usize;
+    let mut g = vec![0.0; Q * n];
+    let (mut rho, mut u) = (vec![0.0; n], vec![0.0; 2 * n]);
+    let out = psc_lbm::cpu::fluid::Macro {
+        rho: &mut rho,
+        u: &mut u,
+    };
+    psc_lbm::cpu::fluid::stream_collide(p, f, &mut g, Some(out));
+    [g, rho, u]
+}
