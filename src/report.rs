@@ -1,6 +1,6 @@
 //! Human-readable summaries: the derived lattice numbers of a case (`check`) and
 //! the files a run wrote (the end of `run`).
-use crate::case::{BoundaryX, BoundaryY, Collision, Coupling, Drive, VelocityKind};
+use crate::case::{BoundaryX, BoundaryY, Collision, Coupling, Drive, VelocityKind, WallKind};
 use crate::sim::Prepared;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -76,9 +76,20 @@ pub fn check_table(prep: &Prepared) -> String {
             BoundaryX::Periodic => "periodic",
             BoundaryX::InletOutlet => "velocity inlet and pressure outlet",
         },
-        match c.numerical.boundary_y {
-            BoundaryY::Walls => "walls (half-way bounce-back)",
-            BoundaryY::Periodic => "periodic",
+        match (c.numerical.boundary_y, c.numerical.walls) {
+            (BoundaryY::Walls, [WallKind::NoSlip, WallKind::NoSlip]) => {
+                "walls (no-slip, half-way bounce-back)"
+            }
+            (BoundaryY::Walls, [WallKind::FreeSlip, WallKind::FreeSlip]) => {
+                "walls (free-slip, specular reflection)"
+            }
+            (BoundaryY::Walls, [WallKind::NoSlip, WallKind::FreeSlip]) => {
+                "walls (no-slip at y = 0, free-slip at y = W)"
+            }
+            (BoundaryY::Walls, [WallKind::FreeSlip, WallKind::NoSlip]) => {
+                "walls (free-slip at y = 0, no-slip at y = W)"
+            }
+            (BoundaryY::Periodic, _) => "periodic",
         },
         match c.drive() {
             Drive::Inlet => "the inlet",
@@ -92,8 +103,15 @@ pub fn check_table(prep: &Prepared) -> String {
         u.steps,
         u.steps as f64 * u.dt
     );
-    if u.force_x != 0.0 {
-        let _ = writeln!(s, "  body force     {:.6e} lattice", u.force_x);
+    if u.force_x != 0.0 || u.force_y != 0.0 {
+        let _ = writeln!(
+            s,
+            "  body force     ({:.6e}, {:.6e}) lattice = ({:.6e}, {:.6e}) m/s^2",
+            u.force_x,
+            u.force_y,
+            u.force_x * u.dx / (u.dt * u.dt),
+            u.force_y * u.dx / (u.dt * u.dt)
+        );
     }
     if let Some(p) = &c.particles {
         let d = p.diameter / u.dx;
