@@ -524,6 +524,34 @@ impl Case {
         Ok((case, text))
     }
 
+    /// [`Case::load`] with `--set KEY=VALUE` overrides applied (see
+    /// [`with_overrides`]); the text returned is the effective case, the one the
+    /// output stores.
+    pub fn load_with(path: &Path, sets: &[String]) -> Result<(Case, String), CaseError> {
+        if sets.is_empty() {
+            return Self::load(path);
+        }
+        let text = std::fs::read_to_string(path).map_err(|error| CaseError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        let text = with_overrides(&text, sets).map_err(|e| match e {
+            CaseError::Parse { message, .. } => CaseError::Parse {
+                path: path.to_path_buf(),
+                message,
+            },
+            other => other,
+        })?;
+        let case = Self::parse(&text).map_err(|e| match e {
+            CaseError::Parse { message, .. } => CaseError::Parse {
+                path: PathBuf::from(format!("{} with --set", path.display())),
+                message,
+            },
+            other => other,
+        })?;
+        Ok((case, text))
+    }
+
     /// Parses and validates case text.
     pub fn parse(text: &str) -> Result<Case, CaseError> {
         let case: Case = toml::from_str(text).map_err(|e| CaseError::Parse {
@@ -919,6 +947,57 @@ impl ParticlesSpec {
         }
         Ok(())
     }
+}
+
+/// Case text with `KEY=VALUE` overrides (`--set numerical.cells_across=2000`):
+/// KEY is a dotted path of tables (created where absent), VALUE a TOML value
+/// (`0.05`, `"trt"`, `[0.0, -9.81]`, `true`), or a bare word taken as a string
+/// (`collision=trt`). The result is validated like a file: an unknown key or a
+/// value out of range is refused with the key named. Comments of the file are
+/// not kept in the effective text.
+pub fn with_overrides(text: &str, sets: &[String]) -> Result<String, CaseError> {
+    let parse_err = |message: String| CaseError::Parse {
+        path: PathBuf::from("<text>"),
+        message,
+    };
+    let mut doc: toml::Table = toml::from_str(text).map_err(|e| parse_err(e.to_string()))?;
+    for set in sets {
+        let Some((key, raw)) = set.split_once('=') else {
+            return Err(invalid(
+                "--set",
+                set,
+                "must be KEY=VALUE, e.g. numerical.cells_across=2000",
+            ));
+        };
+        let (key, raw) = (key.trim(), raw.trim());
+        let value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+        let parts: Vec<&str> = key.split('.').collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(invalid(
+                "--set",
+                set,
+                "KEY must be a dotted path such as numerical.tau",
+            ));
+        }
+        let mut table = &mut doc;
+        for (depth, part) in parts[..parts.len() - 1].iter().enumerate() {
+            let entry = table
+                .entry(part.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            table = entry.as_table_mut().ok_or_else(|| {
+                invalid(
+                    "--set",
+                    set,
+                    format!("{} is not a table", parts[..=depth].join(".")),
+                )
+            })?;
+        }
+        table.insert(parts[parts.len() - 1].to_string(), value);
+    }
+    toml::to_string(&doc).map_err(|e| parse_err(e.to_string()))
 }
 
 /// Largest `numerical.cells_across`, and the largest lattice extent along x: the

@@ -65,6 +65,11 @@ enum Cmd {
         /// (otherwise such a run is refused).
         #[arg(long, conflicts_with = "restart_into_changed_case")]
         overwrite: bool,
+        /// Override a key of the case: KEY=VALUE, e.g. numerical.cells_across=2000
+        /// (repeatable; validated like the file; the effective case is stored
+        /// with the output).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Validate a case as a run would, without running it: the derived lattice
     /// numbers, the particles, and the memory each engine needs.
@@ -74,6 +79,9 @@ enum Cmd {
         /// The engine whose memory needs must fit this machine.
         #[arg(long, value_enum, default_value = "auto")]
         backend: Backend,
+        /// Override a key of the case: KEY=VALUE (repeatable), as for `run`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Build features and the CUDA devices this machine has.
     Info,
@@ -144,8 +152,12 @@ fn real_main(cli: Cli) -> Result<()> {
     let wall = std::time::Instant::now();
     let since = std::time::SystemTime::now() - std::time::Duration::from_secs(1);
     match cli.cmd {
-        Cmd::Check { case, backend } => {
-            let (c, text) = Case::load(&case)?;
+        Cmd::Check {
+            case,
+            backend,
+            sets,
+        } => {
+            let (c, text) = Case::load_with(&case, &sets)?;
             let prep = Prepared::new(c, text, &case, None)?;
             let pf = prep.preflight(backend.into(), false)?;
             out(&psc_lbm::report::check_table(&prep));
@@ -184,8 +196,9 @@ fn real_main(cli: Cli) -> Result<()> {
             restart,
             restart_into_changed_case,
             overwrite,
+            sets,
         } => {
-            let (c, text) = Case::load(&case)?;
+            let (c, text) = Case::load_with(&case, &sets)?;
             let prep = Prepared::new(c, text, &case, out)?;
             let pf = prep.preflight(backend.into(), restart.is_some())?;
             if !quiet {

@@ -142,3 +142,61 @@ fn an_unreadable_case_file_is_reported_once() {
         "{err}"
     );
 }
+
+/// `--set KEY=VALUE` changes a key of the case for `check` and `run`, is
+/// validated like the file (an unknown key or a value out of range is refused,
+/// named), and the effective case is what the output folder stores.
+#[test]
+fn set_overrides_a_key_and_is_validated_like_the_file() {
+    let (ok, out, err) = run(&[
+        "check",
+        "cases/paper/fourway_64.toml",
+        "--set",
+        "numerical.cells_across=2000",
+        "--set",
+        "particles.count=163",
+        "--set",
+        "numerical.collision=trt",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("8000 x 2000 cells"), "{out}");
+    assert!(out.contains("163 of diameter"), "{out}");
+    assert!(out.contains("TRT"), "{out}");
+    let (ok, _, err) = run(&[
+        "check",
+        "cases/poiseuille.toml",
+        "--set",
+        "numerical.bogus=1",
+    ]);
+    assert!(!ok && err.contains("unknown field `bogus`"), "{err}");
+    let (ok, _, err) = run(&[
+        "check",
+        "cases/poiseuille.toml",
+        "--set",
+        "numerical.lattice_velocity=0.9",
+    ]);
+    assert!(
+        !ok && err.contains("numerical.lattice_velocity = 0.9"),
+        "{err}"
+    );
+    let (ok, _, err) = run(&["check", "cases/poiseuille.toml", "--set", "numerical.tau"]);
+    assert!(!ok && err.contains("must be KEY=VALUE"), "{err}");
+    let d = std::env::temp_dir().join(format!("psc-lbm-set-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    let (ok, _, err) = run(&[
+        "run",
+        "cases/poiseuille.toml",
+        "--backend",
+        "cpu",
+        "--out",
+        d.to_str().unwrap(),
+        "--set",
+        "numerical.steps=20",
+        "-q",
+    ]);
+    assert!(ok, "{err}");
+    let stored = std::fs::read_to_string(d.join("case.toml")).unwrap();
+    let case = psc_lbm::case::Case::parse(&stored).unwrap();
+    assert_eq!(case.numerical.steps, Some(20));
+    let _ = std::fs::remove_dir_all(d);
+}
