@@ -510,45 +510,33 @@ impl OutputSpec {
 impl Case {
     /// Reads, parses and validates a case file.
     pub fn load(path: &Path) -> Result<(Case, String), CaseError> {
-        let text = std::fs::read_to_string(path).map_err(|error| CaseError::Read {
-            path: path.to_path_buf(),
-            error,
-        })?;
-        let case = Self::parse(&text).map_err(|e| match e {
-            CaseError::Parse { message, .. } => CaseError::Parse {
-                path: path.to_path_buf(),
-                message,
-            },
-            other => other,
-        })?;
-        Ok((case, text))
+        Self::load_with(path, &[])
     }
 
     /// [`Case::load`] with `--set KEY=VALUE` overrides applied (see
     /// [`with_overrides`]); the text returned is the effective case, the one the
-    /// output stores.
+    /// output stores (the file as written when there are none).
     pub fn load_with(path: &Path, sets: &[String]) -> Result<(Case, String), CaseError> {
-        if sets.is_empty() {
-            return Self::load(path);
-        }
-        let text = std::fs::read_to_string(path).map_err(|error| CaseError::Read {
+        let mut text = std::fs::read_to_string(path).map_err(|error| CaseError::Read {
             path: path.to_path_buf(),
             error,
         })?;
-        let text = with_overrides(&text, sets).map_err(|e| match e {
+        let shown = if sets.is_empty() {
+            path.to_path_buf()
+        } else {
+            PathBuf::from(format!("{} with --set", path.display()))
+        };
+        let named = |e: CaseError| match e {
             CaseError::Parse { message, .. } => CaseError::Parse {
-                path: path.to_path_buf(),
+                path: shown.clone(),
                 message,
             },
             other => other,
-        })?;
-        let case = Self::parse(&text).map_err(|e| match e {
-            CaseError::Parse { message, .. } => CaseError::Parse {
-                path: PathBuf::from(format!("{} with --set", path.display())),
-                message,
-            },
-            other => other,
-        })?;
+        };
+        if !sets.is_empty() {
+            text = with_overrides(&text, sets).map_err(named)?;
+        }
+        let case = Self::parse(&text).map_err(named)?;
         Ok((case, text))
     }
 

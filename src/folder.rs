@@ -121,7 +121,8 @@ pub fn take(dir: &Path, case: &Case, case_text: &str, other: OtherCase) -> Resul
             }
         }
     };
-    let held = FolderLock {
+    // from here on the lock is ours, and removed again if anything below fails
+    let mut held = FolderLock {
         lock: lock.clone(),
         removed: Vec::new(),
     };
@@ -132,7 +133,6 @@ pub fn take(dir: &Path, case: &Case, case_text: &str, other: OtherCase) -> Resul
         f.sync_all()
     })()
     .with_context(|| format!("output folder {} is not writable", dir.display()))?;
-    let mut held = held;
     check_case(dir, case, case_text, other)?;
     for entry in
         fs::read_dir(dir).with_context(|| format!("listing output folder {}", dir.display()))?

@@ -126,6 +126,22 @@ impl Preflight {
         }
         s
     }
+
+    /// Refuses `need` host bytes when this process cannot have them.
+    pub fn ensure_host(&self, need: u64, what: &str) -> Result<()> {
+        use crate::resources::gib;
+        if let Some((free, limit)) = &self.available {
+            if need > *free {
+                bail!(
+                    "the {what} needs {} of memory; {} is free here ({limit}). Lower numerical.cells_across, \
+                     or run on a machine with more memory",
+                    gib(need),
+                    gib(*free)
+                );
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Prepared {
@@ -171,24 +187,6 @@ impl Prepared {
         };
         pf.ensure_host(need, &format!("{nx} x {ny} lattice"))?;
         Ok(pf)
-    }
-}
-
-impl Preflight {
-    /// Refuses `need` host bytes when this process cannot have them.
-    pub fn ensure_host(&self, need: u64, what: &str) -> Result<()> {
-        use crate::resources::gib;
-        if let Some((free, limit)) = &self.available {
-            if need > *free {
-                bail!(
-                    "the {what} needs {} of memory; {} is free here ({limit}). Lower numerical.cells_across, \
-                     or run on a machine with more memory",
-                    gib(need),
-                    gib(*free)
-                );
-            }
-        }
-        Ok(())
     }
 }
 

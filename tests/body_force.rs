@@ -10,23 +10,10 @@
 //! both profiles agree to that order (1e-3; measured 8.6e-5), the density slope
 //! to 1e-4 (measured 2e-5), and the y component drives no flow
 //! (|u_y| < 1e-12 of u_max).
-use psc_lbm::case::Case;
-use psc_lbm::cpu::CpuEngine;
-use psc_lbm::engine::Engine;
-use psc_lbm::sim::{self, Prepared};
-use std::path::Path;
 
-fn run(text: &str) -> (Prepared, Vec<f64>, Vec<f64>) {
-    let case = Case::parse(text).unwrap();
-    let prep = Prepared::new(case, text.to_string(), Path::new("t.toml"), None).unwrap();
-    let (init, _) = sim::start(&prep, None).unwrap();
-    let mut e = CpuEngine::new(init).unwrap();
-    for s in 0..prep.units.steps {
-        e.stream_collide(s + 1 == prep.units.steps).unwrap();
-    }
-    let (rho, u) = e.macro_fields().unwrap();
-    (prep, rho, u)
-}
+#[path = "fluid_common/mod.rs"]
+mod fluid_common;
+use fluid_common::run_case;
 
 #[test]
 fn a_periodic_box_accelerates_as_u_equals_a_t() {
@@ -46,7 +33,7 @@ initial = "rest"
 body_force = [2.0e-6, -1.0e-6]
 steps = 500
 "#;
-    let (prep, _, u) = run(text);
+    let (prep, _, u) = run_case(text);
     let t = (prep.units.steps - 1) as f64 * prep.units.dt;
     let want = [2.0e-6 * t, -1.0e-6 * t];
     let worst = u
@@ -88,7 +75,7 @@ body_force = [{ax:e}, {ay:e}]
 steps = 30000
 "#
     );
-    let (prep, rho, u) = run(&text);
+    let (prep, rho, u) = run_case(&text);
     let un = &prep.units;
     let (nx, ny) = (un.nx, un.ny);
     let w = 0.016;

@@ -14,27 +14,14 @@
 //!   on random populations to the tolerances of tests/host_kernels.rs (f64
 //!   1e-14 relative, f32 2e-6); on the card, tests/cuda_parity.rs
 //!   `gpu_free_slip_matches_cpu` holds them to 1e-12 and 1e-5.
-use psc_lbm::case::Case;
-use psc_lbm::cpu::CpuEngine;
 use psc_lbm::cuda::host;
-use psc_lbm::engine::Engine;
-use psc_lbm::sim::{self, Prepared};
-use std::path::Path;
 
+#[path = "fluid_common/mod.rs"]
+mod fluid_common;
+use fluid_common::run_case;
 #[path = "kernel_common/mod.rs"]
 mod kernel_common;
 use kernel_common::*;
-
-fn run(text: &str) -> (Prepared, Vec<f64>) {
-    let case = Case::parse(text).unwrap();
-    let prep = Prepared::new(case, text.to_string(), Path::new("t.toml"), None).unwrap();
-    let (init, _) = sim::start(&prep, None).unwrap();
-    let mut e = CpuEngine::new(init).unwrap();
-    for s in 0..prep.units.steps {
-        e.stream_collide(s + 1 == prep.units.steps).unwrap();
-    }
-    (prep, e.macro_fields().unwrap().1)
-}
 
 const CHANNEL: &str = r#"
 [physical]
@@ -56,7 +43,7 @@ fn a_plug_between_free_slip_walls_stays_a_plug() {
     let text = format!(
         "{CHANNEL}walls = [\"free-slip\", \"free-slip\"]\ndrive = \"none\"\nsteps = 2000\n"
     );
-    let (prep, u) = run(&text);
+    let (prep, _, u) = run_case(&text);
     let want = 1.0e-4;
     let worst = u
         .chunks(2)
@@ -77,7 +64,7 @@ fn one_free_slip_wall_gives_the_half_parabola() {
             "{CHANNEL}walls = [\"{}\", \"{}\"]\ninitial = \"rest\"\nsteps = 30000\n",
             walls[0], walls[1]
         );
-        let (prep, u) = run(&text);
+        let (prep, _, u) = run_case(&text);
         let un = &prep.units;
         let (nx, ny) = (un.nx, un.ny);
         let h = ny as f64;

@@ -4,11 +4,10 @@
 //! round-off there) and as the mass flux through a cross-section downstream
 //! once the flow is steady (5 viscous times W^2 / nu): equal to the inlet's to
 //! 1e-6 (what is left of the start-up transient; measured 1.3e-8).
-use psc_lbm::case::Case;
-use psc_lbm::cpu::CpuEngine;
-use psc_lbm::engine::Engine;
-use psc_lbm::sim::{self, Prepared};
-use std::path::Path;
+
+#[path = "fluid_common/mod.rs"]
+mod fluid_common;
+use fluid_common::run_case;
 
 fn mean_velocities(kind: &str) -> (f64, f64, f64) {
     let text = format!(
@@ -27,14 +26,7 @@ initial = "rest"
 steps = 20000
 "#
     );
-    let case = Case::parse(&text).unwrap();
-    let prep = Prepared::new(case, text, Path::new("t.toml"), None).unwrap();
-    let (init, _) = sim::start(&prep, None).unwrap();
-    let mut e = CpuEngine::new(init).unwrap();
-    for s in 0..prep.units.steps {
-        e.stream_collide(s + 1 == prep.units.steps).unwrap();
-    }
-    let (rho, u) = e.macro_fields().unwrap();
+    let (prep, rho, u) = run_case(&text);
     let (nx, ny) = (prep.units.nx, prep.units.ny);
     let column_mean = |x: usize| (0..ny).map(|y| u[2 * (y * nx + x)]).sum::<f64>() / ny as f64;
     // mass flux through the middle cross-section over the inlet's, times the
