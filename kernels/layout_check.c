@@ -20,7 +20,7 @@ size_t psc_layout_lbm_params(size_t *out, size_t cap) {
   PUT(offsetof(LbmParams, slip_bottom));
   PUT(offsetof(LbmParams, slip_top));
   PUT(offsetof(LbmParams, psc_operator));
-  PUT(offsetof(LbmParams, reserved));
+  PUT(offsetof(LbmParams, absorb_cells));
   PUT(offsetof(LbmParams, omega_plus));
   PUT(offsetof(LbmParams, omega_minus));
   PUT(offsetof(LbmParams, tau));
@@ -30,6 +30,8 @@ size_t psc_layout_lbm_params(size_t *out, size_t cap) {
   PUT(offsetof(LbmParams, rho_outlet));
   PUT(offsetof(LbmParams, u_wall_bottom));
   PUT(offsetof(LbmParams, u_wall_top));
+  PUT(offsetof(LbmParams, absorb_strength));
+  PUT(offsetof(LbmParams, absorb_drho_dx));
   return k;
 }
 

@@ -1,5 +1,5 @@
 /* Fluid kernels: the fused pull stream-collide step `stream_collide` (CPU twin:
- * cpu::fluid::stream_collide), the stability scan `check_stability`, the probe
+ * cpu::fluid::stream_collide), the absorbing layer `absorb`, the stability scan `check_stability`, the probe
  * gather `sample_macro` and the equilibrium fill used by the benchmark.
  * Layout: f[i * n + cell], cell = y * nx + x, f holds post-collision values in
  * the stored form: f* - w in f32, f* in f64 (common.cuh; docs/DESIGN.md).
@@ -241,6 +241,66 @@ STREAM_COLLIDE(stream_collide_cs_f32, float, uint32_t, true)
 STREAM_COLLIDE(stream_collide_cs_f64, double, uint32_t, true)
 STREAM_COLLIDE(stream_collide_wide_cs_f32, float, uint64_t, true)
 STREAM_COLLIDE(stream_collide_wide_cs_f64, double, uint64_t, true)
+
+/* The absorbing layer in front of the outlet, on the post-collision populations
+ * of the last absorb_cells columns (cpu::fluid::absorb, same operations): each
+ * cell's density and momentum relaxed at the rate sigma(x) towards the developed
+ * channel's, f_i += sigma (feq_i(rho_r, u_r) - feq_i(rho, j / rho)), with
+ * rho_r u_r = rho_in(y) u_in(y), rho_in(y) the density of the row's inlet node. One thread
+ * per layer cell, threads along x, rows looped over by the blocks in y. */
+template <typename T, typename I>
+__device__ __forceinline__ void absorb_impl(const LbmParams &p, T *__restrict__ f) {
+  const int w = p.absorb_cells, nx = p.nx, ny = p.ny;
+  const int k = blockIdx.x * blockDim.x + threadIdx.x;
+  if (k >= w) return;
+  const int x = nx - w + k;
+  const I n = I(nx) * I(ny);
+  const double d = (double(x) - (double(nx) - 1.0 - double(w))) / double(w);
+  const T sigma = T(p.absorb_strength * (d * d));
+  /* reference density (absorb_density) and drho of it, kept apart from 1 in f32 */
+  const double drr = p.absorb_drho_dx * (double(x) - (double(nx) - 1.0));
+  const double rr = p.rho_outlet + drr;
+  const Lp<double> lp(p);
+  for (int y = blockIdx.y; y < ny; y += gridDim.y) {
+    const I cell = I(y) * I(nx) + I(x);
+    T fi[Q];
+#pragma unroll
+    for (int i = 0; i < Q; i++) fi[i] = f[I(i) * n + cell];
+    T sum = fi[0];
+#pragma unroll
+    for (int i = 1; i < Q; i++) sum += fi[i];
+    const T rho = centred<T>() ? T(1) + sum : sum;
+    const T jx = fi[1] - fi[3] + fi[5] - fi[6] - fi[7] + fi[8];
+    const T jy = fi[2] - fi[4] + fi[5] + fi[6] - fi[7] - fi[8];
+    /* the momentum the inlet delivers: the density of this row's inlet node
+     * (post-collision, this step; column 0 is outside the layer) times u_in(y) */
+    const I c0 = I(y) * I(nx);
+    T s0 = f[c0];
+#pragma unroll
+    for (int i = 1; i < Q; i++) s0 += f[I(i) * n + c0];
+    const double rho_in = centred<T>() ? 1.0 + double(s0) : double(s0);
+    const T jr = T(rho_in * inlet_velocity<double>(lp, y));
+    /* feq_i(rho, j) = w_i (rho + 3 c.j + 4.5 (c.j)^2 / rho - 1.5 j.j / rho): the
+     * reference's minus the node's; rho_r - rho from drho when centred */
+    const T qr = T(1) / T(rr), q = T(1) / rho;
+    const T dr = centred<T>() ? T((p.rho_outlet - 1.0) + drr) - sum : T(rr) - rho;
+    const T djx = jr - jx, djy = -jy;
+    const T de = jr * jr * qr - (jx * jx + jy * jy) * q;
+#pragma unroll
+    for (int i = 0; i < Q; i++) {
+      const T cx = T(CX(i)), cy = T(CY(i));
+      const T cr = cx * jr, cj = cx * jx + cy * jy;
+      const T dq = cr * cr * qr - cj * cj * q;
+      f[I(i) * n + cell] = fi[i] + sigma * W<T>(i) * (dr + T(3) * (cx * djx + cy * djy) + T(4.5) * dq - T(1.5) * de);
+    }
+  }
+}
+extern "C" __global__ void __launch_bounds__(256) absorb_f32(const LbmParams p, float *f) {
+  absorb_impl<float, uint64_t>(p, f);
+}
+extern "C" __global__ void __launch_bounds__(256) absorb_f64(const LbmParams p, double *f) {
+  absorb_impl<double, uint64_t>(p, f);
+}
 
 /* First (lowest-index) cell whose density is outside [lo, hi] or whose density or
  * velocity is not finite: atomicMin on an integer, so the answer is deterministic.

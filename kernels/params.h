@@ -50,7 +50,7 @@
 #define DRAG_STOKES 1
 #define DRAG_SCHILLER_NAUMANN 2
 
-/* One lattice Boltzmann step: stream_collide and psc_collide. */
+/* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {
   int32_t nx;          /* cells along the channel */
   int32_t ny;          /* cells across it */
@@ -63,7 +63,7 @@ typedef struct LbmParams {
   int32_t slip_bottom; /* 1: the wall y = 0 is free-slip (specular reflection), 0: no-slip */
   int32_t slip_top;    /* 1: the wall y = ny is free-slip, 0: no-slip */
   int32_t psc_operator; /* PSC_OPERATOR_* */
-  int32_t reserved;     /* 0 (keeps the doubles below on 8-byte offsets without padding) */
+  int32_t absorb_cells; /* width of the absorbing layer before the outlet (cells; 0: none) */
   double omega_plus;   /* 1/tau */
   double omega_minus;  /* TRT antisymmetric rate (= omega_plus for BGK) */
   double tau;          /* relaxation time, for the PSC weighting B(eps, tau) */
@@ -73,6 +73,8 @@ typedef struct LbmParams {
   double rho_outlet;   /* outlet density (pressure p = rho/3) */
   double u_wall_bottom; /* x-velocity of the wall at y = 0 */
   double u_wall_top;    /* x-velocity of the wall at y = ny */
+  double absorb_strength; /* the layer's largest damping rate per step, at the outlet */
+  double absorb_drho_dx;  /* d rho / dx of the layer's reference state (the developed channel's) */
 } LbmParams;
 
 /* Rigid-body state of one particle as the PSC kernels see it. */

@@ -65,6 +65,8 @@ variant() {
     if grep -q '^insert_after' "$src" && [[ " $* " != *" --unset particles "* ]]; then
       args+=(--set particles.insert_after=500)
     fi
+    # the absorbing layer at the same share of the channel (a twentieth)
+    grep -q '^absorbing_layer' "$src" && args+=(--set numerical.absorbing_layer=40)
   fi
   "$bin" check "$src" "${args[@]}" "$@" --print-case > "$dst"
 }
@@ -191,8 +193,9 @@ if has res; then
     steps=$(python3 -c "print($dev + round($t / $dt))")
     for m in oneway fourway fluid; do
       src=$m; [ $m = fluid ] && src=fourway
+      layer=$((200 * c / 5)); [ "$quick" = 1 ] && layer=$((40 * c / 5))
       res=(--set numerical.cells_across="$across" --set numerical.steps="$steps" --set output.every=0
-           --set output.probes_every=$((500 * c / 5)))
+           --set output.probes_every=$((500 * c / 5)) --set numerical.absorbing_layer="$layer")
       if [ $m = fluid ]; then
         fluid_case "$out/cases/res_${c}_$m.toml" "${res[@]}"
       else

@@ -232,6 +232,16 @@ pub struct Numerical {
     /// box, overlaps below half a radius). Default 100.
     #[serde(default = "default_check_every")]
     pub check_every: u64,
+    /// Width (cells) of the absorbing layer in front of the outlet, with
+    /// boundary_x = "inlet-outlet"; 0 (default): none. In the layer the fluid is
+    /// relaxed towards the developed channel flow, so that sound leaving the
+    /// channel is damped instead of reflected (docs/DESIGN.md, "Absorbing layer").
+    #[serde(default)]
+    pub absorbing_layer: usize,
+    /// The layer's damping rate per step at the outlet; it rises from 0 as the
+    /// square of the depth into the layer. Default 0.1.
+    #[serde(default = "default_absorbing_strength")]
+    pub absorbing_strength: f64,
 }
 
 fn default_collision() -> Collision {
@@ -263,6 +273,9 @@ fn default_precision() -> String {
 }
 fn default_rho_range() -> [f64; 2] {
     [0.5, 2.0]
+}
+fn default_absorbing_strength() -> f64 {
+    0.1
 }
 fn default_check_every() -> u64 {
     100
@@ -590,6 +603,51 @@ impl Case {
         Ok(case)
     }
 
+    /// The absorbing layer: an outlet, a width of at most half the channel and
+    /// a flow whose developed state the layer knows (module model,
+    /// `developed_gradient`): the inlet's profile must be the one the walls
+    /// develop, so that the layer's reference is the flow that arrives.
+    fn validate_absorbing_layer(&self, drive: Drive) -> Result<(), CaseError> {
+        let nm = &self.numerical;
+        let key = "numerical.absorbing_layer";
+        if nm.boundary_x != BoundaryX::InletOutlet || drive != Drive::Inlet {
+            return Err(invalid(
+                key,
+                nm.absorbing_layer,
+                "needs numerical.boundary_x = \"inlet-outlet\" (the layer stands in front of the outlet)",
+            ));
+        }
+        let nx = (self.physical.length / self.physical.width * nm.cells_across as f64).round();
+        if nm.absorbing_layer as f64 > 0.5 * nx {
+            return Err(invalid(
+                key,
+                nm.absorbing_layer,
+                format!("must be at most half the channel's {nx} cells"),
+            ));
+        }
+        if !(nm.absorbing_strength > 0.0 && nm.absorbing_strength <= 1.0) {
+            return Err(invalid(
+                "numerical.absorbing_strength",
+                nm.absorbing_strength,
+                "must lie in (0, 1] (a damping rate per step)",
+            ));
+        }
+        let no_slip = nm.boundary_y == BoundaryY::Walls && nm.walls == [WallKind::NoSlip; 2];
+        let plug = nm.boundary_y == BoundaryY::Periodic || nm.walls == [WallKind::FreeSlip; 2];
+        let developed = match nm.inlet_profile {
+            InletProfile::Parabolic => no_slip,
+            InletProfile::Uniform => plug,
+        };
+        if !developed {
+            return Err(invalid(
+                key,
+                nm.absorbing_layer,
+                "relaxes the flow towards the inlet's profile, which must be the developed one: \"parabolic\" between no-slip walls, \"uniform\" between free-slip walls or across a periodic y",
+            ));
+        }
+        Ok(())
+    }
+
     /// Range checks that serde cannot express. Unit-dependent checks (tau, Mach)
     /// are in `units::Units::new`.
     pub fn validate(&self) -> Result<(), CaseError> {
@@ -794,6 +852,9 @@ impl Case {
                 format!("{drive:?}"),
                 "must be \"inlet\" with numerical.boundary_x = \"inlet-outlet\"",
             ));
+        }
+        if nm.absorbing_layer > 0 {
+            self.validate_absorbing_layer(drive)?;
         }
         for (k, &x) in self.output.profiles_at.iter().enumerate() {
             if !(x >= 0.0 && x <= ph.length) {

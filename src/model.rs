@@ -22,7 +22,7 @@ pub fn lbm_params(case: &Case, u: &Units) -> LbmParams {
         Collision::Bgk => (COLLISION_BGK, omega),
         Collision::Trt => (COLLISION_TRT, trt_omega_minus(u.tau, nm.trt_magic)),
     };
-    LbmParams {
+    let mut p = LbmParams {
         nx: u.nx as i32,
         ny: u.ny as i32,
         collision,
@@ -49,7 +49,7 @@ pub fn lbm_params(case: &Case, u: &Units) -> LbmParams {
             Some(PscOperator::PaperPrinted) => PSC_OPERATOR_PRINTED,
             _ => PSC_OPERATOR_NOBLE,
         },
-        reserved: 0,
+        absorb_cells: 0,
         omega_plus: omega,
         omega_minus,
         tau: u.tau,
@@ -62,7 +62,29 @@ pub fn lbm_params(case: &Case, u: &Units) -> LbmParams {
         rho_outlet: 1.0,
         u_wall_bottom: u.velocity_lb(case.physical.wall_velocity[0]),
         u_wall_top: u.velocity_lb(case.physical.wall_velocity[1]),
+        absorb_strength: nm.absorbing_strength,
+        absorb_drho_dx: 0.0,
+    };
+    if p.boundary_x == BOUNDARY_X_INLET_OUTLET && nm.absorbing_layer > 0 {
+        p.absorb_cells = nm.absorbing_layer as i32;
+        p.absorb_drho_dx = -developed_gradient(&p, u);
     }
+    p
+}
+
+/// -d rho / dx of the developed flow between the walls of `p` (Poiseuille:
+/// dp/dx = -12 mu U / W^2, so d rho / dx = -3 * 8 nu u_max / h^2). With one
+/// free-slip wall, the half of a channel twice as wide (d rho / dx = -3 * 2 nu
+/// u_max / h^2); between two, or without walls, a plug without a gradient.
+fn developed_gradient(p: &LbmParams, u: &Units) -> f64 {
+    let h = p.ny as f64;
+    let walls = p.boundary_y == BOUNDARY_Y_WALLS;
+    let coef = match (walls, p.slip_bottom != 0, p.slip_top != 0) {
+        (true, false, false) => 8.0,
+        (true, true, true) | (false, _, _) => 0.0,
+        _ => 2.0,
+    };
+    3.0 * coef * u.nu_lb * u.u_max_lb / (h * h)
 }
 
 /// Cell flags for output: inlet and outlet columns marked.
@@ -89,18 +111,12 @@ pub fn initial_fields(case: &Case, u: &Units, p: &LbmParams) -> Result<(Vec<f64>
         Initial::Rest => {}
         Initial::Poiseuille => {
             // u(y) = u_max 4 y (h - y) / h^2 and, with an outlet, the matching linear
-            // pressure: d rho / dx = -3 * 8 nu u_max / h^2 (dp/dx = -12 mu U / W^2).
-            // With one free-slip wall, the half of a channel twice as wide (its
-            // maximum at the free-slip wall, d rho / dx = -3 * 2 nu u_max / h^2);
-            // between two, a plug without a pressure gradient.
+            // pressure (developed_gradient). With one free-slip wall, the half of a
+            // channel twice as wide (its maximum at the free-slip wall); between
+            // two, a plug.
             let walls = p.boundary_y == BOUNDARY_Y_WALLS;
             let slip = [p.slip_bottom != 0, p.slip_top != 0];
-            let coef = match (walls, slip) {
-                (true, [false, false]) => 8.0,
-                (true, [true, true]) | (false, _) => 0.0,
-                _ => 2.0,
-            };
-            let grad = 3.0 * coef * u.nu_lb * u.u_max_lb / (h * h);
+            let grad = developed_gradient(p, u);
             let io = p.boundary_x == BOUNDARY_X_INLET_OUTLET;
             for y in 0..ny {
                 let yc = y as f64 + 0.5;

@@ -43,7 +43,7 @@ pub struct LbmParams {
     pub slip_bottom: i32,
     pub slip_top: i32,
     pub psc_operator: i32,
-    pub reserved: i32,
+    pub absorb_cells: i32,
     pub omega_plus: f64,
     pub omega_minus: f64,
     pub tau: f64,
@@ -53,10 +53,12 @@ pub struct LbmParams {
     pub rho_outlet: f64,
     pub u_wall_bottom: f64,
     pub u_wall_top: f64,
+    pub absorb_strength: f64,
+    pub absorb_drho_dx: f64,
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of LbmParams"][::std::mem::size_of::<LbmParams>() - 120usize];
+    ["Size of LbmParams"][::std::mem::size_of::<LbmParams>() - 136usize];
     ["Alignment of LbmParams"][::std::mem::align_of::<LbmParams>() - 8usize];
     ["Offset of field: LbmParams::nx"][::std::mem::offset_of!(LbmParams, nx) - 0usize];
     ["Offset of field: LbmParams::ny"][::std::mem::offset_of!(LbmParams, ny) - 4usize];
@@ -77,7 +79,8 @@ const _: () = {
     ["Offset of field: LbmParams::slip_top"][::std::mem::offset_of!(LbmParams, slip_top) - 36usize];
     ["Offset of field: LbmParams::psc_operator"]
         [::std::mem::offset_of!(LbmParams, psc_operator) - 40usize];
-    ["Offset of field: LbmParams::reserved"][::std::mem::offset_of!(LbmParams, reserved) - 44usize];
+    ["Offset of field: LbmParams::absorb_cells"]
+        [::std::mem::offset_of!(LbmParams, absorb_cells) - 44usize];
     ["Offset of field: LbmParams::omega_plus"]
         [::std::mem::offset_of!(LbmParams, omega_plus) - 48usize];
     ["Offset of field: LbmParams::omega_minus"]
@@ -92,6 +95,10 @@ const _: () = {
         [::std::mem::offset_of!(LbmParams, u_wall_bottom) - 104usize];
     ["Offset of field: LbmParams::u_wall_top"]
         [::std::mem::offset_of!(LbmParams, u_wall_top) - 112usize];
+    ["Offset of field: LbmParams::absorb_strength"]
+        [::std::mem::offset_of!(LbmParams, absorb_strength) - 120usize];
+    ["Offset of field: LbmParams::absorb_drho_dx"]
+        [::std::mem::offset_of!(LbmParams, absorb_drho_dx) - 128usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

@@ -180,6 +180,15 @@ pub fn check_table(prep: &Prepared) -> String {
             Drive::None => "nothing (initial state only)",
         }
     );
+    let w = c.numerical.absorbing_layer;
+    if w > 0 {
+        let _ = writeln!(
+            s,
+            "  absorbing      layer of {w} cells before the outlet (x > {:.6e} m), strength {}; probes and profiles there see its reference flow",
+            (u.nx - w) as f64 * u.dx,
+            c.numerical.absorbing_strength
+        );
+    }
     let _ = writeln!(
         s,
         "  steps          {} ({:.6e} s)",

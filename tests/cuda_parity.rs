@@ -222,8 +222,10 @@ fn run_steps(e: &mut dyn Engine, steps: u64) {
 
 fn thousand_steps_of_the_channel_match_cpu() {
     let _g = gpu();
-    for (collision, tol32) in [("bgk", 1e-4), ("trt", 1e-4)] {
-        let text = case_text("", 1000, "f32").replace(
+    // the third run with the absorbing layer (kernels/lbm.cu absorb)
+    for (collision, extra) in [("bgk", ""), ("trt", ""), ("bgk", "absorbing_layer = 40")] {
+        let tol32 = 1e-4;
+        let text = case_text(extra, 1000, "f32").replace(
             "collision = \"bgk\"",
             &format!("collision = \"{collision}\""),
         );
@@ -248,7 +250,7 @@ fn thousand_steps_of_the_channel_match_cpu() {
                 rel_l2(&u, &uc),
             ];
             eprintln!(
-                "{collision} 1000 steps 200x50 {name}: relative L2 (f, rho, u) {}",
+                "{collision} {extra} 1000 steps 200x50 {name}: relative L2 (f, rho, u) {}",
                 sci(&errs)
             );
             assert!(errs.iter().all(|&x| x < tol), "{name}: {errs:?}");

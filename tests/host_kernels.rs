@@ -98,6 +98,66 @@ fn stream_collide_kernel_matches_cpu_every_boundary_and_operator() {
     );
 }
 
+/// The absorbing layer: the kernel's increment to the populations of the last
+/// columns equals the CPU's, for both inlet profiles and a reference density
+/// gradient. Increments are compared (they are sigma times deviations of
+/// order 0.01, so the f32 increments carry the rounding of the stored
+/// populations, ~1e-9, relative to ~1e-4: < 1e-3).
+#[test]
+#[cfg_attr(
+    not(psc_lbm_host_kernels),
+    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
+)]
+fn absorb_kernel_matches_cpu() {
+    if !built() {
+        return;
+    }
+    let (nx, ny) = (41, 13);
+    let f = random_f((nx * ny) as usize, 11);
+    for profile in [INLET_UNIFORM, INLET_PARABOLIC] {
+        let mut p = params(
+            nx,
+            ny,
+            COLLISION_BGK,
+            BOUNDARY_X_INLET_OUTLET,
+            BOUNDARY_Y_WALLS,
+            false,
+        );
+        p.inlet_profile = profile;
+        p.absorb_cells = 9;
+        p.absorb_strength = 0.3;
+        p.absorb_drho_dx = -2e-4;
+        let mut c = f.clone();
+        fluid::absorb(&p, &mut c);
+        let dc: Vec<f64> = c.iter().zip(&f).map(|(a, b)| a - b).collect();
+        let n = (nx * ny) as usize;
+        // only the layer moved
+        for (k, d) in dc.iter().enumerate() {
+            let x = (k % n) % nx as usize;
+            assert!(
+                x >= (nx - 9) as usize || *d == 0.0,
+                "cell {k} outside the layer moved"
+            );
+        }
+        let kernel = |prec32: bool| -> Vec<f64> {
+            let out = if prec32 {
+                let mut g: Vec<f32> = store(&f);
+                host::absorb(&p, &mut g).unwrap();
+                unstore::<f32>(g.into_iter().map(f64::from).collect())
+            } else {
+                let mut g: Vec<f64> = store(&f);
+                host::absorb(&p, &mut g).unwrap();
+                unstore::<f64>(g)
+            };
+            out.iter().zip(&f).map(|(a, b)| a - b).collect()
+        };
+        let (e64, e32) = (rel_l2(&kernel(false), &dc), rel_l2(&kernel(true), &dc));
+        eprintln!("absorb, inlet profile {profile}: relative L2 of the increment f64 {e64:.1e}, f32 {e32:.1e}");
+        assert!(e64 < 1e-13, "f64 {e64}");
+        assert!(e32 < 1e-3, "f32 {e32}");
+    }
+}
+
 /// fill_equilibrium writes feq(1, u_inlet(y), 0); check_stability finds the
 /// first bad cell, whichever kind of bad it is.
 #[test]

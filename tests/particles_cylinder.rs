@@ -73,3 +73,61 @@ fn fixed_cylinder_drag_with_tau_collision_and_weighting() {
     eprintln!("| tau | BGK noble | BGK eps | TRT noble | TRT eps |");
     eprintln!("{}", rows.join("\n"));
 }
+
+/// Windows of 20 D / U_mean: (mean C_D, standard deviation of the per-step C_D
+/// over the mean) of each of `windows` windows, with an absorbing layer of
+/// `layer` cells in front of the outlet.
+fn drag_windows(layer: usize, windows: usize) -> Vec<(f64, f64)> {
+    use particles_common::Sim;
+    let mut case = cylinder::case(10);
+    case.numerical.absorbing_layer = layer;
+    let mut sim = Sim::on(Backend::Cpu, case, |_| {});
+    let um = sim.units.u_mean_lb;
+    let d = 2.0 * sim.particles().radius[0];
+    let window = (20.0 * d / um).round() as u64;
+    (0..windows)
+        .map(|_| {
+            let v: Vec<f64> = (0..window)
+                .map(|k| {
+                    sim.step(k + 1 == window);
+                    2.0 * sim.particles().force[0][0] / (um * um * d)
+                })
+                .collect();
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64;
+            (m, var.sqrt() / m)
+        })
+        .collect()
+}
+
+/// The absorbing layer (docs/DESIGN.md) on the benchmark at 10 cells per
+/// diameter: without it the start rings between inlet and outlet, and the
+/// per-step C_D still scatters by 1.1e-3 of itself in the fourth window of
+/// 20 D / U (steps 6000-8000) and by 6e-5 in the eighth; with a layer of 20
+/// cells (a ninth of the channel) the scatter is 7e-7 in the fourth window
+/// (measured). The settled C_D moves by 1.3e-4 (measured: 6.0403 with the
+/// layer after four windows, 6.0395 without it after eight). Asserted: the
+/// fourth window's scatter below 1e-5 with the layer and above 3e-4 without,
+/// and the two C_D within 1e-3 of each other (the layer's reference is the
+/// developed channel downstream, which the wake of a Re 20 cylinder has
+/// almost reached 1.6 m downstream).
+#[test]
+fn an_absorbing_layer_settles_the_drag_without_moving_it() {
+    let without = drag_windows(0, 8);
+    let with = drag_windows(20, 4);
+    let show = |v: &[(f64, f64)]| {
+        v.iter()
+            .map(|(m, s)| format!("{m:.5} ({s:.1e})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    eprintln!("C_D per window (scatter), no layer: {}", show(&without));
+    eprintln!(
+        "C_D per window (scatter), layer of 20 cells: {}",
+        show(&with)
+    );
+    assert!(with[3].1 < 1e-5, "with the layer: scatter {:e}", with[3].1);
+    assert!(without[3].1 > 3e-4, "without: scatter {:e}", without[3].1);
+    let change = with[3].0 / without[7].0 - 1.0;
+    assert!(change.abs() < 1e-3, "C_D moved by {change:e}");
+}

@@ -14,6 +14,9 @@
   extern "C" void host_stream_collide_##SUF(const LbmParams *p, const T *f, T *g, T *rho, T *u) {          \
     launch(dim(1, unsigned(p->ny)), dim(unsigned(p->nx)), stream_collide_##SUF, *p, f, g, rho, u);         \
   }                                                                                                         \
+  extern "C" void host_absorb_##SUF(const LbmParams *p, T *f) {                                            \
+    launch(dim(1, unsigned(p->ny)), dim(unsigned(p->absorb_cells)), absorb_##SUF, *p, f);                  \
+  }                                                                                                         \
   extern "C" void host_fill_equilibrium_##SUF(const LbmParams *p, T *f) {                                  \
     launch(dim(1), dim(1), fill_equilibrium_##SUF, *p, f);                                                  \
   }                                                                                                         \

@@ -208,6 +208,90 @@ pub fn zou_he_outlet(f: &mut [f64; Q], rho: f64) {
     f[6] = f[8] - 0.5 * (f[2] - f[4]) - ru / 6.0;
 }
 
+/// Damping rate of the absorbing layer in column x: `absorb_strength` times the
+/// square of the depth into the layer, d = (x - (nx - 1 - w)) / w, so 0 just
+/// before it and the full strength in the outlet column.
+#[inline]
+pub fn absorb_rate(p: &LbmParams, x: usize) -> f64 {
+    let w = p.absorb_cells as f64;
+    let d = (x as f64 - (p.nx as f64 - 1.0 - w)) / w;
+    p.absorb_strength * (d * d)
+}
+
+/// Density of the absorbing layer's reference state in column x: the developed
+/// channel's, rho_outlet + (d rho / dx)(x - (nx - 1)).
+#[inline]
+pub fn absorb_density(p: &LbmParams, x: usize) -> f64 {
+    p.rho_outlet + p.absorb_drho_dx * (x as f64 - (p.nx as f64 - 1.0))
+}
+
+/// The absorbing layer in front of the outlet (twin of `absorb` in
+/// kernels/lbm.cu), on the post-collision populations of the last
+/// `absorb_cells` columns: f_i += sigma(x) (f_eq,i(rho_r, u_r) - f_eq,i(rho, j / rho)),
+/// which relaxes density and momentum at the same rate sigma towards the
+/// developed flow: rho_r = `absorb_density` and rho_r u_r = rho_in(y) u_in(y),
+/// the momentum the velocity inlet delivers (rho_in(y): the density of row y's
+/// inlet node, post-collision, so the same step's), so that the layer takes
+/// out of the flow no more mass than it brings. Damping rho and j alike leaves the two acoustic
+/// characteristics uncoupled, so a wave entering the layer decays without
+/// being reflected by it (Kam, So & Leung 2007; docs/DESIGN.md).
+pub fn absorb(p: &LbmParams, f: &mut [f64]) {
+    let w = p.absorb_cells as usize;
+    if w == 0 {
+        return;
+    }
+    let (nx, ny) = (p.nx as usize, p.ny as usize);
+    let n = nx * ny;
+    let x0 = nx - w;
+    let sigma: Vec<f64> = (x0..nx).map(|x| absorb_rate(p, x)).collect();
+    let rr: Vec<f64> = (x0..nx).map(|x| absorb_density(p, x)).collect();
+    let qr: Vec<f64> = rr.iter().map(|r| 1.0 / r).collect();
+    // per row, the layer's cells as arrays (the loops over them vectorise):
+    // the node's rho and j, 1 / rho, rho_r - rho and j_r^2 / rho_r - j^2 / rho
+    let mut m = vec![[0.0; 6]; w];
+    for y in 0..ny {
+        let row = y * nx;
+        // the momentum the inlet delivers, rho_in(y) u_in(y), rho_in(y) the
+        // density of the inlet node this step
+        let rho_in: f64 = (0..Q).map(|i| f[i * n + row]).sum();
+        let jr = rho_in * inlet_velocity(p, y);
+        let at = |i: usize| i * n + row + x0;
+        {
+            let pl: [&[f64]; Q] = std::array::from_fn(|i| &f[at(i)..at(i) + w]);
+            for (k, mk) in m.iter_mut().enumerate() {
+                let mut rho = pl[0][k];
+                for pi in &pl[1..] {
+                    rho += pi[k];
+                }
+                let jx = pl[1][k] - pl[3][k] + pl[5][k] - pl[6][k] - pl[7][k] + pl[8][k];
+                let jy = pl[2][k] - pl[4][k] + pl[5][k] + pl[6][k] - pl[7][k] - pl[8][k];
+                let q = 1.0 / rho;
+                *mk = [
+                    jx,
+                    jy,
+                    q,
+                    rr[k] - rho,
+                    jr * jr * qr[k] - (jx * jx + jy * jy) * q,
+                    0.0,
+                ];
+            }
+        }
+        // feq_i(rho, j) = w_i (rho + 3 c.j + 4.5 (c.j)^2 / rho - 1.5 j.j / rho):
+        // the reference's minus the node's
+        for i in 0..Q {
+            let (cx, cy) = (CX[i] as f64, CY[i] as f64);
+            let fi = &mut f[at(i)..at(i) + w];
+            for k in 0..w {
+                let [jx, jy, q, dr, de, _] = m[k];
+                let (djx, djy) = (jr - jx, -jy);
+                let (cr, cj) = (cx * jr, cx * jx + cy * jy);
+                let dq = cr * cr * qr[k] - cj * cj * q;
+                fi[k] += sigma[k] * W[i] * (dr + 3.0 * (cx * djx + cy * djy) + 4.5 * dq - 1.5 * de);
+            }
+        }
+    }
+}
+
 /// Where population i of row y comes from: the source row, whether it is a wall
 /// bounce-back (then the source is the opposite population of the node itself),
 /// and the momentum a moving wall adds, 6 w_i rho_w c_i.u_w with rho_w = 1.
@@ -579,7 +663,7 @@ mod tests {
             slip_bottom: 0,
             slip_top: 0,
             psc_operator: 0,
-            reserved: 0,
+            absorb_cells: 0,
             omega_plus: 1.0 / 0.8,
             omega_minus: 1.0 / 0.8,
             tau: 0.8,
@@ -589,6 +673,8 @@ mod tests {
             rho_outlet: 1.0,
             u_wall_bottom: 0.01,
             u_wall_top: -0.02,
+            absorb_strength: 0.0,
+            absorb_drho_dx: 0.0,
         }
     }
 

@@ -150,6 +150,7 @@ impl Engine for CpuEngine {
                 }
             }
         }
+        fluid::absorb(&p, &mut self.f_next);
         std::mem::swap(&mut self.f, &mut self.f_next);
         Ok(())
     }

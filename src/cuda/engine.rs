@@ -38,6 +38,7 @@ pub(crate) struct Kernels {
     pub check_stability: CudaFunction,
     pub sample_macro: CudaFunction,
     pub fill_equilibrium: CudaFunction,
+    pub absorb: CudaFunction,
     pub psc_clear: CudaFunction,
     pub map_solid_fraction: CudaFunction,
     pub psc_finalize: CudaFunction,
@@ -75,6 +76,7 @@ impl Kernels {
             check_stability: get(&format!("check_stability_{t}"))?,
             sample_macro: get(&format!("sample_macro_{t}"))?,
             fill_equilibrium: get(&format!("fill_equilibrium_{t}"))?,
+            absorb: get(&format!("absorb_{t}"))?,
             psc_clear: get("psc_clear")?,
             map_solid_fraction: get(&format!("map_solid_fraction_{t}"))?,
             psc_finalize: get(&format!("psc_finalize_{t}"))?,
@@ -450,6 +452,28 @@ impl<T: Real> CudaEngine<T> {
         self.launched("stream_collide")
     }
 
+    /// The absorbing layer on `f_next` (kernels/lbm.cu `absorb`), if the case has one.
+    fn absorb(&mut self) -> Result<()> {
+        let w = self.params.absorb_cells as u32;
+        if w == 0 {
+            return Ok(());
+        }
+        let cfg = LaunchConfig {
+            grid_dim: (w.div_ceil(128), (self.params.ny as u32).min(65535), 1),
+            block_dim: (128, 1, 1),
+            shared_mem_bytes: 0,
+        };
+        unsafe {
+            self.stream
+                .launch_builder(&self.k.absorb)
+                .arg(&self.params)
+                .arg(&mut self.f_next)
+                .launch(cfg)
+        }
+        .cx("launching absorb")?;
+        self.launched("absorb")
+    }
+
     /// Swaps `f` and `f_next` (after a step).
     pub fn swap(&mut self) {
         std::mem::swap(&mut self.f, &mut self.f_next);
@@ -540,6 +564,7 @@ impl<T: Real> Engine for CudaEngine<T> {
             self.launch_stream_collide(write_macro)?;
             self.psc_collide(write_macro)?;
         }
+        self.absorb()?;
         self.swap();
         Ok(())
     }

@@ -42,9 +42,10 @@ mod ffi {
         };
     }
     macro_rules! decl {
-        ($t:ty, $sc:ident, $fe:ident, $cs:ident, $mp:ident, $fi:ident, $pc:ident, $sp:ident, $rd:ident) => {
+        ($t:ty, $sc:ident, $ab:ident, $fe:ident, $cs:ident, $mp:ident, $fi:ident, $pc:ident, $sp:ident, $rd:ident) => {
             import! {
                 fn $sc(p: *const LbmParams, f: *const $t, g: *mut $t, rho: *mut $t, u: *mut $t);
+                fn $ab(p: *const LbmParams, f: *mut $t);
                 fn $fe(p: *const LbmParams, f: *mut $t);
                 fn $cs(rho: *const $t, u: *const $t, n: u64, lo: f64, hi: f64) -> u64;
                 fn $mp(
@@ -80,6 +81,7 @@ mod ffi {
     decl!(
         f32,
         host_stream_collide_f32,
+        host_absorb_f32,
         host_fill_equilibrium_f32,
         host_check_stability_f32,
         host_map_solid_fraction_f32,
@@ -91,6 +93,7 @@ mod ffi {
     decl!(
         f64,
         host_stream_collide_f64,
+        host_absorb_f64,
         host_fill_equilibrium_f64,
         host_check_stability_f64,
         host_map_solid_fraction_f64,
@@ -115,6 +118,7 @@ mod ffi {
 /// The kernels of one precision, as function pointers.
 pub struct Kernels<T: 'static> {
     stream_collide: unsafe extern "C" fn(*const LbmParams, *const T, *mut T, *mut T, *mut T),
+    absorb: unsafe extern "C" fn(*const LbmParams, *mut T),
     fill_equilibrium: unsafe extern "C" fn(*const LbmParams, *mut T),
     check_stability: unsafe extern "C" fn(*const T, *const T, u64, f64, f64) -> u64,
     map_solid_fraction: unsafe extern "C" fn(
@@ -201,6 +205,7 @@ pub trait HostReal: super::Real {
 impl HostReal for f32 {
     const KERNELS: Kernels<f32> = Kernels {
         stream_collide: ffi::host_stream_collide_f32,
+        absorb: ffi::host_absorb_f32,
         fill_equilibrium: ffi::host_fill_equilibrium_f32,
         check_stability: ffi::host_check_stability_f32,
         map_solid_fraction: ffi::host_map_solid_fraction_f32,
@@ -214,6 +219,7 @@ impl HostReal for f32 {
 impl HostReal for f64 {
     const KERNELS: Kernels<f64> = Kernels {
         stream_collide: ffi::host_stream_collide_f64,
+        absorb: ffi::host_absorb_f64,
         fill_equilibrium: ffi::host_fill_equilibrium_f64,
         check_stability: ffi::host_check_stability_f64,
         map_solid_fraction: ffi::host_map_solid_fraction_f64,
@@ -255,6 +261,23 @@ pub fn stream_collide<T: HostReal>(
             u.as_mut_ptr(),
         )
     };
+    Ok(())
+}
+
+/// The kernel `absorb`: the absorbing layer on the post-collision `f`.
+pub fn absorb<T: HostReal>(p: &LbmParams, f: &mut [T]) -> Result<()> {
+    ensure!(available(), NOT_BUILT);
+    ensure!(f.len() == 9 * cells(p), "absorb: f of the wrong length");
+    ensure!(
+        p.absorb_cells >= 0 && p.absorb_cells <= p.nx,
+        "absorb: a layer of {} cells in {} columns",
+        p.absorb_cells,
+        p.nx
+    );
+    if p.absorb_cells > 0 {
+        // SAFETY: length checked; the kernel touches the last absorb_cells columns
+        unsafe { (T::KERNELS.absorb)(p, f.as_mut_ptr()) };
+    }
     Ok(())
 }
 

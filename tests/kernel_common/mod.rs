@@ -56,7 +56,7 @@ pub fn params(nx: i32, ny: i32, collision: i32, bx: i32, by: i32, force: bool) -
         slip_bottom: 0,
         slip_top: 0,
         psc_operator: PSC_OPERATOR_NOBLE,
-        reserved: 0,
+        absorb_cells: 0,
         omega_plus: 1.0 / tau,
         omega_minus: if collision == COLLISION_TRT {
             trt_omega_minus(tau, 3.0 / 16.0)
@@ -70,6 +70,8 @@ pub fn params(nx: i32, ny: i32, collision: i32, bx: i32, by: i32, force: bool) -
         rho_outlet: 1.0,
         u_wall_bottom: 0.01,
         u_wall_top: -0.02,
+        absorb_strength: 0.0,
+        absorb_drho_dx: 0.0,
     }
 }
 
