@@ -15,8 +15,8 @@
  * forces in pair-list order (pairs (i, p), i < p, then (p, j), then the walls),
  * exactly as Dem::compute_forces does.
  *
- * Arguments: one struct of device pointers and scalars, all fields 8 bytes wide
- * (no padding; src/cuda/dem.rs mirrors it field for field). */
+ * Arguments: one struct of device pointers and scalars, DemArgs, declared in
+ * params.h (mirrored by bindgen into src/params.rs). */
 #include "common.cuh"
 
 /* The staging buffer of dem_step (dynamic shared memory; kernels/host/shim.h
@@ -26,47 +26,6 @@
 #endif
 
 
-struct DemArgs {
-  /* particle state (f64) */
-  double *x;      /* 2n */
-  double *v;      /* 2n */
-  double *om;     /* n */
-  const double *rad;
-  const double *dens;
-  const long long *motion; /* MOTION_* */
-  const double *presc;     /* 3n: v, omega of prescribed particles */
-  const double *hforce;    /* 2n hydrodynamic force (held) */
-  const double *htorque;   /* n */
-  double *cf;              /* 2n contact force */
-  double *ct;              /* n contact torque */
-  double *wall_hist;       /* 2n */
-  ParticleState *state;    /* n: written at the end, for the PSC kernels */
-  /* pair list, two buffers (ping-pong), current one in ctl[0] */
-  unsigned *pi[2];
-  unsigned *pj[2];
-  double *hist[2];
-  double *pf; /* 4 per pair: fx, fy, f_t, touching */
-  unsigned *cnt;    /* n: pairs (p, j) of p; then offsets */
-  unsigned *off;    /* n + 1 */
-  unsigned *jcnt;   /* n: pairs (i, p) of p */
-  unsigned *joff;   /* n + 1 */
-  unsigned *jlist;  /* pair indices of (i, p), per p ascending */
-  double *xb;       /* 2n positions at the build */
-  unsigned *bin_of; /* n */
-  unsigned *bcount; /* nbins */
-  unsigned *bstart; /* nbins + 1 */
-  unsigned *bitems; /* n */
-  long long *ctl;   /* [0] current buffer, [1] pairs, [2] built, [3] rebuilds, [4] overflow,
-                       [5] pending history triples (-1 none) */
-  const double *pending; /* 3 per triple: i, j, xi */
-  unsigned long long *red; /* grid team: 3 slots of max reductions (bits of doubles >= 0) */
-  unsigned *part;          /* grid team: gridDim.x + 1 partial sums of a scan */
-  unsigned *bar;           /* grid team: barrier [arrived, generation], arrived 0 between uses */
-  /* scalars */
-  double nx, ny, skin, stiffness, cg, kt, mu, gx, gy, wbx, wby;
-  double uw0, uw1; /* x velocities of the walls y = 0 and y = ny (tangential contact) */
-  long long n, cap, nbx, nby, substeps, periodic, walls, contacts, buoyancy;
-};
 
 /* ctl words are written by one thread and read by all after a barrier: volatile reads. */
 __device__ __forceinline__ long long ctl(const DemArgs &a, int k) { return ((volatile long long *)a.ctl)[k]; }

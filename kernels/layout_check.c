@@ -46,3 +46,18 @@ size_t psc_layout_particle_state(size_t *out, size_t cap) {
   PUT(offsetof(ParticleState, radius));
   return k;
 }
+
+size_t psc_layout_dem_args(size_t *out, size_t cap) {
+  size_t k = 0;
+  PUT(sizeof(DemArgs));
+  PUT(offsetof(DemArgs, x));
+  PUT(offsetof(DemArgs, state));
+  PUT(offsetof(DemArgs, pi));
+  PUT(offsetof(DemArgs, hist));
+  PUT(offsetof(DemArgs, bar));
+  PUT(offsetof(DemArgs, nx));
+  PUT(offsetof(DemArgs, uw1));
+  PUT(offsetof(DemArgs, n));
+  PUT(offsetof(DemArgs, buoyancy));
+  return k;
+}

@@ -1,11 +1,12 @@
-/* Parameter structs shared by the CUDA kernels and the Rust engines.
+/* Parameter and argument structs shared by the CUDA kernels and the Rust engines.
  *
  * Declared once here; src/params.rs is the bindgen mirror (regenerate with
  * `BLESS=1 cargo test --release --test bindings`, which also checks that the
  * committed file matches this header when libclang is available), and
  * kernels/layout_check.c, compiled by build.rs with the C compiler, reports
  * sizeof/offsetof so tests assert the layout without libclang.
- * Fixed-width types only, no pointers. Lattice units throughout. */
+ * Fixed-width types; device addresses through PSC_PTR (below). Lattice units
+ * throughout. */
 #ifndef PSC_LBM_PARAMS_H
 #define PSC_LBM_PARAMS_H
 
@@ -86,5 +87,59 @@ typedef struct ParticleState {
   double omega;
   double radius;
 } ParticleState;
+
+/* Device addresses in argument structs: typed pointers to the kernels; to the
+ * Rust mirror (bindgen defines PSC_LBM_BINDGEN) 64-bit integers, as CUDA's own
+ * CUdeviceptr (or a host address for the host-compiled kernels). */
+#ifdef PSC_LBM_BINDGEN
+#define PSC_PTR(T) uint64_t
+#else
+#define PSC_PTR(T) T *
+#endif
+
+/* One DEM step (kernels/dem.cu dem_step, dem_step_grid): the particle state, the
+ * pair list (Nishiura & Sakaguchi 2011) and the scalars, every field 8 bytes wide
+ * (no padding). Filled by src/cuda/dem.rs. */
+typedef struct DemArgs {
+  /* particle state (f64) */
+  PSC_PTR(double) x;      /* 2n */
+  PSC_PTR(double) v;      /* 2n */
+  PSC_PTR(double) om;     /* n */
+  PSC_PTR(const double) rad;
+  PSC_PTR(const double) dens;
+  PSC_PTR(const long long) motion; /* MOTION_* */
+  PSC_PTR(const double) presc;     /* 3n: v, omega of prescribed particles */
+  PSC_PTR(const double) hforce;    /* 2n hydrodynamic force (held) */
+  PSC_PTR(const double) htorque;   /* n */
+  PSC_PTR(double) cf;              /* 2n contact force */
+  PSC_PTR(double) ct;              /* n contact torque */
+  PSC_PTR(double) wall_hist;       /* 2n */
+  PSC_PTR(ParticleState) state;    /* n: written at the end, for the PSC kernels */
+  /* pair list, two buffers (ping-pong), current one in ctl[0] */
+  PSC_PTR(unsigned) pi[2];
+  PSC_PTR(unsigned) pj[2];
+  PSC_PTR(double) hist[2];
+  PSC_PTR(double) pf; /* 4 per pair: fx, fy, f_t, touching */
+  PSC_PTR(unsigned) cnt;    /* n: pairs (p, j) of p; then offsets */
+  PSC_PTR(unsigned) off;    /* n + 1 */
+  PSC_PTR(unsigned) jcnt;   /* n: pairs (i, p) of p */
+  PSC_PTR(unsigned) joff;   /* n + 1 */
+  PSC_PTR(unsigned) jlist;  /* pair indices of (i, p), per p ascending */
+  PSC_PTR(double) xb;       /* 2n positions at the build */
+  PSC_PTR(unsigned) bin_of; /* n */
+  PSC_PTR(unsigned) bcount; /* nbins */
+  PSC_PTR(unsigned) bstart; /* nbins + 1 */
+  PSC_PTR(unsigned) bitems; /* n */
+  PSC_PTR(long long) ctl;   /* [0] current buffer, [1] pairs, [2] built, [3] rebuilds, [4] overflow,
+                       [5] pending history triples (-1 none) */
+  PSC_PTR(const double) pending; /* 3 per triple: i, j, xi */
+  PSC_PTR(unsigned long long) red; /* grid team: 3 slots of max reductions (bits of doubles >= 0) */
+  PSC_PTR(unsigned) part;          /* grid team: gridDim.x + 1 partial sums of a scan */
+  PSC_PTR(unsigned) bar;           /* grid team: barrier [arrived, generation], arrived 0 between uses */
+  /* scalars */
+  double nx, ny, skin, stiffness, cg, kt, mu, gx, gy, wbx, wby;
+  double uw0, uw1; /* x velocities of the walls y = 0 and y = ny (tangential contact) */
+  long long n, cap, nbx, nby, substeps, periodic, walls, contacts, buoyancy;
+} DemArgs;
 
 #endif

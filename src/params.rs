@@ -123,3 +123,120 @@ const _: () = {
     ["Offset of field: ParticleState::radius"]
         [::std::mem::offset_of!(ParticleState, radius) - 40usize];
 };
+#[repr(C)]
+#[derive(Debug, Default, Copy, Clone, PartialEq)]
+pub struct DemArgs {
+    pub x: u64,
+    pub v: u64,
+    pub om: u64,
+    pub rad: u64,
+    pub dens: u64,
+    pub motion: u64,
+    pub presc: u64,
+    pub hforce: u64,
+    pub htorque: u64,
+    pub cf: u64,
+    pub ct: u64,
+    pub wall_hist: u64,
+    pub state: u64,
+    pub pi: [u64; 2usize],
+    pub pj: [u64; 2usize],
+    pub hist: [u64; 2usize],
+    pub pf: u64,
+    pub cnt: u64,
+    pub off: u64,
+    pub jcnt: u64,
+    pub joff: u64,
+    pub jlist: u64,
+    pub xb: u64,
+    pub bin_of: u64,
+    pub bcount: u64,
+    pub bstart: u64,
+    pub bitems: u64,
+    pub ctl: u64,
+    pub pending: u64,
+    pub red: u64,
+    pub part: u64,
+    pub bar: u64,
+    pub nx: f64,
+    pub ny: f64,
+    pub skin: f64,
+    pub stiffness: f64,
+    pub cg: f64,
+    pub kt: f64,
+    pub mu: f64,
+    pub gx: f64,
+    pub gy: f64,
+    pub wbx: f64,
+    pub wby: f64,
+    pub uw0: f64,
+    pub uw1: f64,
+    pub n: ::std::os::raw::c_longlong,
+    pub cap: ::std::os::raw::c_longlong,
+    pub nbx: ::std::os::raw::c_longlong,
+    pub nby: ::std::os::raw::c_longlong,
+    pub substeps: ::std::os::raw::c_longlong,
+    pub periodic: ::std::os::raw::c_longlong,
+    pub walls: ::std::os::raw::c_longlong,
+    pub contacts: ::std::os::raw::c_longlong,
+    pub buoyancy: ::std::os::raw::c_longlong,
+}
+#[allow(clippy::unnecessary_operation, clippy::identity_op)]
+const _: () = {
+    ["Size of DemArgs"][::std::mem::size_of::<DemArgs>() - 456usize];
+    ["Alignment of DemArgs"][::std::mem::align_of::<DemArgs>() - 8usize];
+    ["Offset of field: DemArgs::x"][::std::mem::offset_of!(DemArgs, x) - 0usize];
+    ["Offset of field: DemArgs::v"][::std::mem::offset_of!(DemArgs, v) - 8usize];
+    ["Offset of field: DemArgs::om"][::std::mem::offset_of!(DemArgs, om) - 16usize];
+    ["Offset of field: DemArgs::rad"][::std::mem::offset_of!(DemArgs, rad) - 24usize];
+    ["Offset of field: DemArgs::dens"][::std::mem::offset_of!(DemArgs, dens) - 32usize];
+    ["Offset of field: DemArgs::motion"][::std::mem::offset_of!(DemArgs, motion) - 40usize];
+    ["Offset of field: DemArgs::presc"][::std::mem::offset_of!(DemArgs, presc) - 48usize];
+    ["Offset of field: DemArgs::hforce"][::std::mem::offset_of!(DemArgs, hforce) - 56usize];
+    ["Offset of field: DemArgs::htorque"][::std::mem::offset_of!(DemArgs, htorque) - 64usize];
+    ["Offset of field: DemArgs::cf"][::std::mem::offset_of!(DemArgs, cf) - 72usize];
+    ["Offset of field: DemArgs::ct"][::std::mem::offset_of!(DemArgs, ct) - 80usize];
+    ["Offset of field: DemArgs::wall_hist"][::std::mem::offset_of!(DemArgs, wall_hist) - 88usize];
+    ["Offset of field: DemArgs::state"][::std::mem::offset_of!(DemArgs, state) - 96usize];
+    ["Offset of field: DemArgs::pi"][::std::mem::offset_of!(DemArgs, pi) - 104usize];
+    ["Offset of field: DemArgs::pj"][::std::mem::offset_of!(DemArgs, pj) - 120usize];
+    ["Offset of field: DemArgs::hist"][::std::mem::offset_of!(DemArgs, hist) - 136usize];
+    ["Offset of field: DemArgs::pf"][::std::mem::offset_of!(DemArgs, pf) - 152usize];
+    ["Offset of field: DemArgs::cnt"][::std::mem::offset_of!(DemArgs, cnt) - 160usize];
+    ["Offset of field: DemArgs::off"][::std::mem::offset_of!(DemArgs, off) - 168usize];
+    ["Offset of field: DemArgs::jcnt"][::std::mem::offset_of!(DemArgs, jcnt) - 176usize];
+    ["Offset of field: DemArgs::joff"][::std::mem::offset_of!(DemArgs, joff) - 184usize];
+    ["Offset of field: DemArgs::jlist"][::std::mem::offset_of!(DemArgs, jlist) - 192usize];
+    ["Offset of field: DemArgs::xb"][::std::mem::offset_of!(DemArgs, xb) - 200usize];
+    ["Offset of field: DemArgs::bin_of"][::std::mem::offset_of!(DemArgs, bin_of) - 208usize];
+    ["Offset of field: DemArgs::bcount"][::std::mem::offset_of!(DemArgs, bcount) - 216usize];
+    ["Offset of field: DemArgs::bstart"][::std::mem::offset_of!(DemArgs, bstart) - 224usize];
+    ["Offset of field: DemArgs::bitems"][::std::mem::offset_of!(DemArgs, bitems) - 232usize];
+    ["Offset of field: DemArgs::ctl"][::std::mem::offset_of!(DemArgs, ctl) - 240usize];
+    ["Offset of field: DemArgs::pending"][::std::mem::offset_of!(DemArgs, pending) - 248usize];
+    ["Offset of field: DemArgs::red"][::std::mem::offset_of!(DemArgs, red) - 256usize];
+    ["Offset of field: DemArgs::part"][::std::mem::offset_of!(DemArgs, part) - 264usize];
+    ["Offset of field: DemArgs::bar"][::std::mem::offset_of!(DemArgs, bar) - 272usize];
+    ["Offset of field: DemArgs::nx"][::std::mem::offset_of!(DemArgs, nx) - 280usize];
+    ["Offset of field: DemArgs::ny"][::std::mem::offset_of!(DemArgs, ny) - 288usize];
+    ["Offset of field: DemArgs::skin"][::std::mem::offset_of!(DemArgs, skin) - 296usize];
+    ["Offset of field: DemArgs::stiffness"][::std::mem::offset_of!(DemArgs, stiffness) - 304usize];
+    ["Offset of field: DemArgs::cg"][::std::mem::offset_of!(DemArgs, cg) - 312usize];
+    ["Offset of field: DemArgs::kt"][::std::mem::offset_of!(DemArgs, kt) - 320usize];
+    ["Offset of field: DemArgs::mu"][::std::mem::offset_of!(DemArgs, mu) - 328usize];
+    ["Offset of field: DemArgs::gx"][::std::mem::offset_of!(DemArgs, gx) - 336usize];
+    ["Offset of field: DemArgs::gy"][::std::mem::offset_of!(DemArgs, gy) - 344usize];
+    ["Offset of field: DemArgs::wbx"][::std::mem::offset_of!(DemArgs, wbx) - 352usize];
+    ["Offset of field: DemArgs::wby"][::std::mem::offset_of!(DemArgs, wby) - 360usize];
+    ["Offset of field: DemArgs::uw0"][::std::mem::offset_of!(DemArgs, uw0) - 368usize];
+    ["Offset of field: DemArgs::uw1"][::std::mem::offset_of!(DemArgs, uw1) - 376usize];
+    ["Offset of field: DemArgs::n"][::std::mem::offset_of!(DemArgs, n) - 384usize];
+    ["Offset of field: DemArgs::cap"][::std::mem::offset_of!(DemArgs, cap) - 392usize];
+    ["Offset of field: DemArgs::nbx"][::std::mem::offset_of!(DemArgs, nbx) - 400usize];
+    ["Offset of field: DemArgs::nby"][::std::mem::offset_of!(DemArgs, nby) - 408usize];
+    ["Offset of field: DemArgs::substeps"][::std::mem::offset_of!(DemArgs, substeps) - 416usize];
+    ["Offset of field: DemArgs::periodic"][::std::mem::offset_of!(DemArgs, periodic) - 424usize];
+    ["Offset of field: DemArgs::walls"][::std::mem::offset_of!(DemArgs, walls) - 432usize];
+    ["Offset of field: DemArgs::contacts"][::std::mem::offset_of!(DemArgs, contacts) - 440usize];
+    ["Offset of field: DemArgs::buoyancy"][::std::mem::offset_of!(DemArgs, buoyancy) - 448usize];
+};

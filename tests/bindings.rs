@@ -35,7 +35,8 @@ fn bindings_match_header() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let generated = bindgen::Builder::default()
         .header(root.join("kernels/params.h").to_string_lossy())
-        .allowlist_type("LbmParams|ParticleState")
+        .allowlist_type("LbmParams|ParticleState|DemArgs")
+        .clang_arg("-DPSC_LBM_BINDGEN")
         .allowlist_var(
             "PSC_.*|COLLISION_.*|BOUNDARY_.*|INLET_.*|FLAG_.*|FRACTION_.*|MOTION_.*|DRAG_.*",
         )
@@ -63,6 +64,7 @@ fn bindings_match_header() {
 extern "C" {
     fn psc_layout_lbm_params(out: *mut usize, cap: usize) -> usize;
     fn psc_layout_particle_state(out: *mut usize, cap: usize) -> usize;
+    fn psc_layout_dem_args(out: *mut usize, cap: usize) -> usize;
 }
 
 fn c_layout(f: unsafe extern "C" fn(*mut usize, usize) -> usize) -> Vec<usize> {
@@ -114,6 +116,21 @@ fn layout_matches_c_compiler() {
         offset_of!(ParticleState, radius),
     ];
     assert_eq!(rust, c_layout(psc_layout_particle_state));
+    // DemArgs: the C compiler's pointers are the mirror's u64 device addresses
+    use psc_lbm::params::DemArgs;
+    let rust = vec![
+        size_of::<DemArgs>(),
+        offset_of!(DemArgs, x),
+        offset_of!(DemArgs, state),
+        offset_of!(DemArgs, pi),
+        offset_of!(DemArgs, hist),
+        offset_of!(DemArgs, bar),
+        offset_of!(DemArgs, nx),
+        offset_of!(DemArgs, uw1),
+        offset_of!(DemArgs, n),
+        offset_of!(DemArgs, buoyancy),
+    ];
+    assert_eq!(rust, c_layout(psc_layout_dem_args));
 }
 
 fn main() {

@@ -23,67 +23,11 @@ const GRID_MAX_BLOCKS: usize = 4096;
 /// instead of one block, unless `CudaOptions::dem_grid` says otherwise.
 const GRID_MIN_PARTICLES: i64 = 1024;
 
-/// Mirror of `struct DemArgs` in kernels/dem.cu: every field 8 bytes wide, in
-/// declaration order, so `#[repr(C)]` has no padding on either side.
-#[repr(C)]
-#[derive(Clone, Copy, Default)]
-pub(crate) struct DemArgs {
-    pub x: u64,
-    pub v: u64,
-    pub om: u64,
-    pub rad: u64,
-    pub dens: u64,
-    pub motion: u64,
-    pub presc: u64,
-    pub hforce: u64,
-    pub htorque: u64,
-    pub cf: u64,
-    pub ct: u64,
-    pub wall_hist: u64,
-    pub state: u64,
-    pub pi: [u64; 2],
-    pub pj: [u64; 2],
-    pub hist: [u64; 2],
-    pub pf: u64,
-    pub cnt: u64,
-    pub off: u64,
-    pub jcnt: u64,
-    pub joff: u64,
-    pub jlist: u64,
-    pub xb: u64,
-    pub bin_of: u64,
-    pub bcount: u64,
-    pub bstart: u64,
-    pub bitems: u64,
-    pub ctl: u64,
-    pub pending: u64,
-    pub red: u64,
-    pub part: u64,
-    pub bar: u64,
-    pub nx: f64,
-    pub ny: f64,
-    pub skin: f64,
-    pub stiffness: f64,
-    pub cg: f64,
-    pub kt: f64,
-    pub mu: f64,
-    pub gx: f64,
-    pub gy: f64,
-    pub wbx: f64,
-    pub wby: f64,
-    pub uw0: f64,
-    pub uw1: f64,
-    pub n: i64,
-    pub cap: i64,
-    pub nbx: i64,
-    pub nby: i64,
-    pub substeps: i64,
-    pub periodic: i64,
-    pub walls: i64,
-    pub contacts: i64,
-    pub buoyancy: i64,
-}
-// SAFETY: plain old data, layout as the kernel's struct (see above).
+/// The DEM kernels' arguments, declared once in kernels/params.h (device
+/// addresses as u64 on this side).
+pub(crate) use crate::params::DemArgs;
+
+// SAFETY: plain old data, the layout of kernels/params.h (tests/bindings.rs).
 unsafe impl DeviceRepr for DemArgs {}
 
 /// Every array of the DEM state and pair list (kernels/dem.cu `DemArgs`), with U
