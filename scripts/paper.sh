@@ -66,7 +66,7 @@ variant() {
       args+=(--set particles.insert_after=500)
     fi
     # the absorbing layer at the same share of the channel (a twentieth)
-    grep -q '^absorbing_layer' "$src" && args+=(--set numerical.absorbing_layer=40)
+    if grep -q '^absorbing_layer' "$src"; then args+=(--set numerical.absorbing_layer=40); fi
   fi
   "$bin" check "$src" "${args[@]}" "$@" --print-case > "$dst"
 }

@@ -248,7 +248,7 @@ pub fn absorb(p: &LbmParams, f: &mut [f64]) {
     let qr: Vec<f64> = rr.iter().map(|r| 1.0 / r).collect();
     // per row, the layer's cells as arrays (the loops over them vectorise):
     // the node's rho and j, 1 / rho, rho_r - rho and j_r^2 / rho_r - j^2 / rho
-    let mut m = vec![[0.0; 6]; w];
+    let mut m = vec![[0.0; 5]; w];
     for y in 0..ny {
         let row = y * nx;
         // the momentum the inlet delivers, rho_in(y) u_in(y), rho_in(y) the
@@ -272,7 +272,6 @@ pub fn absorb(p: &LbmParams, f: &mut [f64]) {
                     q,
                     rr[k] - rho,
                     jr * jr * qr[k] - (jx * jx + jy * jy) * q,
-                    0.0,
                 ];
             }
         }
@@ -282,7 +281,7 @@ pub fn absorb(p: &LbmParams, f: &mut [f64]) {
             let (cx, cy) = (CX[i] as f64, CY[i] as f64);
             let fi = &mut f[at(i)..at(i) + w];
             for k in 0..w {
-                let [jx, jy, q, dr, de, _] = m[k];
+                let [jx, jy, q, dr, de] = m[k];
                 let (djx, djy) = (jr - jx, -jy);
                 let (cr, cj) = (cx * jr, cx * jx + cy * jy);
                 let dq = cr * cr * qr[k] - cj * cj * q;
