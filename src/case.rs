@@ -529,6 +529,14 @@ pub struct OutputSpec {
     /// time-average them. 0 (default): no probes.
     #[serde(default)]
     pub probes_every: u64,
+    /// Steps between rows of budget.csv (the x-momentum budget of fluid plus
+    /// particles: what the inlet, the outlet, the walls, the absorbing layer and
+    /// the body force put in, what the particles take) and across.csv (the
+    /// particles across the channel: count, area fraction, u_x against the
+    /// fluid's); src/probes.rs names the columns. Each row copies f to the host:
+    /// every few hundred steps or more on the paper lattice. 0 (default): none.
+    #[serde(default)]
+    pub budget_every: u64,
     /// Datasets of each frame file, from "rho", "u", "u3" (u as f32 with a zero z,
     /// for viewers), "flags", "solid_fraction", "particles". Default (empty): all.
     /// The XDMF index lists what is there; restarts need none of them (checkpoints).
@@ -630,6 +638,13 @@ impl Case {
                 "numerical.absorbing_strength",
                 nm.absorbing_strength,
                 "must lie in (0, 1] (a damping rate per step)",
+            ));
+        }
+        if self.output.budget_every > 0 && nm.absorbing_strength >= 1.0 {
+            return Err(invalid(
+                "numerical.absorbing_strength",
+                nm.absorbing_strength,
+                "must be below 1 with output.budget_every: the budget recovers the layer's source from the flow it leaves, and a strength of 1 leaves no trace of it in the outlet column",
             ));
         }
         let no_slip = nm.boundary_y == BoundaryY::Walls && nm.walls == [WallKind::NoSlip; 2];

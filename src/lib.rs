@@ -18,6 +18,7 @@ pub mod output;
 #[allow(clippy::all)]
 pub mod params;
 pub mod particles;
+pub mod probes;
 pub mod report;
 pub mod resources;
 pub mod sim;

@@ -12,6 +12,7 @@ use crate::engine::{Engine, EngineInit};
 pub use crate::folder::OtherCase;
 use crate::output::{self, Checkpoint, Frame, Grid, Output, ParticleFrame};
 use crate::particles::dem::{Motion, Particles};
+use crate::probes::{Budget, ParticleBody, Probes};
 use crate::units::Units;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -399,6 +400,17 @@ pub fn run(
         wall_contacts: s.wall_contacts,
     });
     let mut probes = Probes::open(&prep.out_dir, start_step, u, &case.output.profiles_at)?;
+    let budget_every = case.output.budget_every;
+    let mut budget = (budget_every > 0).then(|| {
+        let body = spec.map_or(Default::default(), |s| ParticleBody {
+            gravity: [
+                u.acceleration_lb(case.physical.gravity[0]),
+                u.acceleration_lb(case.physical.gravity[1]),
+            ],
+            buoyancy: s.buoyancy,
+        });
+        Budget::open(&prep.out_dir, start_step, body)
+    });
     let mut frames = Vec::new();
     let bar = opts.progress.then(|| {
         let b = indicatif::ProgressBar::new(end - start_step);
@@ -422,6 +434,7 @@ pub fn run(
         let next = step + 1;
         let output_now = next == end || (every > 0 && next % every == 0);
         let probe_now = probes_every > 0 && next % probes_every == 0;
+        let budget_now = budget_every > 0 && next % budget_every == 0;
         let check_now = next % check_every == 0 || output_now || next == insert_after || probe_now;
         if particles_on && !one_way {
             engine.map_solid_fraction()?;
@@ -439,12 +452,15 @@ pub fn run(
             } else {
                 engine.reduce_particle_forces()?;
             }
+            if let Some(b) = budget.as_mut().filter(|_| budget_now) {
+                b.before_dem(engine)?;
+            }
             engine.dem_step(coupling == Some(Coupling::FourWay))?;
         }
         step = next;
         if check_now && fluid_on {
             if let Some(bad) = engine.check_stability(case.numerical.rho_range)? {
-                probes.save()?;
+                save_logs(&mut probes, budget.as_mut())?;
                 let (x, y) = (bad.cell % nx, bad.cell / nx);
                 bail!(
                     "unstable at step {step}: cell (x = {x}, y = {y}) has rho = {:e}, u = ({:e}, {:e}) (lattice units; allowed rho in {:?}). \
@@ -463,7 +479,7 @@ pub fn run(
                         pc.contacts,
                         pc.wall_contacts,
                     ) {
-                        probes.save()?;
+                        save_logs(&mut probes, budget.as_mut())?;
                         bail!(
                             "particles unstable at step {step}: {}. Output up to the last good frame is kept in {}.",
                             describe_bad(&bad, &p, u),
@@ -480,8 +496,14 @@ pub fn run(
             };
             probes.record(step, u, &values);
         }
+        if let Some(b) = budget.as_mut().filter(|_| budget_now) {
+            b.record(step, engine, u)?;
+        }
         if output_now || (probe_now && probes.unsaved() >= 100) {
             probes.save()?;
+        }
+        if let Some(b) = budget.as_mut().filter(|b| output_now || b.unsaved() >= 100) {
+            b.save()?;
         }
         if output_now {
             // one-way: the fluid is the frozen field the drag used
@@ -504,7 +526,7 @@ pub fn run(
         let interrupted = stop.load(Ordering::SeqCst);
         if interrupted || (ck_every > 0 && step % ck_every == 0) || (step == end && end < total) {
             write_checkpoint(engine, &ck_path, step, &prep.case_text, frozen.as_ref())?;
-            probes.save()?;
+            save_logs(&mut probes, budget.as_mut())?;
             if interrupted {
                 ending = Ending::Interrupted(ck_path.clone());
                 break;
@@ -538,6 +560,12 @@ pub fn run(
         mlups: fluid_steps as f64 * n as f64 / seconds.max(1e-12) / 1e6,
         frames,
     })
+}
+
+/// Writes what the time series hold (before stopping, or with a checkpoint).
+fn save_logs(probes: &mut Probes, budget: Option<&mut Budget>) -> Result<()> {
+    probes.save()?;
+    budget.map_or(Ok(()), |b| b.save())
 }
 
 /// What the particle check needs of the case.
@@ -682,95 +710,4 @@ fn write_checkpoint(
     )?;
     tracing::info!("step {step}: checkpoint {}", path.display());
     Ok(())
-}
-
-/// probes.csv: one row per probe step (see `output.probes_every`), kept in memory
-/// and rewritten atomically; rows of an earlier run up to the restart step are kept.
-struct Probes {
-    path: PathBuf,
-    text: String,
-    unsaved: usize,
-    /// The cells a row reads (see `Probes::cells`).
-    cells: Vec<u64>,
-}
-
-impl Probes {
-    fn open(dir: &Path, start_step: u64, u: &Units, xs: &[f64]) -> Result<Self> {
-        let path = dir.join("probes.csv");
-        // column names carry their units; `unitless` is the header of earlier
-        // versions (same columns), whose rows a restart keeps as well
-        let mut header = "step,time_s,p_inlet_pa,p_outlet_pa,dp_pa".to_string();
-        let mut unitless = "step,time,p_inlet,p_outlet,dp".to_string();
-        for k in 0..xs.len() {
-            header.push_str(&format!(",u_centre_{k}_m_per_s"));
-            unitless.push_str(&format!(",u_centre_{k}"));
-        }
-        let mut text = header.clone() + "\n";
-        if let Ok(old) = std::fs::read_to_string(&path) {
-            let first = old.lines().next();
-            if first == Some(header.as_str()) || first == Some(unitless.as_str()) {
-                for line in old.lines().skip(1) {
-                    let s: Option<u64> = line.split(',').next().and_then(|v| v.parse().ok());
-                    if s.is_some_and(|s| s <= start_step) {
-                        text.push_str(line);
-                        text.push('\n');
-                    }
-                }
-            }
-        }
-        Ok(Self {
-            path,
-            text,
-            unsaved: 0,
-            cells: Self::cells(u, xs),
-        })
-    }
-
-    /// The cells a probe row reads: the columns next to the inlet (x = 1) and the
-    /// outlet (x = nx - 2), then the centre-line cell of each cross-section.
-    fn cells(u: &Units, xs: &[f64]) -> Vec<u64> {
-        let (nx, ny) = (u.nx, u.ny);
-        let column = |x: usize| (0..ny).map(move |y| (y * nx + x) as u64);
-        let centre = xs.iter().map(|&x| {
-            let col = ((x / u.dx - 0.5).round().max(0.0) as usize).min(nx - 1);
-            ((ny / 2) * nx + col) as u64
-        });
-        column(1.min(nx - 1))
-            .chain(column(nx.saturating_sub(2)))
-            .chain(centre)
-            .collect()
-    }
-
-    /// Cross-section mean pressure (Pa, relative to the reference density) next to
-    /// the inlet and the outlet, and u on the centre line, from the values of
-    /// `self.cells` (rho, ux, uy).
-    fn record(&mut self, step: u64, u: &Units, values: &[[f64; 3]]) {
-        let ny = u.ny;
-        let mean_p =
-            |col: &[[f64; 3]]| col.iter().map(|v| u.pressure(v[0])).sum::<f64>() / ny as f64;
-        let (pi, po) = (mean_p(&values[..ny]), mean_p(&values[ny..2 * ny]));
-        let mut row = format!(
-            "{step},{:e},{pi:e},{po:e},{:e}",
-            step as f64 * u.dt,
-            pi - po
-        );
-        for v in &values[2 * ny..] {
-            row.push_str(&format!(",{:e}", u.velocity(v[1])));
-        }
-        self.text.push_str(&row);
-        self.text.push('\n');
-        self.unsaved += 1;
-    }
-
-    fn unsaved(&self) -> usize {
-        self.unsaved
-    }
-
-    fn save(&mut self) -> Result<()> {
-        if self.unsaved > 0 {
-            output::write_atomic(&self.path, self.text.as_bytes())?;
-            self.unsaved = 0;
-        }
-        Ok(())
-    }
 }

@@ -291,6 +291,35 @@ pub fn absorb(p: &LbmParams, f: &mut [f64]) {
     }
 }
 
+/// The x momentum the absorbing layer added to the fluid in the step that left
+/// the post-collision populations `f` (zero without a layer). The layer moves
+/// each cell's momentum j by sigma (j_r - j), so j after it is
+/// j + sigma (j_r - j), and the source, sigma (j_r - j_after) / (1 - sigma),
+/// follows from `f` alone (sigma < 1: a strength of 1 leaves no trace of j in
+/// the outlet column). j_r from the inlet node's density as `absorb` takes it,
+/// which the layer does not touch. A diagnostic on the host (`budget.csv`).
+pub fn layer_momentum(p: &LbmParams, f: &[f64]) -> f64 {
+    let w = p.absorb_cells as usize;
+    let (nx, ny) = (p.nx as usize, p.ny as usize);
+    let n = nx * ny;
+    assert_eq!(f.len(), Q * n);
+    let mut total = 0.0;
+    if w == 0 {
+        return total;
+    }
+    for y in 0..ny {
+        let row = y * nx;
+        let rho_in: f64 = (0..Q).map(|i| f[i * n + row]).sum();
+        let jr = rho_in * inlet_velocity(p, y);
+        for x in nx - w..nx {
+            let sigma = absorb_rate(p, x);
+            let jx: f64 = (0..Q).map(|i| CX[i] as f64 * f[i * n + row + x]).sum();
+            total += sigma * (jr - jx) / (1.0 - sigma);
+        }
+    }
+    total
+}
+
 /// Where population i of row y comes from: the source row, whether it is a wall
 /// bounce-back (then the source is the opposite population of the node itself),
 /// and the momentum a moving wall adds, 6 w_i rho_w c_i.u_w with rho_w = 1.
@@ -359,10 +388,28 @@ pub fn pull_node(p: &LbmParams, f: &[f64], x: usize, y: usize) -> [f64; Q] {
 
 #[inline(always)]
 fn pull_with(p: &LbmParams, f: &[f64], src: &[Source; Q], x: usize, y: usize) -> [f64; Q] {
+    let (mut fi, _) = pull_streamed(p, f, src, x, y);
+    zou_he(p, &mut fi, x, y);
+    fi
+}
+
+/// The pull of node (x, y) before the Zou-He step: streamed populations with
+/// the y boundary, and with an inlet and outlet, for each population that would
+/// come from beyond x, a placeholder (the node's own opposite population, the
+/// one that leaves through that side) flagged in the returned bit mask.
+#[inline(always)]
+fn pull_streamed(
+    p: &LbmParams,
+    f: &[f64],
+    src: &[Source; Q],
+    x: usize,
+    y: usize,
+) -> ([f64; Q], u16) {
     let nx = p.nx as usize;
     let n = nx * p.ny as usize;
     let io = p.boundary_x == BOUNDARY_X_INLET_OUTLET;
     let mut fi = [0.0; Q];
+    let mut placeholders = 0u16;
     for i in 0..Q {
         let s = src[i];
         let xs = if s.bounce {
@@ -372,8 +419,9 @@ fn pull_with(p: &LbmParams, f: &[f64], src: &[Source; Q], x: usize, y: usize) ->
         };
         let xs = if xs < 0 || xs >= nx as i64 {
             if io {
-                // placeholder: overwritten by Zou-He below
+                // placeholder: overwritten by Zou-He
                 fi[i] = f[OPP[i] * n + y * nx + x];
+                placeholders |= 1 << i;
                 continue;
             }
             xs.rem_euclid(nx as i64) as usize
@@ -382,14 +430,55 @@ fn pull_with(p: &LbmParams, f: &[f64], src: &[Source; Q], x: usize, y: usize) ->
         };
         fi[i] = f[s.plane * n + s.row * nx + xs] + s.add;
     }
-    if io {
+    (fi, placeholders)
+}
+
+/// The Zou-He step of an end column's node (nothing elsewhere, or with x periodic).
+#[inline(always)]
+fn zou_he(p: &LbmParams, fi: &mut [f64; Q], x: usize, y: usize) {
+    let nx = p.nx as usize;
+    if p.boundary_x == BOUNDARY_X_INLET_OUTLET {
         if x == 0 {
-            zou_he_inlet(&mut fi, inlet_velocity(p, y));
+            zou_he_inlet(fi, inlet_velocity(p, y));
         } else if x == nx - 1 {
-            zou_he_outlet(&mut fi, p.rho_outlet);
+            zou_he_outlet(fi, p.rho_outlet);
         }
     }
-    fi
+}
+
+/// The x momentum the inlet (`[0]`) and the outlet (`[1]`) put into the fluid in
+/// the next pull of the post-collision populations `f` (zero with x periodic):
+/// per end-column node, what Zou-He changes, plus 2 c_i,x f*_opp(i) for each
+/// population that would come from beyond x (its placeholder is the node's
+/// own population leaving through that side, which the pull takes as if
+/// reflected). With `wall_force`, the exact momentum change of the pull:
+/// every other population is streamed, which moves momentum without changing
+/// its sum, or reflected by a wall, which `wall_force` counts (no-slip walls;
+/// free-slip walls with an inlet and outlet are not accounted exactly at the
+/// four corner nodes). A diagnostic on the host (`budget.csv`).
+pub fn boundary_momentum(p: &LbmParams, f: &[f64]) -> [f64; 2] {
+    let (nx, ny) = (p.nx as usize, p.ny as usize);
+    assert_eq!(f.len(), Q * nx * ny);
+    let mut gain = [0.0; 2];
+    if p.boundary_x != BOUNDARY_X_INLET_OUTLET {
+        return gain;
+    }
+    for y in 0..ny {
+        let src = row_sources(p, y);
+        for (g, x) in gain.iter_mut().zip([0, nx - 1]) {
+            let (pulled, placeholders) = pull_streamed(p, f, &src, x, y);
+            let mut fi = pulled;
+            zou_he(p, &mut fi, x, y);
+            for i in 0..Q {
+                let cx = CX[i] as f64;
+                *g += cx * (fi[i] - pulled[i]);
+                if placeholders & (1 << i) != 0 {
+                    *g += 2.0 * cx * pulled[i];
+                }
+            }
+        }
+    }
+    gain
 }
 
 /// The x force on the walls `[y = 0, y = ny]` (`boundary_y = walls`; zero

@@ -1,0 +1,357 @@
+//! Time series a run writes as it goes, one CSV row per sample, kept in memory
+//! and rewritten atomically; on a restart the rows of the earlier run up to the
+//! restart step are kept. Column names carry their units.
+//!
+//! - probes.csv (`output.probes_every`): cross-section mean pressure next to the
+//!   inlet (x = 1) and the outlet (x = nx - 2), their difference, the
+//!   centre-line velocity at each `output.profiles_at`.
+//! - budget.csv (`output.budget_every`): the x-momentum budget of fluid plus
+//!   particles over the whole lattice. Every term is an x force on the
+//!   channel's cross-section (force per unit depth over the height H, so Pa,
+//!   comparable with `dp_pa`), every momentum one per unit depth over H (Pa s):
+//!   - `fluid_momentum_pa_s`: sum over the cells of j_x (post-collision);
+//!     `particle_momentum_pa_s`: sum of m v_x over the free particles;
+//!   - `inlet_pa`, `outlet_pa`: what the inlet and the outlet put into the fluid
+//!     (cpu::fluid::boundary_momentum), relative to the reference pressure
+//!     (rho = 1, as `dp_pa`) on each end; `walls_pa`: what the fluid gives the
+//!     walls (cpu::fluid::wall_force), both in the next step's pull;
+//!   - `layer_pa`: what the absorbing layer put into the fluid this step
+//!     (cpu::fluid::layer_momentum);
+//!   - `body_pa`: the body force on fluid and particles (F per cell, solid part
+//!     included, plus gravity on the free particles);
+//!   - `hydrodynamic_pa`: the fluid's force on all particles (the fluid loses
+//!     it); `held_pa`: its part on the fixed, prescribed and rotating particles,
+//!     whose supports take it; `contacts_pa`: the walls' and the held particles'
+//!     contact force on the free particles, from the DEM step's velocity change
+//!     (m dv - F_h - body; contacts between free particles cancel);
+//!     `hydro_inlet_pa`, `hydro_outlet_pa`: the part of `hydrodynamic_pa` on the
+//!     particles that cover a cell of the inlet or the outlet column;
+//!   - `dp_pa` (as in probes.csv) and `flux_inlet_pa`, `flux_outlet_pa`: the
+//!     cross-section mean of rho u_x^2 at x = 1 and x = nx - 2.
+//!
+//!   Exactly, from one step to the next (rows every step; tests/budget.rs):
+//!   d(P_f + P_p)/dt = inlet + outlet - walls (this row) + layer + body - held +
+//!   contacts (the next row). Settled, time-averaged, the left side vanishes,
+//!   and inlet + outlet = dp + flux_inlet - flux_outlet up to the viscous normal
+//!   stress of the two sections: the pressure drop is the wall friction, fluid
+//!   and particle, less what the layer gives, less the gain of momentum flux
+//!   along the channel. With one-way coupling the fluid does not feel the drag
+//!   (`hydrodynamic_pa`), so the sum does not close.
+//! - across.csv (`output.budget_every`, with particles): the particles across
+//!   the channel in bands one largest diameter wide: count of centres, their
+//!   area fraction (sum of pi r^2 of the centres in the band over the band's
+//!   area), mean particle u_x, and the fluid's u_x over the band weighted by the
+//!   fluid fraction 1 - B; their difference is the slip.
+use crate::engine::Engine;
+use crate::lattice::{CX, Q};
+use crate::output;
+use crate::particles::dem::Motion;
+use crate::units::Units;
+use anyhow::Result;
+use std::path::{Path, PathBuf};
+
+/// One CSV time series: header, rows in memory, written atomically.
+struct CsvLog {
+    path: PathBuf,
+    text: String,
+    unsaved: usize,
+}
+
+impl CsvLog {
+    /// Opens `dir/name` with `header`; the rows of an existing file whose header
+    /// is `header` or one of `older` (same columns) up to `start_step` are kept.
+    fn open(dir: &Path, name: &str, header: &str, older: &[&str], start_step: u64) -> Self {
+        let path = dir.join(name);
+        let mut text = format!("{header}\n");
+        if let Ok(old) = std::fs::read_to_string(&path) {
+            let first = old.lines().next();
+            if first.is_some_and(|f| f == header || older.contains(&f)) {
+                for line in old.lines().skip(1) {
+                    let s: Option<u64> = line.split(',').next().and_then(|v| v.parse().ok());
+                    if s.is_some_and(|s| s <= start_step) {
+                        text.push_str(line);
+                        text.push('\n');
+                    }
+                }
+            }
+        }
+        Self {
+            path,
+            text,
+            unsaved: 0,
+        }
+    }
+
+    fn push(&mut self, row: &str) {
+        self.text.push_str(row);
+        self.text.push('\n');
+        self.unsaved += 1;
+    }
+
+    fn save(&mut self) -> Result<()> {
+        if self.unsaved > 0 {
+            output::write_atomic(&self.path, self.text.as_bytes())?;
+            self.unsaved = 0;
+        }
+        Ok(())
+    }
+}
+
+/// probes.csv (module doc).
+pub struct Probes {
+    log: CsvLog,
+    /// The cells a row reads (see `Probes::cells`).
+    pub cells: Vec<u64>,
+}
+
+impl Probes {
+    pub fn open(dir: &Path, start_step: u64, u: &Units, xs: &[f64]) -> Result<Self> {
+        // `unitless` is the header of earlier versions (same columns)
+        let mut header = "step,time_s,p_inlet_pa,p_outlet_pa,dp_pa".to_string();
+        let mut unitless = "step,time,p_inlet,p_outlet,dp".to_string();
+        for k in 0..xs.len() {
+            header.push_str(&format!(",u_centre_{k}_m_per_s"));
+            unitless.push_str(&format!(",u_centre_{k}"));
+        }
+        Ok(Self {
+            log: CsvLog::open(dir, "probes.csv", &header, &[&unitless], start_step),
+            cells: Self::cells(u, xs),
+        })
+    }
+
+    /// The cells a probe row reads: the columns next to the inlet (x = 1) and the
+    /// outlet (x = nx - 2), then the centre-line cell of each cross-section.
+    fn cells(u: &Units, xs: &[f64]) -> Vec<u64> {
+        let (nx, ny) = (u.nx, u.ny);
+        let column = |x: usize| (0..ny).map(move |y| (y * nx + x) as u64);
+        let centre = xs.iter().map(|&x| {
+            let col = ((x / u.dx - 0.5).round().max(0.0) as usize).min(nx - 1);
+            ((ny / 2) * nx + col) as u64
+        });
+        column(1.min(nx - 1))
+            .chain(column(nx.saturating_sub(2)))
+            .chain(centre)
+            .collect()
+    }
+
+    /// Cross-section mean pressure (Pa, relative to the reference density) next to
+    /// the inlet and the outlet, and u on the centre line, from the values of
+    /// `self.cells` (rho, ux, uy).
+    pub fn record(&mut self, step: u64, u: &Units, values: &[[f64; 3]]) {
+        let ny = u.ny;
+        let mean_p =
+            |col: &[[f64; 3]]| col.iter().map(|v| u.pressure(v[0])).sum::<f64>() / ny as f64;
+        let (pi, po) = (mean_p(&values[..ny]), mean_p(&values[ny..2 * ny]));
+        let mut row = format!(
+            "{step},{:e},{pi:e},{po:e},{:e}",
+            step as f64 * u.dt,
+            pi - po
+        );
+        for v in &values[2 * ny..] {
+            row.push_str(&format!(",{:e}", u.velocity(v[1])));
+        }
+        self.log.push(&row);
+    }
+
+    pub fn unsaved(&self) -> usize {
+        self.log.unsaved
+    }
+
+    pub fn save(&mut self) -> Result<()> {
+        self.log.save()
+    }
+}
+
+/// The body force on the free particles (lattice units): gravity times the
+/// mass, or times the mass less the displaced fluid's (`particles.buoyancy`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ParticleBody {
+    pub gravity: [f64; 2],
+    pub buoyancy: bool,
+}
+
+/// budget.csv and across.csv (module doc).
+pub struct Budget {
+    budget: CsvLog,
+    across: CsvLog,
+    body: ParticleBody,
+    /// x velocity of each particle before this step's DEM step.
+    before: Option<Vec<f64>>,
+}
+
+const BUDGET_HEADER: &str =
+    "step,time_s,fluid_momentum_pa_s,particle_momentum_pa_s,inlet_pa,outlet_pa,\
+walls_pa,layer_pa,body_pa,hydrodynamic_pa,held_pa,contacts_pa,hydro_inlet_pa,hydro_outlet_pa,dp_pa,\
+flux_inlet_pa,flux_outlet_pa";
+const ACROSS_HEADER: &str =
+    "step,time_s,y_m,particles,area_fraction,particle_ux_m_per_s,fluid_ux_m_per_s";
+
+impl Budget {
+    pub fn open(dir: &Path, start_step: u64, body: ParticleBody) -> Self {
+        Self {
+            budget: CsvLog::open(dir, "budget.csv", BUDGET_HEADER, &[], start_step),
+            across: CsvLog::open(dir, "across.csv", ACROSS_HEADER, &[], start_step),
+            body,
+            before: None,
+        }
+    }
+
+    /// Call before the DEM step of a step that ends in a row.
+    pub fn before_dem(&mut self, engine: &mut dyn Engine) -> Result<()> {
+        self.before = engine
+            .particles()?
+            .map(|p| p.v.iter().map(|v| v[0]).collect());
+        Ok(())
+    }
+
+    /// The rows of the step just done (after `before_dem` when the particles moved).
+    pub fn record(&mut self, step: u64, engine: &mut dyn Engine, u: &Units) -> Result<()> {
+        use crate::cpu::fluid::{boundary_momentum, layer_momentum, wall_force};
+        let prm = *engine.params();
+        let (nx, ny) = (prm.nx as usize, prm.ny as usize);
+        let n = nx * ny;
+        let f = engine.f()?;
+        let moments = |c: usize| {
+            let rho: f64 = (0..Q).map(|i| f[i * n + c]).sum();
+            let jx: f64 = (0..Q).map(|i| CX[i] as f64 * f[i * n + c]).sum();
+            (rho, jx)
+        };
+        let fluid: f64 = (0..n).map(|c| moments(c).1).sum();
+        // relative to the reference pressure (rho = 1) on the two ends, which
+        // cancels between them
+        let [inlet, outlet] = boundary_momentum(&prm, &f);
+        let (inlet, outlet) = (inlet - ny as f64 / 3.0, outlet + ny as f64 / 3.0);
+        let walls: f64 = wall_force(&prm, &f).iter().sum();
+        let layer = layer_momentum(&prm, &f);
+        let mut body = prm.force_x * n as f64;
+        // the sections next to the ends: pressure and momentum flux
+        let section = |x: usize| {
+            let (mut p, mut flux) = (0.0, 0.0);
+            for y in 0..ny {
+                let (rho, jx) = moments(y * nx + x);
+                p += u.pressure(rho);
+                flux += jx * jx / rho;
+            }
+            (p / ny as f64, flux / ny as f64)
+        };
+        let (p_in, flux_in) = section(1.min(nx - 1));
+        let (p_out, flux_out) = section(nx.saturating_sub(2));
+        let (mut particle, mut hydro, mut held, mut contacts) = (0.0, 0.0, 0.0, 0.0);
+        let (mut hydro_in, mut hydro_out) = (0.0, 0.0);
+        let moved = self.before.take();
+        let particles = match moved {
+            Some(_) => engine.particles()?,
+            None => None,
+        };
+        if let (Some(p), Some(v0)) = (&particles, &moved) {
+            let g = self.body.gravity[0];
+            for (k, &v0) in v0.iter().enumerate() {
+                let fx = p.force[k][0];
+                hydro += fx;
+                let (x, r) = (p.x[k][0], p.radius[k]);
+                if x - r < 1.0 {
+                    hydro_in += fx;
+                }
+                if x + r > nx as f64 - 1.0 {
+                    hydro_out += fx;
+                }
+                if matches!(p.motion[k], Motion::Free) {
+                    let m = p.mass(k);
+                    let weight = if self.body.buoyancy {
+                        (p.density[k] - 1.0) * std::f64::consts::PI * r * r
+                    } else {
+                        m
+                    };
+                    particle += m * p.v[k][0];
+                    body += weight * g;
+                    contacts += m * (p.v[k][0] - v0) - fx - weight * g;
+                } else {
+                    held += fx;
+                }
+            }
+        }
+        // lattice force (momentum) per unit depth -> over the height H: Pa (Pa s)
+        let pa = |f_lb: f64| u.force(f_lb) / (ny as f64 * u.dx);
+        let pa_s = |p_lb: f64| pa(p_lb) * u.dt;
+        let stress = u.rho * u.dx * u.dx / (u.dt * u.dt);
+        let t = step as f64 * u.dt;
+        let row = [
+            pa_s(fluid),
+            pa_s(particle),
+            pa(inlet),
+            pa(outlet),
+            pa(walls),
+            pa(layer),
+            pa(body),
+            pa(hydro),
+            pa(held),
+            pa(contacts),
+            pa(hydro_in),
+            pa(hydro_out),
+            p_in - p_out,
+            flux_in * stress,
+            flux_out * stress,
+        ]
+        .iter()
+        .fold(format!("{step},{t:e}"), |s, v| s + &format!(",{v:e}"));
+        self.budget.push(&row);
+        if let Some(p) = particles.filter(|p| !p.is_empty()) {
+            let b = engine.solid_fraction()?;
+            let d = 2.0 * p.radius.iter().cloned().fold(0.0, f64::max);
+            let bands = ((ny as f64 / d.max(1.0)).floor() as usize).clamp(1, ny);
+            let band_of =
+                |y: f64| ((y / ny as f64 * bands as f64).floor().max(0.0) as usize).min(bands - 1);
+            let mut count = vec![0usize; bands];
+            let mut area = vec![0.0; bands];
+            let mut vx = vec![0.0; bands];
+            for k in 0..p.len() {
+                let j = band_of(p.x[k][1]);
+                count[j] += 1;
+                area[j] += std::f64::consts::PI * p.radius[k] * p.radius[k];
+                vx[j] += p.v[k][0];
+            }
+            let (mut wu, mut w) = (vec![0.0; bands], vec![0.0; bands]);
+            for y in 0..ny {
+                let j = band_of(y as f64 + 0.5);
+                for x in 0..nx {
+                    let c = y * nx + x;
+                    let (rho, jx) = moments(c);
+                    let fluid_fraction = 1.0 - b[c].min(1.0);
+                    wu[j] += fluid_fraction * jx / rho;
+                    w[j] += fluid_fraction;
+                }
+            }
+            for j in 0..bands {
+                let (lo, hi) = (
+                    (j * ny) as f64 / bands as f64,
+                    ((j + 1) * ny) as f64 / bands as f64,
+                );
+                let band_area = (hi - lo) * nx as f64;
+                let pu = if count[j] > 0 {
+                    vx[j] / count[j] as f64
+                } else {
+                    f64::NAN
+                };
+                let fu = if w[j] > 0.0 { wu[j] / w[j] } else { f64::NAN };
+                self.across.push(&format!(
+                    "{step},{t:e},{:e},{},{:e},{:e},{:e}",
+                    u.length(0.5 * (lo + hi)),
+                    count[j],
+                    area[j] / band_area,
+                    u.velocity(pu),
+                    u.velocity(fu)
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn unsaved(&self) -> usize {
+        self.budget.unsaved
+    }
+
+    pub fn save(&mut self) -> Result<()> {
+        self.budget.save()?;
+        self.across.save()
+    }
+}
