@@ -61,3 +61,31 @@ size_t psc_layout_dem_args(size_t *out, size_t cap) {
   PUT(offsetof(DemArgs, buoyancy));
   return k;
 }
+
+size_t psc_layout_psc_args(size_t *out, size_t cap) {
+  size_t k = 0;
+  PUT(sizeof(PscArgs));
+  PUT(offsetof(PscArgs, state));
+  PUT(offsetof(PscArgs, bbox));
+  PUT(offsetof(PscArgs, raw_count));
+  PUT(offsetof(PscArgs, raw_pid));
+  PUT(offsetof(PscArgs, raw_eps));
+  PUT(offsetof(PscArgs, ovf_n));
+  PUT(offsetof(PscArgs, ovf_cell));
+  PUT(offsetof(PscArgs, ovf_pid));
+  PUT(offsetof(PscArgs, ovf_eps));
+  PUT(offsetof(PscArgs, count));
+  PUT(offsetof(PscArgs, pid));
+  PUT(offsetof(PscArgs, eps));
+  PUT(offsetof(PscArgs, slot_force));
+  PUT(offsetof(PscArgs, force));
+  PUT(offsetof(PscArgs, torque));
+  PUT(offsetof(PscArgs, np));
+  PUT(offsetof(PscArgs, nx));
+  PUT(offsetof(PscArgs, ny));
+  PUT(offsetof(PscArgs, periodic));
+  PUT(offsetof(PscArgs, method));
+  PUT(offsetof(PscArgs, method_arg));
+  PUT(offsetof(PscArgs, ovf_cap));
+  return k;
+}

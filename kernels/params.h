@@ -142,4 +142,38 @@ typedef struct DemArgs {
   long long n, cap, nbx, nby, substeps, periodic, walls, contacts, buoyancy;
 } DemArgs;
 
+/* The PSC kernels (kernels/psc.cu psc_clear, map_solid_fraction, psc_finalize,
+ * psc_collide, stream_collide_psc, reduce_particle_forces): the particle states,
+ * the mapping's buffers, the per-particle sums and the scalars, each kernel
+ * reading what it needs; n = nx ny cells. The fluid's f, g, rho and u (f and g
+ * swap every step) and LbmParams stay arguments of their own. Filled for both
+ * engines by src/cuda/particles.rs (PscBuffers::args). The arrays of the
+ * lattice precision T (float or double, the kernel's suffix _f32 or _f64) are
+ * PSC_PTR(void), one struct for both precisions: the kernels cast them to T
+ * (psc.cu PscReal); the Rust side fills them from buffers of that T. */
+typedef struct PscArgs {
+  PSC_PTR(const ParticleState) state; /* np */
+  PSC_PTR(struct int4) bbox;  /* np: the particle's box (x0, y0, width, height), written by the mapping */
+  PSC_PTR(unsigned) raw_count; /* n: candidates per cell (map_solid_fraction's atomics) */
+  PSC_PTR(unsigned) raw_pid;   /* PSC_SLOTS n */
+  PSC_PTR(void) raw_eps;       /* PSC_SLOTS n, T */
+  PSC_PTR(unsigned) ovf_n;     /* 2: [0] entries of the mapping being built, [1] of the last finished one */
+  PSC_PTR(unsigned) ovf_cell;  /* ovf_cap: third and further candidates of a cell */
+  PSC_PTR(unsigned) ovf_pid;   /* ovf_cap */
+  PSC_PTR(void) ovf_eps;       /* ovf_cap, T */
+  PSC_PTR(unsigned char) count; /* n: final slots per cell */
+  PSC_PTR(unsigned) pid;        /* PSC_SLOTS n */
+  PSC_PTR(void) eps;            /* PSC_SLOTS n, T */
+  PSC_PTR(void) slot_force;     /* 3 PSC_SLOTS n, T: fx, fy, torque per cell slot */
+  PSC_PTR(double) force;        /* 2 np: per-particle sums */
+  PSC_PTR(double) torque;       /* np */
+  int32_t np;         /* particles (one block each) */
+  int32_t nx;
+  int32_t ny;
+  int32_t periodic;   /* 1: the particles' x wraps */
+  int32_t method;     /* FRACTION_* */
+  uint32_t method_arg; /* polygon sides or sub-samples per side */
+  uint32_t ovf_cap;
+} PscArgs;
+
 #endif

@@ -17,7 +17,11 @@
  * then, each step, psc_collide (the cell's slot-0 particle's block redoes the cell
  * from f with the PSC operator, writing f_next and per-slot force and torque) and
  * reduce_particle_forces (box cells in row-major order, a fixed assignment to
- * threads and a fixed shared-memory tree: no float atomics, bit-reproducible). */
+ * threads and a fixed shared-memory tree: no float atomics, bit-reproducible).
+ *
+ * Arguments: one struct of buffers and scalars, PscArgs, declared in params.h
+ * (mirrored by bindgen into src/params.rs); psc_collide and stream_collide_psc
+ * take the fluid's LbmParams and buffers besides. */
 #include "common.cuh"
 
 #define PSC_MIN_FRACTION 1e-14
@@ -317,42 +321,50 @@ __device__ __forceinline__ int wrap_x(int x, int nx) {
 
 /* ---- mapping ---- */
 
-extern "C" __global__ void psc_clear(const int4 *__restrict__ box, int np, int nx, unsigned *raw_count,
-                                     unsigned char *count, unsigned *ovf_n) {
+/* The arrays of PscArgs in the lattice precision T: declared void in params.h
+ * (one struct for both precisions), filled by the host from buffers of the T of
+ * the kernel's suffix. */
+template <typename T>
+struct PscReal {
+  T *raw_eps, *ovf_eps, *eps, *slot_force;
+  __device__ __forceinline__ explicit PscReal(const PscArgs &a)
+      : raw_eps(static_cast<T *>(a.raw_eps)), ovf_eps(static_cast<T *>(a.ovf_eps)), eps(static_cast<T *>(a.eps)),
+        slot_force(static_cast<T *>(a.slot_force)) {}
+};
+
+extern "C" __global__ void psc_clear(const PscArgs a) {
   const int p = blockIdx.x;
-  if (p >= np) return;
-  if (p == 0 && threadIdx.x == 0) *ovf_n = 0;
-  const int4 b = box[p];
+  if (p >= a.np) return;
+  if (p == 0 && threadIdx.x == 0) *a.ovf_n = 0;
+  const int4 b = a.bbox[p];
   const int cells = b.z * b.w;
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const int y = b.y + k / b.z;
-    const int x = wrap_x(b.x + k % b.z, nx);
-    const size_t c = size_t(y) * nx + x;
-    raw_count[c] = 0;
-    count[c] = 0;
+    const int x = wrap_x(b.x + k % b.z, a.nx);
+    const size_t c = size_t(y) * a.nx + x;
+    a.raw_count[c] = 0;
+    a.count[c] = 0;
   }
 }
 
 template <typename T>
-__device__ void map_solid_fraction_impl(const ParticleState *__restrict__ st, int np, int method, unsigned arg,
-                                        int nx, int ny, int periodic, int4 *box, unsigned char *count,
-                                        unsigned *raw_count, unsigned *raw_pid, T *raw_eps, unsigned *ovf_n,
-                                        unsigned ovf_cap, unsigned *ovf_cell, unsigned *ovf_pid, T *ovf_eps) {
+__device__ void map_solid_fraction_impl(const PscArgs &a) {
   __shared__ double2 verts[PSC_MAX_SIDES], edge[PSC_MAX_SIDES], inv[PSC_MAX_SIDES];
+  const PscReal<T> r(a);
   const int p = blockIdx.x;
-  if (p >= np) return;
+  if (p >= a.np) return;
   /* the final counts of the previous box (only psc_finalize, next, writes them) */
-  const int4 ob = box[p];
+  const int4 ob = a.bbox[p];
   for (int k = threadIdx.x; k < ob.z * ob.w; k += blockDim.x)
-    count[size_t(ob.y + k / ob.z) * nx + wrap_x(ob.x + k % ob.z, nx)] = 0;
+    a.count[size_t(ob.y + k / ob.z) * a.nx + wrap_x(ob.x + k % ob.z, a.nx)] = 0;
   __syncthreads();
-  const ParticleState s = st[p];
-  const int4 b = disk_box(s, nx, ny, periodic);
-  if (threadIdx.x == 0) box[p] = b;
+  const ParticleState s = a.state[p];
+  const int4 b = disk_box(s, a.nx, a.ny, a.periodic);
+  if (threadIdx.x == 0) a.bbox[p] = b;
   int nv = 0;
   double inner = 0.0;
-  if (method == FRACTION_POLYGON || method == FRACTION_POLYGON_SECTORS) {
-    nv = int(arg < 3 ? 3 : arg);
+  if (a.method == FRACTION_POLYGON || a.method == FRACTION_POLYGON_SECTORS) {
+    nv = int(a.method_arg < 3 ? 3 : a.method_arg);
     const double dphi = 2.0 * M_PI / double(nv);
     for (int k = threadIdx.x; k < nv; k += blockDim.x) {
       double sn, cs;
@@ -361,36 +373,36 @@ __device__ void map_solid_fraction_impl(const ParticleState *__restrict__ st, in
     }
     inner = s.radius * cos(M_PI / double(nv));
     __syncthreads();
-    if (method == FRACTION_POLYGON_SECTORS) {
+    if (a.method == FRACTION_POLYGON_SECTORS) {
       for (int k = threadIdx.x; k < nv; k += blockDim.x) {
-        const double2 a = verts[k], c = verts[(k + 1) % nv];
-        edge[k] = make_double2(c.x - a.x, c.y - a.y);
-        inv[k] = make_double2(1.0 / (c.x - a.x), 1.0 / (c.y - a.y));
+        const double2 v = verts[k], w = verts[(k + 1) % nv];
+        edge[k] = make_double2(w.x - v.x, w.y - v.y);
+        inv[k] = make_double2(1.0 / (w.x - v.x), 1.0 / (w.y - v.y));
       }
       __syncthreads();
     }
-  } else if (method == FRACTION_EXACT) {
+  } else if (a.method == FRACTION_EXACT) {
     inner = s.radius;
   }
   const int cells = b.z * b.w;
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const int y = b.y + k / b.z;
     const int xu = b.x + k % b.z;
-    const double e = cell_fraction(method, arg, verts, edge, inv, nv, inner, s.x, s.y, s.radius, double(xu),
-                                   double(y));
+    const double e = cell_fraction(a.method, a.method_arg, verts, edge, inv, nv, inner, s.x, s.y, s.radius,
+                                   double(xu), double(y));
     if (!(e >= PSC_MIN_FRACTION)) continue;
-    const int x = periodic ? wrap_x(xu, nx) : xu;
-    const size_t c = size_t(y) * nx + x;
-    const unsigned slot = atomicAdd(&raw_count[c], 1u);
+    const int x = a.periodic ? wrap_x(xu, a.nx) : xu;
+    const size_t c = size_t(y) * a.nx + x;
+    const unsigned slot = atomicAdd(&a.raw_count[c], 1u);
     if (slot < PSC_SLOTS) {
-      raw_pid[PSC_SLOTS * c + slot] = unsigned(p);
-      raw_eps[PSC_SLOTS * c + slot] = T(e);
+      a.raw_pid[PSC_SLOTS * c + slot] = unsigned(p);
+      r.raw_eps[PSC_SLOTS * c + slot] = T(e);
     } else {
-      const unsigned o = atomicAdd(ovf_n, 1u);
-      if (o < ovf_cap) {
-        ovf_cell[o] = unsigned(c);
-        ovf_pid[o] = unsigned(p);
-        ovf_eps[o] = T(e);
+      const unsigned o = atomicAdd(a.ovf_n, 1u);
+      if (o < a.ovf_cap) {
+        a.ovf_cell[o] = unsigned(c);
+        a.ovf_pid[o] = unsigned(p);
+        r.ovf_eps[o] = T(e);
       }
     }
   }
@@ -399,50 +411,47 @@ __device__ void map_solid_fraction_impl(const ParticleState *__restrict__ st, in
 /* Final slots of each covered cell, written by the block of the cell's lowest-id
  * candidate: candidates sorted by id, inserted with cpu::psc::map_solid_fraction's rule. */
 template <typename T>
-__device__ void psc_finalize_impl(const int4 *__restrict__ box, int np, int nx, const unsigned *__restrict__ raw_count,
-                                  const unsigned *__restrict__ raw_pid, const T *__restrict__ raw_eps,
-                                  unsigned *ovf_n, unsigned ovf_cap,
-                                  const unsigned *__restrict__ ovf_cell, const unsigned *__restrict__ ovf_pid,
-                                  const T *__restrict__ ovf_eps, unsigned char *count, unsigned *pid, T *eps) {
+__device__ void psc_finalize_impl(const PscArgs &a) {
+  const PscReal<T> r(a);
   const int p = blockIdx.x;
-  if (p >= np) return;
-  const int4 b = box[p];
+  if (p >= a.np) return;
+  const int4 b = a.bbox[p];
   const int cells = b.z * b.w;
-  const unsigned no = min(ovf_n[0], ovf_cap);
+  const unsigned no = min(a.ovf_n[0], a.ovf_cap);
   /* the entry count of this mapping, for the host's overflow check (ovf_n[0] is
    * zeroed by the reduction or psc_clear before the next mapping) */
-  if (p == 0 && threadIdx.x == 0) ovf_n[1] = ovf_n[0];
+  if (p == 0 && threadIdx.x == 0) a.ovf_n[1] = a.ovf_n[0];
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const int y = b.y + k / b.z;
-    const int x = wrap_x(b.x + k % b.z, nx);
-    const size_t c = size_t(y) * nx + x;
-    const unsigned rc = raw_count[c];
+    const int x = wrap_x(b.x + k % b.z, a.nx);
+    const size_t c = size_t(y) * a.nx + x;
+    const unsigned rc = a.raw_count[c];
     if (rc == 0) continue;
     unsigned cp[PSC_CAND];
     T ce[PSC_CAND];
     int nc = 0;
     for (unsigned s = 0; s < min(rc, unsigned(PSC_SLOTS)); s++) {
-      cp[nc] = raw_pid[PSC_SLOTS * c + s];
-      ce[nc] = raw_eps[PSC_SLOTS * c + s];
+      cp[nc] = a.raw_pid[PSC_SLOTS * c + s];
+      ce[nc] = r.raw_eps[PSC_SLOTS * c + s];
       nc++;
     }
     if (rc > PSC_SLOTS) {
       for (unsigned o = 0; o < no && nc < PSC_CAND; o++) {
-        if (ovf_cell[o] == unsigned(c)) {
-          cp[nc] = ovf_pid[o];
-          ce[nc] = ovf_eps[o];
+        if (a.ovf_cell[o] == unsigned(c)) {
+          cp[nc] = a.ovf_pid[o];
+          ce[nc] = r.ovf_eps[o];
           nc++;
         }
       }
     }
     unsigned lowest = cp[0];
-    for (int a = 1; a < nc; a++) lowest = min(lowest, cp[a]);
+    for (int i = 1; i < nc; i++) lowest = min(lowest, cp[i]);
     if (lowest != unsigned(p)) continue;
     /* sort by id */
-    for (int a = 1; a < nc; a++) {
-      const unsigned vp = cp[a];
-      const T ve = ce[a];
-      int q = a - 1;
+    for (int i = 1; i < nc; i++) {
+      const unsigned vp = cp[i];
+      const T ve = ce[i];
+      int q = i - 1;
       while (q >= 0 && cp[q] > vp) {
         cp[q + 1] = cp[q];
         ce[q + 1] = ce[q];
@@ -454,10 +463,10 @@ __device__ void psc_finalize_impl(const int4 *__restrict__ box, int np, int nx, 
     unsigned sp[PSC_SLOTS];
     T se[PSC_SLOTS];
     int ns = 0;
-    for (int a = 0; a < nc; a++) {
+    for (int i = 0; i < nc; i++) {
       if (ns < PSC_SLOTS) {
-        sp[ns] = cp[a];
-        se[ns] = ce[a];
+        sp[ns] = cp[i];
+        se[ns] = ce[i];
         ns++;
       } else {
         int smin = 0;
@@ -467,20 +476,20 @@ __device__ void psc_finalize_impl(const int4 *__restrict__ box, int np, int nx, 
             smin = s;
             emin = se[s];
           }
-        if (ce[a] > emin) {
+        if (ce[i] > emin) {
           for (int s = smin; s < PSC_SLOTS - 1; s++) {
             sp[s] = sp[s + 1];
             se[s] = se[s + 1];
           }
-          sp[PSC_SLOTS - 1] = cp[a];
-          se[PSC_SLOTS - 1] = ce[a];
+          sp[PSC_SLOTS - 1] = cp[i];
+          se[PSC_SLOTS - 1] = ce[i];
         }
       }
     }
-    count[c] = (unsigned char)ns;
+    a.count[c] = (unsigned char)ns;
     for (int s = 0; s < PSC_SLOTS; s++) {
-      pid[PSC_SLOTS * c + s] = s < ns ? sp[s] : 0xffffffffu;
-      eps[PSC_SLOTS * c + s] = s < ns ? se[s] : T(0);
+      a.pid[PSC_SLOTS * c + s] = s < ns ? sp[s] : 0xffffffffu;
+      r.eps[PSC_SLOTS * c + s] = s < ns ? se[s] : T(0);
     }
   }
 }
@@ -552,48 +561,45 @@ __device__ void psc_node(const Lp<T> &p, T tau, int weight, int op, const T fi[Q
  * stream_collide_psc). */
 template <typename T, typename I>
 __device__ __forceinline__ void psc_cell(const Lp<T> &p, const LbmParams &prm, const T *__restrict__ f,
-                                         T *__restrict__ g, const ParticleState *__restrict__ st, int periodic,
-                                         const unsigned *__restrict__ pid, const T *__restrict__ eps, T *slot_force,
-                                         int x, int y, I c, int kc, T fi[Q]) {
+                                         T *__restrict__ g, const PscArgs &a, int x, int y, I c, int kc, T fi[Q]) {
+  const PscReal<T> r(a);
   const I n = I(p.nx) * I(p.ny);
   pull_node<T, I>(p, f, x, y, fi);
   unsigned sp[PSC_SLOTS];
   T se[PSC_SLOTS];
   for (int s = 0; s < PSC_SLOTS; s++) {
-    sp[s] = pid[PSC_SLOTS * c + s];
-    se[s] = eps[PSC_SLOTS * c + s];
+    sp[s] = a.pid[PSC_SLOTS * c + s];
+    se[s] = r.eps[PSC_SLOTS * c + s];
   }
   T out[Q], forces[PSC_SLOTS][3];
   if (p.force)
-    psc_node<T, true>(p, T(prm.tau), prm.psc_weight, prm.psc_operator, fi, x, y, kc, sp, se, st, periodic, out,
-                      forces);
+    psc_node<T, true>(p, T(prm.tau), prm.psc_weight, prm.psc_operator, fi, x, y, kc, sp, se, a.state, a.periodic,
+                      out, forces);
   else
-    psc_node<T, false>(p, T(prm.tau), prm.psc_weight, prm.psc_operator, fi, x, y, kc, sp, se, st, periodic, out,
-                       forces);
+    psc_node<T, false>(p, T(prm.tau), prm.psc_weight, prm.psc_operator, fi, x, y, kc, sp, se, a.state, a.periodic,
+                       out, forces);
 #pragma unroll
   for (int i = 0; i < Q; i++) g[I(i) * n + c] = out[i];
   for (int s = 0; s < kc; s++)
-    for (int d = 0; d < 3; d++) slot_force[(PSC_SLOTS * c + I(s)) * 3 + d] = forces[s][d];
+    for (int d = 0; d < 3; d++) r.slot_force[(PSC_SLOTS * c + I(s)) * 3 + d] = forces[s][d];
 }
 
 template <typename T>
 __device__ void psc_collide_impl(const LbmParams &prm, const T *__restrict__ f, T *__restrict__ g,
-                                 const ParticleState *__restrict__ st, const int4 *__restrict__ box, int np,
-                                 int periodic, const unsigned char *__restrict__ count,
-                                 const unsigned *__restrict__ pid, const T *__restrict__ eps, T *slot_force) {
+                                 const PscArgs &a) {
   const Lp<T> p(prm);
   const int q = blockIdx.x;
-  if (q >= np) return;
-  const int4 b = box[q];
+  if (q >= a.np) return;
+  const int4 b = a.bbox[q];
   const int cells = b.z * b.w;
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const int y = b.y + k / b.z;
     const int x = wrap_x(b.x + k % b.z, p.nx);
     const uint64_t c = uint64_t(y) * p.nx + x;
-    const int kc = count[c];
-    if (kc == 0 || pid[PSC_SLOTS * c] != unsigned(q)) continue;
+    const int kc = a.count[c];
+    if (kc == 0 || a.pid[PSC_SLOTS * c] != unsigned(q)) continue;
     T fi[Q];
-    psc_cell<T, uint64_t>(p, prm, f, g, st, periodic, pid, eps, slot_force, x, y, c, kc, fi);
+    psc_cell<T, uint64_t>(p, prm, f, g, a, x, y, c, kc, fi);
   }
 }
 
@@ -606,18 +612,15 @@ __device__ void psc_collide_impl(const LbmParams &prm, const T *__restrict__ f, 
 template <typename T, typename I, bool FORCE>
 __device__ __forceinline__ void stream_collide_psc_row(const Lp<T> &p, const LbmParams &prm, const T *__restrict__ f,
                                                        T *__restrict__ g, T *__restrict__ rho_out,
-                                                       T *__restrict__ u_out, const ParticleState *__restrict__ st,
-                                                       int periodic, const unsigned char *__restrict__ count,
-                                                       const unsigned *__restrict__ pid, const T *__restrict__ eps,
-                                                       T *slot_force, int x, int y) {
+                                                       T *__restrict__ u_out, const PscArgs &a, int x, int y) {
   const I c = I(y) * I(p.nx) + I(x);
-  const int kc = count[c];
+  const int kc = a.count[c];
   if (kc == 0) {
     stream_collide_row<T, I, FORCE, false>(p, f, g, rho_out, u_out, x, y);
     return;
   }
   T fi[Q];
-  psc_cell<T, I>(p, prm, f, g, st, periodic, pid, eps, slot_force, x, y, c, kc, fi);
+  psc_cell<T, I>(p, prm, f, g, a, x, y, c, kc, fi);
   if (p.write_macro) {
     /* as stream_collide writes them: the fluid's rho and u from the same pull */
     T drho, rho, ux, uy;
@@ -630,20 +633,15 @@ __device__ __forceinline__ void stream_collide_psc_row(const Lp<T> &p, const Lbm
 
 template <typename T, typename I>
 __device__ void stream_collide_psc_impl(const LbmParams &prm, const T *__restrict__ f, T *__restrict__ g,
-                                        T *__restrict__ rho_out, T *__restrict__ u_out,
-                                        const ParticleState *__restrict__ st, int periodic,
-                                        const unsigned char *__restrict__ count, const unsigned *__restrict__ pid,
-                                        const T *__restrict__ eps, T *slot_force) {
+                                        T *__restrict__ rho_out, T *__restrict__ u_out, const PscArgs &a) {
   const Lp<T> p(prm);
   const int x = blockIdx.x * blockDim.x + threadIdx.x;
   if (x >= p.nx) return;
   for (int y = blockIdx.y; y < p.ny; y += gridDim.y) {
     if (p.force)
-      stream_collide_psc_row<T, I, true>(p, prm, f, g, rho_out, u_out, st, periodic, count, pid, eps, slot_force, x,
-                                         y);
+      stream_collide_psc_row<T, I, true>(p, prm, f, g, rho_out, u_out, a, x, y);
     else
-      stream_collide_psc_row<T, I, false>(p, prm, f, g, rho_out, u_out, st, periodic, count, pid, eps, slot_force,
-                                          x, y);
+      stream_collide_psc_row<T, I, false>(p, prm, f, g, rho_out, u_out, a, x, y);
   }
 }
 
@@ -652,30 +650,28 @@ __device__ void stream_collide_psc_impl(const LbmParams &prm, const T *__restric
 /* at most REDUCE_THREADS threads per block, a power of two (the tree below) */
 #define REDUCE_THREADS 256
 template <typename T>
-__device__ void reduce_particle_forces_impl(const int4 *__restrict__ box, int np, int nx,
-                                            const unsigned char *__restrict__ count, const unsigned *__restrict__ pid,
-                                            const T *__restrict__ slot_force, double *force, double *torque,
-                                            unsigned *raw_count, unsigned *ovf_n) {
+__device__ void reduce_particle_forces_impl(const PscArgs &a) {
   __shared__ double sh[3][REDUCE_THREADS];
+  const PscReal<T> r(a);
   const int q = blockIdx.x;
-  if (q >= np) return;
-  const int4 b = box[q];
+  if (q >= a.np) return;
+  const int4 b = a.bbox[q];
   const int cells = b.z * b.w;
   /* the raw slots were consumed by psc_finalize: clear them for the next mapping */
-  if (q == 0 && threadIdx.x == 0) ovf_n[0] = 0; /* psc_finalize published it in ovf_n[1] */
+  if (q == 0 && threadIdx.x == 0) a.ovf_n[0] = 0; /* psc_finalize published it in ovf_n[1] */
   double fx = 0.0, fy = 0.0, t = 0.0;
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const int y = b.y + k / b.z;
-    const int x = wrap_x(b.x + k % b.z, nx);
-    const size_t c = size_t(y) * nx + x;
-    raw_count[c] = 0;
-    const int kc = count[c];
+    const int x = wrap_x(b.x + k % b.z, a.nx);
+    const size_t c = size_t(y) * a.nx + x;
+    a.raw_count[c] = 0;
+    const int kc = a.count[c];
     for (int s = 0; s < kc; s++) {
-      if (pid[PSC_SLOTS * c + s] == unsigned(q)) {
+      if (a.pid[PSC_SLOTS * c + s] == unsigned(q)) {
         const size_t o = (PSC_SLOTS * c + s) * 3;
-        fx += double(slot_force[o]);
-        fy += double(slot_force[o + 1]);
-        t += double(slot_force[o + 2]);
+        fx += double(r.slot_force[o]);
+        fy += double(r.slot_force[o + 1]);
+        t += double(r.slot_force[o + 2]);
       }
     }
   }
@@ -692,44 +688,24 @@ __device__ void reduce_particle_forces_impl(const int4 *__restrict__ box, int np
     __syncthreads();
   }
   if (threadIdx.x == 0) {
-    force[2 * q] = sh[0][0];
-    force[2 * q + 1] = sh[1][0];
-    torque[q] = sh[2][0];
+    a.force[2 * q] = sh[0][0];
+    a.force[2 * q + 1] = sh[1][0];
+    a.torque[q] = sh[2][0];
   }
 }
 
-#define PSC_KERNELS(SUF, T)                                                                                      \
-  extern "C" __global__ void map_solid_fraction_##SUF(                                                          \
-      const ParticleState *st, int np, int method, unsigned arg, int nx, int ny, int periodic, int4 *box,       \
-      unsigned char *count, unsigned *raw_count, unsigned *raw_pid, T *raw_eps, unsigned *ovf_n, unsigned ovf_cap, \
-      unsigned *ovf_cell, unsigned *ovf_pid, T *ovf_eps) {                                                       \
-    map_solid_fraction_impl<T>(st, np, method, arg, nx, ny, periodic, box, count, raw_count, raw_pid, raw_eps,   \
-                               ovf_n, ovf_cap, ovf_cell, ovf_pid, ovf_eps);                                      \
-  }                                                                                                              \
-  extern "C" __global__ void psc_finalize_##SUF(const int4 *box, int np, int nx, const unsigned *raw_count,     \
-                                                const unsigned *raw_pid, const T *raw_eps, unsigned *ovf_n,       \
-                                                unsigned ovf_cap, const unsigned *ovf_cell,                       \
-                                                const unsigned *ovf_pid, const T *ovf_eps, unsigned char *count, \
-                                                unsigned *pid, T *eps) {                                          \
-    psc_finalize_impl<T>(box, np, nx, raw_count, raw_pid, raw_eps, ovf_n, ovf_cap, ovf_cell, ovf_pid, ovf_eps,   \
-                         count, pid, eps);                                                                       \
-  }                                                                                                              \
-  extern "C" __global__ void psc_collide_##SUF(const LbmParams p, const T *f, T *g, const ParticleState *st,    \
-                                               const int4 *box, int np, int periodic, const unsigned char *count, \
-                                               const unsigned *pid, const T *eps, T *slot_force) {                \
-    psc_collide_impl<T>(p, f, g, st, box, np, periodic, count, pid, eps, slot_force);                           \
-  }                                                                                                              \
-  extern "C" __global__ void __launch_bounds__(256, 3)                                                             \
-      stream_collide_psc_##SUF(const LbmParams p, const T *f, T *g, T *rho_out, T *u_out, const ParticleState *st, \
-                               int periodic, const unsigned char *count, const unsigned *pid, const T *eps,        \
-                               T *slot_force) {                                                                   \
-    stream_collide_psc_impl<T, uint32_t>(p, f, g, rho_out, u_out, st, periodic, count, pid, eps, slot_force);   \
-  }                                                                                                              \
-  extern "C" __global__ void __launch_bounds__(REDUCE_THREADS)                                                  \
-      reduce_particle_forces_##SUF(const int4 *box, int np, int nx, const unsigned char *count,                 \
-                                   const unsigned *pid, const T *slot_force, double *force, double *torque,       \
-                                   unsigned *raw_count, unsigned *ovf_n) {                                        \
-    reduce_particle_forces_impl<T>(box, np, nx, count, pid, slot_force, force, torque, raw_count, ovf_n);       \
+#define PSC_KERNELS(SUF, T)                                                                                         \
+  extern "C" __global__ void map_solid_fraction_##SUF(const PscArgs a) { map_solid_fraction_impl<T>(a); }           \
+  extern "C" __global__ void psc_finalize_##SUF(const PscArgs a) { psc_finalize_impl<T>(a); }                       \
+  extern "C" __global__ void psc_collide_##SUF(const LbmParams p, const T *f, T *g, const PscArgs a) {              \
+    psc_collide_impl<T>(p, f, g, a);                                                                                \
+  }                                                                                                                 \
+  extern "C" __global__ void __launch_bounds__(256, 3)                                                              \
+      stream_collide_psc_##SUF(const LbmParams p, const T *f, T *g, T *rho_out, T *u_out, const PscArgs a) {        \
+    stream_collide_psc_impl<T, uint32_t>(p, f, g, rho_out, u_out, a);                                               \
+  }                                                                                                                 \
+  extern "C" __global__ void __launch_bounds__(REDUCE_THREADS) reduce_particle_forces_##SUF(const PscArgs a) {      \
+    reduce_particle_forces_impl<T>(a);                                                                              \
   }
 PSC_KERNELS(f32, float)
 PSC_KERNELS(f64, double)

@@ -240,3 +240,57 @@ const _: () = {
     ["Offset of field: DemArgs::contacts"][::std::mem::offset_of!(DemArgs, contacts) - 440usize];
     ["Offset of field: DemArgs::buoyancy"][::std::mem::offset_of!(DemArgs, buoyancy) - 448usize];
 };
+#[repr(C)]
+#[derive(Debug, Default, Copy, Clone, PartialEq)]
+pub struct PscArgs {
+    pub state: u64,
+    pub bbox: u64,
+    pub raw_count: u64,
+    pub raw_pid: u64,
+    pub raw_eps: u64,
+    pub ovf_n: u64,
+    pub ovf_cell: u64,
+    pub ovf_pid: u64,
+    pub ovf_eps: u64,
+    pub count: u64,
+    pub pid: u64,
+    pub eps: u64,
+    pub slot_force: u64,
+    pub force: u64,
+    pub torque: u64,
+    pub np: i32,
+    pub nx: i32,
+    pub ny: i32,
+    pub periodic: i32,
+    pub method: i32,
+    pub method_arg: u32,
+    pub ovf_cap: u32,
+}
+#[allow(clippy::unnecessary_operation, clippy::identity_op)]
+const _: () = {
+    ["Size of PscArgs"][::std::mem::size_of::<PscArgs>() - 152usize];
+    ["Alignment of PscArgs"][::std::mem::align_of::<PscArgs>() - 8usize];
+    ["Offset of field: PscArgs::state"][::std::mem::offset_of!(PscArgs, state) - 0usize];
+    ["Offset of field: PscArgs::bbox"][::std::mem::offset_of!(PscArgs, bbox) - 8usize];
+    ["Offset of field: PscArgs::raw_count"][::std::mem::offset_of!(PscArgs, raw_count) - 16usize];
+    ["Offset of field: PscArgs::raw_pid"][::std::mem::offset_of!(PscArgs, raw_pid) - 24usize];
+    ["Offset of field: PscArgs::raw_eps"][::std::mem::offset_of!(PscArgs, raw_eps) - 32usize];
+    ["Offset of field: PscArgs::ovf_n"][::std::mem::offset_of!(PscArgs, ovf_n) - 40usize];
+    ["Offset of field: PscArgs::ovf_cell"][::std::mem::offset_of!(PscArgs, ovf_cell) - 48usize];
+    ["Offset of field: PscArgs::ovf_pid"][::std::mem::offset_of!(PscArgs, ovf_pid) - 56usize];
+    ["Offset of field: PscArgs::ovf_eps"][::std::mem::offset_of!(PscArgs, ovf_eps) - 64usize];
+    ["Offset of field: PscArgs::count"][::std::mem::offset_of!(PscArgs, count) - 72usize];
+    ["Offset of field: PscArgs::pid"][::std::mem::offset_of!(PscArgs, pid) - 80usize];
+    ["Offset of field: PscArgs::eps"][::std::mem::offset_of!(PscArgs, eps) - 88usize];
+    ["Offset of field: PscArgs::slot_force"][::std::mem::offset_of!(PscArgs, slot_force) - 96usize];
+    ["Offset of field: PscArgs::force"][::std::mem::offset_of!(PscArgs, force) - 104usize];
+    ["Offset of field: PscArgs::torque"][::std::mem::offset_of!(PscArgs, torque) - 112usize];
+    ["Offset of field: PscArgs::np"][::std::mem::offset_of!(PscArgs, np) - 120usize];
+    ["Offset of field: PscArgs::nx"][::std::mem::offset_of!(PscArgs, nx) - 124usize];
+    ["Offset of field: PscArgs::ny"][::std::mem::offset_of!(PscArgs, ny) - 128usize];
+    ["Offset of field: PscArgs::periodic"][::std::mem::offset_of!(PscArgs, periodic) - 132usize];
+    ["Offset of field: PscArgs::method"][::std::mem::offset_of!(PscArgs, method) - 136usize];
+    ["Offset of field: PscArgs::method_arg"]
+        [::std::mem::offset_of!(PscArgs, method_arg) - 140usize];
+    ["Offset of field: PscArgs::ovf_cap"][::std::mem::offset_of!(PscArgs, ovf_cap) - 144usize];
+};

@@ -35,7 +35,7 @@ fn bindings_match_header() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let generated = bindgen::Builder::default()
         .header(root.join("kernels/params.h").to_string_lossy())
-        .allowlist_type("LbmParams|ParticleState|DemArgs")
+        .allowlist_type("LbmParams|ParticleState|DemArgs|PscArgs")
         .clang_arg("-DPSC_LBM_BINDGEN")
         .allowlist_var(
             "PSC_.*|COLLISION_.*|BOUNDARY_.*|INLET_.*|FLAG_.*|FRACTION_.*|MOTION_.*|DRAG_.*",
@@ -65,6 +65,7 @@ extern "C" {
     fn psc_layout_lbm_params(out: *mut usize, cap: usize) -> usize;
     fn psc_layout_particle_state(out: *mut usize, cap: usize) -> usize;
     fn psc_layout_dem_args(out: *mut usize, cap: usize) -> usize;
+    fn psc_layout_psc_args(out: *mut usize, cap: usize) -> usize;
 }
 
 fn c_layout(f: unsafe extern "C" fn(*mut usize, usize) -> usize) -> Vec<usize> {
@@ -131,6 +132,34 @@ fn layout_matches_c_compiler() {
         offset_of!(DemArgs, buoyancy),
     ];
     assert_eq!(rust, c_layout(psc_layout_dem_args));
+    // PscArgs: every field (the pointers, void ones included, are the mirror's u64)
+    use psc_lbm::params::PscArgs;
+    let rust = vec![
+        size_of::<PscArgs>(),
+        offset_of!(PscArgs, state),
+        offset_of!(PscArgs, bbox),
+        offset_of!(PscArgs, raw_count),
+        offset_of!(PscArgs, raw_pid),
+        offset_of!(PscArgs, raw_eps),
+        offset_of!(PscArgs, ovf_n),
+        offset_of!(PscArgs, ovf_cell),
+        offset_of!(PscArgs, ovf_pid),
+        offset_of!(PscArgs, ovf_eps),
+        offset_of!(PscArgs, count),
+        offset_of!(PscArgs, pid),
+        offset_of!(PscArgs, eps),
+        offset_of!(PscArgs, slot_force),
+        offset_of!(PscArgs, force),
+        offset_of!(PscArgs, torque),
+        offset_of!(PscArgs, np),
+        offset_of!(PscArgs, nx),
+        offset_of!(PscArgs, ny),
+        offset_of!(PscArgs, periodic),
+        offset_of!(PscArgs, method),
+        offset_of!(PscArgs, method_arg),
+        offset_of!(PscArgs, ovf_cap),
+    ];
+    assert_eq!(rust, c_layout(psc_layout_psc_args));
 }
 
 fn main() {

@@ -30,43 +30,23 @@ FLUID(f32, float)
 FLUID(f64, double)
 
 /* one block of one thread per particle (the kernels loop over the box's cells) */
-extern "C" void host_psc_clear(const int4 *box, int np, int nx, unsigned *raw_count, unsigned char *count,
-                               unsigned *ovf_n) {
-  launch(dim(unsigned(np)), dim(1), psc_clear, box, np, nx, raw_count, count, ovf_n);
-}
-#define PSC(SUF, T)                                                                                          \
-  extern "C" void host_map_solid_fraction_##SUF(const ParticleState *st, int np, int method, unsigned arg,   \
-                                                int nx, int ny, int periodic, int4 *box, unsigned char *count, \
-                                                unsigned *raw_count, unsigned *raw_pid, T *raw_eps,          \
-                                                unsigned *ovf_n, unsigned ovf_cap, unsigned *ovf_cell,       \
-                                                unsigned *ovf_pid, T *ovf_eps) {                             \
-    launch(dim(unsigned(np)), dim(1), map_solid_fraction_##SUF, st, np, method, arg, nx, ny, periodic, box,  \
-           count, raw_count, raw_pid, raw_eps, ovf_n, ovf_cap, ovf_cell, ovf_pid, ovf_eps);                  \
-  }                                                                                                          \
-  extern "C" void host_psc_finalize_##SUF(const int4 *box, int np, int nx, const unsigned *raw_count,       \
-                                          const unsigned *raw_pid, const T *raw_eps, unsigned *ovf_n,         \
-                                          unsigned ovf_cap, const unsigned *ovf_cell, const unsigned *ovf_pid, \
-                                          const T *ovf_eps, unsigned char *count, unsigned *pid, T *eps) {    \
-    launch(dim(unsigned(np)), dim(1), psc_finalize_##SUF, box, np, nx, raw_count, raw_pid, raw_eps, ovf_n,   \
-           ovf_cap, ovf_cell, ovf_pid, ovf_eps, count, pid, eps);                                            \
-  }                                                                                                          \
-  extern "C" void host_psc_collide_##SUF(const LbmParams *p, const T *f, T *g, const ParticleState *st,     \
-                                         const int4 *box, int np, int periodic, const unsigned char *count,  \
-                                         const unsigned *pid, const T *eps, T *slot_force) {                 \
-    launch(dim(unsigned(np)), dim(1), psc_collide_##SUF, *p, f, g, st, box, np, periodic, count, pid, eps,   \
-           slot_force);                                                                                      \
-  }                                                                                                          \
-  extern "C" void host_stream_collide_psc_##SUF(const LbmParams *p, const T *f, T *g, T *rho, T *u,            \
-                                                const ParticleState *st, int periodic, const unsigned char *count, \
-                                                const unsigned *pid, const T *eps, T *slot_force) {           \
-    launch(dim(1, unsigned(p->ny)), dim(unsigned(p->nx)), stream_collide_psc_##SUF, *p, f, g, rho, u, st,       \
-           periodic, count, pid, eps, slot_force);                                                            \
-  }                                                                                                          \
-  extern "C" void host_reduce_particle_forces_##SUF(const int4 *box, int np, int nx, const unsigned char *count, \
-                                                    const unsigned *pid, const T *slot_force, double *force,  \
-                                                    double *torque, unsigned *raw_count, unsigned *ovf_n) {   \
-    launch(dim(unsigned(np)), dim(1), reduce_particle_forces_##SUF, box, np, nx, count, pid, slot_force,     \
-           force, torque, raw_count, ovf_n);                                                                 \
+extern "C" void host_psc_clear(const PscArgs *a) { launch(dim(unsigned(a->np)), dim(1), psc_clear, *a); }
+#define PSC(SUF, T)                                                                                        \
+  extern "C" void host_map_solid_fraction_##SUF(const PscArgs *a) {                                        \
+    launch(dim(unsigned(a->np)), dim(1), map_solid_fraction_##SUF, *a);                                    \
+  }                                                                                                        \
+  extern "C" void host_psc_finalize_##SUF(const PscArgs *a) {                                              \
+    launch(dim(unsigned(a->np)), dim(1), psc_finalize_##SUF, *a);                                          \
+  }                                                                                                        \
+  extern "C" void host_psc_collide_##SUF(const LbmParams *p, const T *f, T *g, const PscArgs *a) {         \
+    launch(dim(unsigned(a->np)), dim(1), psc_collide_##SUF, *p, f, g, *a);                                 \
+  }                                                                                                        \
+  extern "C" void host_stream_collide_psc_##SUF(const LbmParams *p, const T *f, T *g, T *rho, T *u,        \
+                                                const PscArgs *a) {                                        \
+    launch(dim(1, unsigned(p->ny)), dim(unsigned(p->nx)), stream_collide_psc_##SUF, *p, f, g, rho, u, *a); \
+  }                                                                                                        \
+  extern "C" void host_reduce_particle_forces_##SUF(const PscArgs *a) {                                    \
+    launch(dim(unsigned(a->np)), dim(1), reduce_particle_forces_##SUF, *a);                                \
   }
 PSC(f32, float)
 PSC(f64, double)

@@ -8,15 +8,14 @@
 //! at once, the index width, FMA contraction, the streams and events, the DEM's
 //! shared-memory staging; the parity tests on a card (tests/cuda_parity.rs) do.
 use super::dem::{history_of, particles_from, DemArgs, HostBuffers};
-use super::particles::{drag_law_code, kernel_method, OVERFLOW_CAP};
+use super::particles::{drag_law_code, kernel_method, PscBuffers, Store, OVERFLOW_CAP};
 use crate::engine::ParticleInit;
-use crate::params::{LbmParams, ParticleState, PSC_SLOTS};
+use crate::params::{LbmParams, ParticleState, PscArgs};
 use crate::particles::dem::{Domain, Particles};
 use crate::particles::geometry::SolidFractionMethod;
 use crate::particles::ParticleModel;
 use anyhow::{ensure, Result};
-
-const SLOTS: usize = PSC_SLOTS as usize;
+use cudarc::driver::{DeviceRepr, ValidAsZeroBits};
 
 /// Why the host kernels cannot run in a build without a C++ compiler.
 pub const NOT_BUILT: &str =
@@ -28,7 +27,7 @@ pub fn available() -> bool {
 }
 
 mod ffi {
-    use crate::params::{LbmParams, ParticleState};
+    use crate::params::{LbmParams, PscArgs};
     /// The C symbols of kernels/host/host.cpp, or stand-ins that panic in a
     /// build without them (never called: the wrappers check `available` first).
     macro_rules! import {
@@ -48,33 +47,14 @@ mod ffi {
                 fn $ab(p: *const LbmParams, f: *mut $t);
                 fn $fe(p: *const LbmParams, f: *mut $t);
                 fn $cs(rho: *const $t, u: *const $t, n: u64, lo: f64, hi: f64) -> u64;
-                fn $mp(
-                    st: *const ParticleState, np: i32, method: i32, arg: u32, nx: i32, ny: i32,
-                    periodic: i32, bbox: *mut [i32; 4], count: *mut u8, raw_count: *mut u32,
-                    raw_pid: *mut u32, raw_eps: *mut $t, ovf_n: *mut u32, ovf_cap: u32,
-                    ovf_cell: *mut u32, ovf_pid: *mut u32, ovf_eps: *mut $t
-                );
-                fn $fi(
-                    bbox: *const [i32; 4], np: i32, nx: i32, raw_count: *const u32,
-                    raw_pid: *const u32, raw_eps: *const $t, ovf_n: *mut u32, ovf_cap: u32,
-                    ovf_cell: *const u32, ovf_pid: *const u32, ovf_eps: *const $t,
-                    count: *mut u8, pid: *mut u32, eps: *mut $t
-                );
-                fn $pc(
-                    p: *const LbmParams, f: *const $t, g: *mut $t, st: *const ParticleState,
-                    bbox: *const [i32; 4], np: i32, periodic: i32, count: *const u8,
-                    pid: *const u32, eps: *const $t, slot_force: *mut $t
-                );
+                fn $mp(a: *const PscArgs);
+                fn $fi(a: *const PscArgs);
+                fn $pc(p: *const LbmParams, f: *const $t, g: *mut $t, a: *const PscArgs);
                 fn $sp(
                     p: *const LbmParams, f: *const $t, g: *mut $t, rho: *mut $t, u: *mut $t,
-                    st: *const ParticleState, periodic: i32, count: *const u8, pid: *const u32,
-                    eps: *const $t, slot_force: *mut $t
+                    a: *const PscArgs
                 );
-                fn $rd(
-                    bbox: *const [i32; 4], np: i32, nx: i32, count: *const u8, pid: *const u32,
-                    slot_force: *const $t, force: *mut f64, torque: *mut f64,
-                    raw_count: *mut u32, ovf_n: *mut u32
-                );
+                fn $rd(a: *const PscArgs);
             }
         };
     }
@@ -108,10 +88,7 @@ mod ffi {
             u: *const f64, rho: *const f64, nx: i64, ny: i64, periodic: i32, law: i32, cd: f64, nu: f64,
             n: i64, x: *const f64, v: *const f64, rad: *const f64, force: *mut f64, torque: *mut f64
         );
-        fn host_psc_clear(
-            bbox: *const [i32; 4], np: i32, nx: i32, raw_count: *mut u32, count: *mut u8,
-            ovf_n: *mut u32
-        );
+        fn host_psc_clear(a: *const PscArgs);
     }
 }
 
@@ -121,80 +98,12 @@ pub struct Kernels<T: 'static> {
     absorb: unsafe extern "C" fn(*const LbmParams, *mut T),
     fill_equilibrium: unsafe extern "C" fn(*const LbmParams, *mut T),
     check_stability: unsafe extern "C" fn(*const T, *const T, u64, f64, f64) -> u64,
-    map_solid_fraction: unsafe extern "C" fn(
-        *const ParticleState,
-        i32,
-        i32,
-        u32,
-        i32,
-        i32,
-        i32,
-        *mut [i32; 4],
-        *mut u8,
-        *mut u32,
-        *mut u32,
-        *mut T,
-        *mut u32,
-        u32,
-        *mut u32,
-        *mut u32,
-        *mut T,
-    ),
-    psc_finalize: unsafe extern "C" fn(
-        *const [i32; 4],
-        i32,
-        i32,
-        *const u32,
-        *const u32,
-        *const T,
-        *mut u32,
-        u32,
-        *const u32,
-        *const u32,
-        *const T,
-        *mut u8,
-        *mut u32,
-        *mut T,
-    ),
-    psc_collide: unsafe extern "C" fn(
-        *const LbmParams,
-        *const T,
-        *mut T,
-        *const ParticleState,
-        *const [i32; 4],
-        i32,
-        i32,
-        *const u8,
-        *const u32,
-        *const T,
-        *mut T,
-    ),
-    #[allow(clippy::type_complexity)]
-    stream_collide_psc: unsafe extern "C" fn(
-        *const LbmParams,
-        *const T,
-        *mut T,
-        *mut T,
-        *mut T,
-        *const ParticleState,
-        i32,
-        *const u8,
-        *const u32,
-        *const T,
-        *mut T,
-    ),
-    reduce_particle_forces: unsafe extern "C" fn(
-        *const [i32; 4],
-        i32,
-        i32,
-        *const u8,
-        *const u32,
-        *const T,
-        *mut f64,
-        *mut f64,
-        *mut u32,
-        *mut u32,
-    ),
+    map_solid_fraction: unsafe extern "C" fn(*const PscArgs),
+    psc_finalize: unsafe extern "C" fn(*const PscArgs),
+    psc_collide: unsafe extern "C" fn(*const LbmParams, *const T, *mut T, *const PscArgs),
+    stream_collide_psc:
+        unsafe extern "C" fn(*const LbmParams, *const T, *mut T, *mut T, *mut T, *const PscArgs),
+    reduce_particle_forces: unsafe extern "C" fn(*const PscArgs),
 }
 
 /// A precision the host-compiled kernels exist in.
@@ -314,32 +223,45 @@ pub fn check_stability<T: HostReal>(rho: &[T], u: &[T], range: [f64; 2]) -> Resu
     Ok((c != u64::MAX).then_some(c))
 }
 
+/// Host memory as the store of the PSC buffers: vectors, whose addresses the
+/// host-compiled kernels get.
+pub struct Host;
+
+impl Store for Host {
+    type Buf<E> = Vec<E>;
+    fn zeros<E: DeviceRepr + ValidAsZeroBits + Clone + Default>(
+        &self,
+        len: usize,
+        _what: &str,
+    ) -> Result<Vec<E>> {
+        Ok(vec![E::default(); len])
+    }
+    fn addr<E>(&self, b: &mut Vec<E>) -> u64 {
+        b.as_mut_ptr() as u64
+    }
+}
+
 /// The PSC buffers of the CUDA engine (src/cuda/particles.rs) in host memory, and
 /// its launch sequence: psc_clear (when needed), map_solid_fraction,
-/// psc_finalize; psc_collide after stream_collide; reduce_particle_forces.
+/// psc_finalize; psc_collide after stream_collide; reduce_particle_forces. The
+/// buffers are read through `Deref`: the final slots `count`, `pid` and `eps`
+/// (the CPU's `PscMap`), `slot_force`, and after `reduce_particle_forces` the
+/// per-particle `force` (2 np) and `torque` (np).
 pub struct HostPsc<T> {
-    nx: i32,
-    ny: i32,
-    periodic: i32,
+    b: PscBuffers<Host, T>,
+    /// The lattice the buffers were made for.
+    lattice: LbmParams,
+    periodic: bool,
     method: (i32, u32),
     np: usize,
-    bbox: Vec<[i32; 4]>,
-    raw_count: Vec<u32>,
-    raw_pid: Vec<u32>,
-    raw_eps: Vec<T>,
-    ovf_n: [u32; 2],
-    ovf_cell: Vec<u32>,
-    ovf_pid: Vec<u32>,
-    ovf_eps: Vec<T>,
-    /// Final slots (the CPU's `PscMap::count`, `pid`, `eps`).
-    pub count: Vec<u8>,
-    pub pid: Vec<u32>,
-    pub eps: Vec<T>,
-    pub slot_force: Vec<T>,
-    /// Per-particle force (2 np) and torque (np) after `reduce_particle_forces`.
-    pub force: Vec<f64>,
-    pub torque: Vec<f64>,
     raw_clean: bool,
+}
+
+impl<T> std::ops::Deref for HostPsc<T> {
+    type Target = PscBuffers<Host, T>;
+    fn deref(&self) -> &Self::Target {
+        &self.b
+    }
 }
 
 impl<T: HostReal> HostPsc<T> {
@@ -353,35 +275,36 @@ impl<T: HostReal> HostPsc<T> {
         periodic_x: bool,
     ) -> Result<Self> {
         ensure!(available(), NOT_BUILT);
-        let n = cells(p);
         Ok(Self {
-            nx: p.nx,
-            ny: p.ny,
-            periodic: periodic_x as i32,
+            b: PscBuffers::new(&Host, cells(p), np)?,
+            lattice: *p,
+            periodic: periodic_x,
             method: kernel_method(method, polygon_mirror)?,
             np,
-            bbox: vec![[0; 4]; np],
-            raw_count: vec![0; n],
-            raw_pid: vec![0; SLOTS * n],
-            raw_eps: vec![T::default(); SLOTS * n],
-            ovf_n: [0; 2],
-            ovf_cell: vec![0; OVERFLOW_CAP],
-            ovf_pid: vec![0; OVERFLOW_CAP],
-            ovf_eps: vec![T::default(); OVERFLOW_CAP],
-            count: vec![0; n],
-            pid: vec![0; SLOTS * n],
-            eps: vec![T::default(); SLOTS * n],
-            slot_force: vec![T::default(); 3 * SLOTS * n],
-            force: vec![0.0; 2 * np],
-            torque: vec![0.0; np],
             raw_clean: true,
         })
+    }
+
+    /// The kernels' arguments (the engine's filling, with host addresses), with
+    /// the particle states `st` copied in where given.
+    fn args(&mut self, st: Option<&[ParticleState]>) -> PscArgs {
+        if let Some(st) = st {
+            self.b.state.copy_from_slice(st);
+        }
+        self.b.args(
+            &Host,
+            &self.lattice,
+            self.np,
+            self.method,
+            self.periodic,
+            None,
+        )
     }
 
     /// Entries of the last mapping in the overflow list (third and further
     /// particles reaching a cell).
     pub fn overflow_entries(&self) -> u32 {
-        self.ovf_n[1]
+        self.b.ovf_n[1]
     }
 
     pub fn map_solid_fraction(&mut self, st: &[ParticleState]) -> Result<()> {
@@ -391,62 +314,27 @@ impl<T: HostReal> HostPsc<T> {
             st.len(),
             self.np
         );
-        let np = self.np as i32;
+        let a = self.args(Some(st));
         // SAFETY: every buffer was sized in `new` for this lattice and particle count
         unsafe {
             if !self.raw_clean {
-                ffi::host_psc_clear(
-                    self.bbox.as_ptr(),
-                    np,
-                    self.nx,
-                    self.raw_count.as_mut_ptr(),
-                    self.count.as_mut_ptr(),
-                    self.ovf_n.as_mut_ptr(),
-                );
+                ffi::host_psc_clear(&a);
             }
-            (T::KERNELS.map_solid_fraction)(
-                st.as_ptr(),
-                np,
-                self.method.0,
-                self.method.1,
-                self.nx,
-                self.ny,
-                self.periodic,
-                self.bbox.as_mut_ptr(),
-                self.count.as_mut_ptr(),
-                self.raw_count.as_mut_ptr(),
-                self.raw_pid.as_mut_ptr(),
-                self.raw_eps.as_mut_ptr(),
-                self.ovf_n.as_mut_ptr(),
-                OVERFLOW_CAP as u32,
-                self.ovf_cell.as_mut_ptr(),
-                self.ovf_pid.as_mut_ptr(),
-                self.ovf_eps.as_mut_ptr(),
-            );
-            (T::KERNELS.psc_finalize)(
-                self.bbox.as_ptr(),
-                np,
-                self.nx,
-                self.raw_count.as_ptr(),
-                self.raw_pid.as_ptr(),
-                self.raw_eps.as_ptr(),
-                self.ovf_n.as_mut_ptr(),
-                OVERFLOW_CAP as u32,
-                self.ovf_cell.as_ptr(),
-                self.ovf_pid.as_ptr(),
-                self.ovf_eps.as_ptr(),
-                self.count.as_mut_ptr(),
-                self.pid.as_mut_ptr(),
-                self.eps.as_mut_ptr(),
-            );
+            (T::KERNELS.map_solid_fraction)(&a);
+            (T::KERNELS.psc_finalize)(&a);
         }
         self.raw_clean = false;
         ensure!(
-            self.ovf_n[1] as usize <= OVERFLOW_CAP,
+            self.b.ovf_n[1] as usize <= OVERFLOW_CAP,
             "{} overflow entries, more than the list holds ({OVERFLOW_CAP})",
-            self.ovf_n[1]
+            self.b.ovf_n[1]
         );
         Ok(())
+    }
+
+    /// Whether `p` is the lattice of the buffers and `st` holds every particle.
+    fn fits(&self, p: &LbmParams, st: &[ParticleState]) -> bool {
+        st.len() == self.np && p.nx == self.lattice.nx && p.ny == self.lattice.ny
     }
 
     /// The kernel `psc_collide`: the covered cells of `g` redone from `f`.
@@ -459,29 +347,12 @@ impl<T: HostReal> HostPsc<T> {
     ) -> Result<()> {
         let n = cells(p);
         ensure!(
-            f.len() == 9 * n
-                && g.len() == 9 * n
-                && st.len() == self.np
-                && p.nx == self.nx
-                && p.ny == self.ny,
+            f.len() == 9 * n && g.len() == 9 * n && self.fits(p, st),
             "psc_collide: buffers or particles of the wrong size"
         );
+        let a = self.args(Some(st));
         // SAFETY: sizes checked
-        unsafe {
-            (T::KERNELS.psc_collide)(
-                p,
-                f.as_ptr(),
-                g.as_mut_ptr(),
-                st.as_ptr(),
-                self.bbox.as_ptr(),
-                self.np as i32,
-                self.periodic,
-                self.count.as_ptr(),
-                self.pid.as_ptr(),
-                self.eps.as_ptr(),
-                self.slot_force.as_mut_ptr(),
-            )
-        };
+        unsafe { (T::KERNELS.psc_collide)(p, f.as_ptr(), g.as_mut_ptr(), &a) };
         Ok(())
     }
 
@@ -503,11 +374,10 @@ impl<T: HostReal> HostPsc<T> {
                 && g.len() == 9 * n
                 && rho.len() == n
                 && u.len() == 2 * n
-                && st.len() == self.np
-                && p.nx == self.nx
-                && p.ny == self.ny,
+                && self.fits(p, st),
             "stream_collide_psc: buffers or particles of the wrong size"
         );
+        let a = self.args(Some(st));
         // SAFETY: sizes checked
         unsafe {
             (T::KERNELS.stream_collide_psc)(
@@ -516,12 +386,7 @@ impl<T: HostReal> HostPsc<T> {
                 g.as_mut_ptr(),
                 rho.as_mut_ptr(),
                 u.as_mut_ptr(),
-                st.as_ptr(),
-                self.periodic,
-                self.count.as_ptr(),
-                self.pid.as_ptr(),
-                self.eps.as_ptr(),
-                self.slot_force.as_mut_ptr(),
+                &a,
             )
         };
         Ok(())
@@ -529,21 +394,9 @@ impl<T: HostReal> HostPsc<T> {
 
     /// The kernel `reduce_particle_forces` into `force` and `torque`.
     pub fn reduce_particle_forces(&mut self) {
+        let a = self.args(None);
         // SAFETY: every buffer was sized in `new`
-        unsafe {
-            (T::KERNELS.reduce_particle_forces)(
-                self.bbox.as_ptr(),
-                self.np as i32,
-                self.nx,
-                self.count.as_ptr(),
-                self.pid.as_ptr(),
-                self.slot_force.as_ptr(),
-                self.force.as_mut_ptr(),
-                self.torque.as_mut_ptr(),
-                self.raw_count.as_mut_ptr(),
-                self.ovf_n.as_mut_ptr(),
-            )
-        };
+        unsafe { (T::KERNELS.reduce_particle_forces)(&a) };
         self.raw_clean = true;
     }
 }

@@ -105,6 +105,7 @@ pub fn unstore<T: Real>(mut stored: Vec<f64>) -> Vec<f64> {
 // copied as the kernels declare them.
 unsafe impl DeviceRepr for crate::params::LbmParams {}
 unsafe impl DeviceRepr for crate::params::ParticleState {}
+unsafe impl DeviceRepr for crate::params::PscArgs {}
 unsafe impl ValidAsZeroBits for crate::params::ParticleState {}
 
 /// Runs a driver call that may panic when no driver library is present

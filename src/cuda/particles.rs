@@ -5,20 +5,27 @@
 //! host with the CPU reference code (`particles::dem::Dem`, `particles::drag`):
 //! then the device reads the host particles as `ParticleState` before each
 //! mapping and the reduced forces come back every step.
+//!
+//! The PSC kernels' arguments, `PscArgs` (kernels/params.h), are filled here for
+//! both engines ([`PscBuffers::args`]): with device addresses for the engine, and
+//! with host ones for the host-compiled kernels (cuda::host::HostPsc).
 use super::dem::GpuDem;
 use super::engine::{Ctx, CudaEngine, CudaOptions};
 use super::Real;
 use crate::cpu::particle_states;
 use crate::engine::ParticleInit;
 use crate::params::{
-    ParticleState, BOUNDARY_X_PERIODIC, DRAG_CONSTANT, DRAG_SCHILLER_NAUMANN, DRAG_STOKES,
-    FRACTION_EXACT, FRACTION_POLYGON, FRACTION_POLYGON_SECTORS, FRACTION_SUPERSAMPLE, PSC_SLOTS,
+    LbmParams, ParticleState, PscArgs, BOUNDARY_X_PERIODIC, DRAG_CONSTANT, DRAG_SCHILLER_NAUMANN,
+    DRAG_STOKES, FRACTION_EXACT, FRACTION_POLYGON, FRACTION_POLYGON_SECTORS, FRACTION_SUPERSAMPLE,
+    PSC_SLOTS,
 };
 use crate::particles::dem::{Dem, Domain, Particles};
 use crate::particles::geometry::SolidFractionMethod;
 use crate::particles::{drag, ParticleModel};
 use anyhow::{bail, Result};
-use cudarc::driver::{CudaSlice, CudaStream, LaunchConfig, PushKernelArg};
+use cudarc::driver::{
+    CudaSlice, CudaStream, DevicePtrMut, DeviceRepr, LaunchConfig, PushKernelArg, ValidAsZeroBits,
+};
 use std::sync::Arc;
 
 const SLOTS: usize = PSC_SLOTS as usize;
@@ -77,6 +84,127 @@ pub(crate) fn kernel_method(
     })
 }
 
+/// Where the PSC kernels' buffers live: on the device (the engine's stream, cudarc
+/// slices) or in host memory (cuda::host::Host, vectors for the host-compiled
+/// kernels).
+pub trait Store {
+    type Buf<E>;
+    /// `len` zeros.
+    fn zeros<E: DeviceRepr + ValidAsZeroBits + Clone + Default>(
+        &self,
+        len: usize,
+        what: &str,
+    ) -> Result<Self::Buf<E>>;
+    /// The address the kernels get.
+    fn addr<E>(&self, b: &mut Self::Buf<E>) -> u64;
+}
+
+impl Store for Arc<CudaStream> {
+    type Buf<E> = CudaSlice<E>;
+    fn zeros<E: DeviceRepr + ValidAsZeroBits + Clone + Default>(
+        &self,
+        len: usize,
+        what: &str,
+    ) -> Result<CudaSlice<E>> {
+        self.alloc_zeros::<E>(len).cx(what)
+    }
+    fn addr<E>(&self, b: &mut CudaSlice<E>) -> u64 {
+        let (p, _sync) = b.device_ptr_mut(self);
+        p
+    }
+}
+
+/// The buffers of the PSC kernels (kernels/params.h `PscArgs`) in store `S`, with
+/// T the lattice precision.
+pub struct PscBuffers<S: Store, T> {
+    /// Particle states the mapping and the collision read (np).
+    pub state: S::Buf<ParticleState>,
+    /// Each particle's box (x0, y0, width, height), written by the mapping.
+    pub bbox: S::Buf<[i32; 4]>,
+    pub raw_count: S::Buf<u32>,
+    pub raw_pid: S::Buf<u32>,
+    pub raw_eps: S::Buf<T>,
+    /// [0]: entries of the mapping being built; [1]: of the last finished one.
+    pub ovf_n: S::Buf<u32>,
+    pub ovf_cell: S::Buf<u32>,
+    pub ovf_pid: S::Buf<u32>,
+    pub ovf_eps: S::Buf<T>,
+    /// Final slots (the CPU's `PscMap::count`, `pid`, `eps`).
+    pub count: S::Buf<u8>,
+    pub pid: S::Buf<u32>,
+    pub eps: S::Buf<T>,
+    pub slot_force: S::Buf<T>,
+    /// Per-particle force (2 np) and torque (np) after `reduce_particle_forces`.
+    pub force: S::Buf<f64>,
+    pub torque: S::Buf<f64>,
+}
+
+impl<S: Store, T: Real> PscBuffers<S, T> {
+    /// Zeros for `np` particles on a lattice of `n` cells.
+    pub fn new(s: &S, n: usize, np: usize) -> Result<Self> {
+        let m = "PSC map";
+        Ok(Self {
+            state: s.zeros(np, "particles")?,
+            bbox: s.zeros(np, "particles")?,
+            raw_count: s.zeros(n, m)?,
+            raw_pid: s.zeros(SLOTS * n, m)?,
+            raw_eps: s.zeros(SLOTS * n, m)?,
+            ovf_n: s.zeros(2, m)?,
+            ovf_cell: s.zeros(OVERFLOW_CAP, m)?,
+            ovf_pid: s.zeros(OVERFLOW_CAP, m)?,
+            ovf_eps: s.zeros(OVERFLOW_CAP, m)?,
+            count: s.zeros(n, m)?,
+            pid: s.zeros(SLOTS * n, m)?,
+            eps: s.zeros(SLOTS * n, m)?,
+            slot_force: s.zeros(3 * SLOTS * n, "PSC forces")?,
+            force: s.zeros(2 * np, "particle forces")?,
+            torque: s.zeros(np, "particle forces")?,
+        })
+    }
+
+    /// The PSC kernels' arguments: the addresses of these buffers in `s`, `np`
+    /// particles on the lattice of `p`, the kernels' solid-fraction `method`
+    /// ([`kernel_method`]) and whether the particles' x wraps. The per-particle
+    /// sums go to `sums` (force, torque addresses: the device DEM's held
+    /// hydrodynamic force) where given, else to `force` and `torque`.
+    pub fn args(
+        &mut self,
+        s: &S,
+        p: &LbmParams,
+        np: usize,
+        method: (i32, u32),
+        periodic: bool,
+        sums: Option<(u64, u64)>,
+    ) -> PscArgs {
+        let (force, torque) =
+            sums.unwrap_or_else(|| (s.addr(&mut self.force), s.addr(&mut self.torque)));
+        PscArgs {
+            state: s.addr(&mut self.state),
+            bbox: s.addr(&mut self.bbox),
+            raw_count: s.addr(&mut self.raw_count),
+            raw_pid: s.addr(&mut self.raw_pid),
+            raw_eps: s.addr(&mut self.raw_eps),
+            ovf_n: s.addr(&mut self.ovf_n),
+            ovf_cell: s.addr(&mut self.ovf_cell),
+            ovf_pid: s.addr(&mut self.ovf_pid),
+            ovf_eps: s.addr(&mut self.ovf_eps),
+            count: s.addr(&mut self.count),
+            pid: s.addr(&mut self.pid),
+            eps: s.addr(&mut self.eps),
+            slot_force: s.addr(&mut self.slot_force),
+            force,
+            torque,
+            np: np as i32,
+            nx: p.nx,
+            ny: p.ny,
+            periodic: periodic as i32,
+            method: method.0,
+            method_arg: method.1,
+            ovf_cap: OVERFLOW_CAP as u32,
+        }
+    }
+}
+
 pub(crate) struct GpuParticles<T: Real> {
     pub particles: Particles,
     pub model: ParticleModel,
@@ -84,22 +212,11 @@ pub(crate) struct GpuParticles<T: Real> {
     pub frozen_u: Option<Vec<f64>>,
     pub frozen_rho: Option<Vec<f64>>,
     states: Vec<ParticleState>,
-    state: CudaSlice<ParticleState>,
-    bbox: CudaSlice<[i32; 4]>,
-    raw_count: CudaSlice<u32>,
-    raw_pid: CudaSlice<u32>,
-    raw_eps: CudaSlice<T>,
-    ovf_n: CudaSlice<u32>,
-    ovf_cell: CudaSlice<u32>,
-    ovf_pid: CudaSlice<u32>,
-    ovf_eps: CudaSlice<T>,
-    count: CudaSlice<u8>,
-    pid: CudaSlice<u32>,
-    eps: CudaSlice<T>,
-    slot_force: CudaSlice<T>,
-    force: CudaSlice<f64>,
-    torque: CudaSlice<f64>,
-    method: (i32, u32),
+    /// The PSC buffers on the device.
+    b: PscBuffers<Arc<CudaStream>, T>,
+    /// The PSC kernels' arguments (device addresses of `b`, or of the GPU DEM's
+    /// hydrodynamic force for the sums).
+    args: PscArgs,
     /// Threads per block of the per-particle kernels (`part_threads`).
     threads: u32,
     mapped: bool,
@@ -126,7 +243,7 @@ impl<T: Real> GpuParticles<T> {
         stream: &Arc<CudaStream>,
         pi: ParticleInit,
         n: usize,
-        p: crate::params::LbmParams,
+        p: LbmParams,
         opts: CudaOptions,
     ) -> Result<Self> {
         let method = kernel_method(pi.model.method, opts.polygon_mirror)?;
@@ -136,8 +253,7 @@ impl<T: Real> GpuParticles<T> {
         if !pi.dem_history.is_empty() {
             dem.set_history(&pi.dem_history);
         }
-        let z = |len: usize, what: &str| stream.alloc_zeros::<u32>(len).cx(what);
-        let gpu = if opts.host_dem {
+        let mut gpu = if opts.host_dem {
             None
         } else {
             let d = Domain {
@@ -151,30 +267,23 @@ impl<T: Real> GpuParticles<T> {
         let mut states = Vec::with_capacity(np);
         particle_states(&pi.particles, &mut states);
         states.resize(np, ParticleState::default());
+        let mut b = PscBuffers::new(stream, n, np)?;
+        stream.memcpy_htod(&states, &mut b.state).cx("particles")?;
+        // the DEM on the device holds the hydrodynamic force the reduction writes
+        let sums = gpu
+            .as_mut()
+            .map(|g| (stream.addr(&mut g.b.hforce), stream.addr(&mut g.b.htorque)));
+        let periodic = p.boundary_x == BOUNDARY_X_PERIODIC;
+        let args = b.args(stream, &p, pi.particles.len(), method, periodic, sums);
         Ok(Self {
-            state: stream.clone_htod(&states).cx("particles")?,
             states,
-            bbox: stream.alloc_zeros::<[i32; 4]>(np).cx("particles")?,
-            raw_count: z(n, "PSC map")?,
-            raw_pid: z(SLOTS * n, "PSC map")?,
-            raw_eps: stream.alloc_zeros::<T>(SLOTS * n).cx("PSC map")?,
-            // [0]: entries of the mapping being built; [1]: of the last finished one
-            ovf_n: z(2, "PSC map")?,
-            ovf_cell: z(OVERFLOW_CAP, "PSC map")?,
-            ovf_pid: z(OVERFLOW_CAP, "PSC map")?,
-            ovf_eps: stream.alloc_zeros::<T>(OVERFLOW_CAP).cx("PSC map")?,
-            count: stream.alloc_zeros::<u8>(n).cx("PSC map")?,
-            pid: z(SLOTS * n, "PSC map")?,
-            eps: stream.alloc_zeros::<T>(SLOTS * n).cx("PSC map")?,
-            slot_force: stream.alloc_zeros::<T>(3 * SLOTS * n).cx("PSC forces")?,
-            force: stream.alloc_zeros::<f64>(2 * np).cx("particle forces")?,
-            torque: stream.alloc_zeros::<f64>(np).cx("particle forces")?,
+            b,
+            args,
             particles: pi.particles,
             model: pi.model,
             dem,
             frozen_u: pi.frozen_u,
             frozen_rho: pi.frozen_rho,
-            method,
             threads,
             mapped: false,
             raw_clean: true,
@@ -214,8 +323,6 @@ impl<T: Real> CudaEngine<T> {
 
     /// `psc_clear`, `map_solid_fraction`, `psc_finalize` kernels.
     pub(crate) fn map_solid_fraction_impl(&mut self) -> Result<()> {
-        let (nx, ny) = (self.params.nx, self.params.ny);
-        let periodic = self.periodic_x() as i32;
         if self.parts.is_none() {
             return Ok(());
         }
@@ -230,68 +337,33 @@ impl<T: Real> CudaEngine<T> {
         if cp.gpu.is_none() {
             particle_states(&cp.particles, &mut cp.states);
             self.pstream
-                .memcpy_htod(&cp.states, &mut cp.state)
+                .memcpy_htod(&cp.states, &mut cp.b.state)
                 .cx("uploading particle states")?;
         }
         let cfg = per_particle(np, cp.threads);
-        let npi = np as i32;
+        let a = &cp.args;
         if !cp.raw_clean {
             // no reduce_particle_forces since the last mapping cleared the raw slots
             unsafe {
                 self.pstream
                     .launch_builder(&self.k.psc_clear)
-                    .arg(&cp.bbox)
-                    .arg(&npi)
-                    .arg(&nx)
-                    .arg(&mut cp.raw_count)
-                    .arg(&mut cp.count)
-                    .arg(&mut cp.ovf_n)
+                    .arg(a)
                     .launch(cfg)
             }
             .cx("launching psc_clear")?;
         }
         cp.raw_clean = false;
-        let cap = OVERFLOW_CAP as u32;
         unsafe {
             self.pstream
                 .launch_builder(&self.k.map_solid_fraction)
-                .arg(&cp.state)
-                .arg(&npi)
-                .arg(&cp.method.0)
-                .arg(&cp.method.1)
-                .arg(&nx)
-                .arg(&ny)
-                .arg(&periodic)
-                .arg(&mut cp.bbox)
-                .arg(&mut cp.count)
-                .arg(&mut cp.raw_count)
-                .arg(&mut cp.raw_pid)
-                .arg(&mut cp.raw_eps)
-                .arg(&mut cp.ovf_n)
-                .arg(&cap)
-                .arg(&mut cp.ovf_cell)
-                .arg(&mut cp.ovf_pid)
-                .arg(&mut cp.ovf_eps)
+                .arg(a)
                 .launch(cfg)
         }
         .cx("launching map_solid_fraction")?;
         unsafe {
             self.pstream
                 .launch_builder(&self.k.psc_finalize)
-                .arg(&cp.bbox)
-                .arg(&npi)
-                .arg(&nx)
-                .arg(&cp.raw_count)
-                .arg(&cp.raw_pid)
-                .arg(&cp.raw_eps)
-                .arg(&mut cp.ovf_n)
-                .arg(&cap)
-                .arg(&cp.ovf_cell)
-                .arg(&cp.ovf_pid)
-                .arg(&cp.ovf_eps)
-                .arg(&mut cp.count)
-                .arg(&mut cp.pid)
-                .arg(&mut cp.eps)
+                .arg(a)
                 .launch(cfg)
         }
         .cx("launching psc_finalize")?;
@@ -303,7 +375,6 @@ impl<T: Real> CudaEngine<T> {
     pub(crate) fn psc_collide(&mut self, write_macro: bool) -> Result<()> {
         let mut p = self.params;
         p.write_macro = write_macro as i32;
-        let periodic = self.periodic_x() as i32;
         if !self
             .parts
             .as_ref()
@@ -314,24 +385,15 @@ impl<T: Real> CudaEngine<T> {
         // the mapping of this step (particle stream)
         self.fluid_wait_particles()?;
         self.psc_unseen = true;
-        let cp = self.parts.as_mut().expect("particles");
-        let np = cp.particles.len();
-        let npi = np as i32;
+        let cp = self.parts.as_ref().expect("particles");
         unsafe {
             self.stream
                 .launch_builder(&self.k.psc_collide)
                 .arg(&p)
                 .arg(&self.f)
                 .arg(&mut self.f_next)
-                .arg(&cp.state)
-                .arg(&cp.bbox)
-                .arg(&npi)
-                .arg(&periodic)
-                .arg(&cp.count)
-                .arg(&cp.pid)
-                .arg(&cp.eps)
-                .arg(&mut cp.slot_force)
-                .launch(per_particle(np, cp.threads))
+                .arg(&cp.args)
+                .launch(per_particle(cp.particles.len(), cp.threads))
         }
         .cx("launching psc_collide")?;
         // rho and u of the covered cells: stream_collide wrote them from the same
@@ -354,13 +416,12 @@ impl<T: Real> CudaEngine<T> {
         }
         let mut p = self.params;
         p.write_macro = write_macro as i32;
-        let periodic = self.periodic_x() as i32;
         let cfg = self.fluid_grid();
         // the mapping of this step (particle stream)
         self.fluid_wait_particles()?;
         self.drag_pending = false;
         self.psc_unseen = true;
-        let cp = self.parts.as_mut().expect("particles");
+        let cp = self.parts.as_ref().expect("particles");
         unsafe {
             self.stream
                 .launch_builder(&self.k.stream_collide_psc)
@@ -369,12 +430,7 @@ impl<T: Real> CudaEngine<T> {
                 .arg(&mut self.f_next)
                 .arg(&mut self.rho)
                 .arg(&mut self.u)
-                .arg(&cp.state)
-                .arg(&periodic)
-                .arg(&cp.count)
-                .arg(&cp.pid)
-                .arg(&cp.eps)
-                .arg(&mut cp.slot_force)
+                .arg(&cp.args)
                 .launch(cfg)
         }
         .cx("launching stream_collide_psc")?;
@@ -384,7 +440,6 @@ impl<T: Real> CudaEngine<T> {
 
     /// `reduce_particle_forces` kernel, then the forces to the host particles.
     pub(crate) fn reduce_particle_forces_impl(&mut self) -> Result<()> {
-        let nx = self.params.nx;
         if !self
             .parts
             .as_ref()
@@ -396,24 +451,11 @@ impl<T: Real> CudaEngine<T> {
         self.particles_wait_psc()?;
         let cp = self.parts.as_mut().expect("particles");
         let np = cp.particles.len();
-        let npi = np as i32;
-        let (force, torque) = match cp.gpu.as_mut() {
-            Some(g) => (&mut g.b.hforce, &mut g.b.htorque),
-            None => (&mut cp.force, &mut cp.torque),
-        };
+        // into the GPU DEM's hydrodynamic force where there is one (PscArgs::force)
         unsafe {
             self.pstream
                 .launch_builder(&self.k.reduce_particle_forces)
-                .arg(&cp.bbox)
-                .arg(&npi)
-                .arg(&nx)
-                .arg(&cp.count)
-                .arg(&cp.pid)
-                .arg(&cp.slot_force)
-                .arg(force)
-                .arg(torque)
-                .arg(&mut cp.raw_count)
-                .arg(&mut cp.ovf_n)
+                .arg(&cp.args)
                 .launch(per_particle(np, cp.threads))
         }
         .cx("launching reduce_particle_forces")?;
@@ -422,8 +464,11 @@ impl<T: Real> CudaEngine<T> {
             cp.host_stale = true;
             return self.launched("reduce_particle_forces");
         }
-        let f: Vec<f64> = self.pstream.clone_dtoh(&cp.force).cx("particle forces")?;
-        let t: Vec<f64> = self.pstream.clone_dtoh(&cp.torque).cx("particle forces")?;
+        let f: Vec<f64> = self.pstream.clone_dtoh(&cp.b.force).cx("particle forces")?;
+        let t: Vec<f64> = self
+            .pstream
+            .clone_dtoh(&cp.b.torque)
+            .cx("particle forces")?;
         self.pstream.synchronize().cx("reduce_particle_forces")?;
         for k in 0..np {
             cp.particles.force[k] = [f[2 * k], f[2 * k + 1]];
@@ -503,7 +548,7 @@ impl<T: Real> CudaEngine<T> {
                 g.dem_step(
                     &self.pstream,
                     (&self.k.dem_step, &self.k.dem_step_grid),
-                    &mut cp.state,
+                    &mut cp.b.state,
                     contacts,
                 )?;
                 cp.host_stale = true;
@@ -524,9 +569,9 @@ impl<T: Real> CudaEngine<T> {
         if !cp.mapped || cp.particles.is_empty() {
             return Ok(vec![0.0; n]);
         }
-        let count: Vec<u8> = self.pstream.clone_dtoh(&cp.count).cx("solid fraction")?;
-        let eps: Vec<T> = self.pstream.clone_dtoh(&cp.eps).cx("solid fraction")?;
-        let ovf: Vec<u32> = self.pstream.clone_dtoh(&cp.ovf_n).cx("solid fraction")?;
+        let count: Vec<u8> = self.pstream.clone_dtoh(&cp.b.count).cx("solid fraction")?;
+        let eps: Vec<T> = self.pstream.clone_dtoh(&cp.b.eps).cx("solid fraction")?;
+        let ovf: Vec<u32> = self.pstream.clone_dtoh(&cp.b.ovf_n).cx("solid fraction")?;
         self.pstream.synchronize().cx("solid fraction")?;
         // ovf_n[1]: the entries of the last mapping, published by psc_finalize
         let entries = ovf[1] as usize;
