@@ -537,6 +537,20 @@ pub struct OutputSpec {
     /// every few hundred steps or more on the paper lattice. 0 (default): none.
     #[serde(default)]
     pub budget_every: u64,
+    /// Steps between rows of forces.csv: the x force of each wall on the fluid,
+    /// the fluid's force and torque on the particles, their kinetic energy
+    /// (src/probes.rs names the columns). Each row copies f to the host. 0
+    /// (default): none.
+    #[serde(default)]
+    pub forces_every: u64,
+    /// With `forces_every`: also particles.csv, each particle's position,
+    /// velocity, spin, force and torque at the same steps. Default false.
+    #[serde(default)]
+    pub particle_history: bool,
+    /// With `forces_every`: profiles_mean.csv, u(y) averaged over x and over
+    /// the forces rows after this step. Default: none.
+    #[serde(default)]
+    pub average_after: Option<u64>,
     /// Datasets of each frame file, from "rho", "u", "u3" (u as f32 with a zero z,
     /// for viewers), "flags", "solid_fraction", "particles". Default (empty): all.
     /// The XDMF index lists what is there; restarts need none of them (checkpoints).
@@ -895,6 +909,22 @@ impl Case {
                 self.output.compression,
                 "must be 0 (none) to 9 (gzip level)",
             ));
+        }
+        if self.output.forces_every == 0 {
+            if self.output.particle_history {
+                return Err(invalid(
+                    "output.particle_history",
+                    true,
+                    "needs output.forces_every (the steps of its rows) above 0",
+                ));
+            }
+            if let Some(a) = self.output.average_after {
+                return Err(invalid(
+                    "output.average_after",
+                    a,
+                    "needs output.forces_every (the steps it averages) above 0",
+                ));
+            }
         }
         if let Some(p) = &self.particles {
             p.validate()?;

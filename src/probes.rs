@@ -3,8 +3,9 @@
 //! restart step are kept. Column names carry their units.
 //!
 //! - probes.csv (`output.probes_every`): cross-section mean pressure next to the
-//!   inlet (x = 1) and the outlet (x = nx - 2), their difference, the
-//!   centre-line velocity at each `output.profiles_at`.
+//!   inlet (x = 1) and the outlet (x = nx - 2) and their difference (with an
+//!   inlet and outlet only), the centre-line velocity at each
+//!   `output.profiles_at`.
 //! - budget.csv (`output.budget_every`): the x-momentum budget of fluid plus
 //!   particles over the whole lattice. Every term is an x force on the
 //!   channel's cross-section (force per unit depth over the height H, so Pa,
@@ -37,6 +38,15 @@
 //!   and particle, less what the layer gives, less the gain of momentum flux
 //!   along the channel. With one-way coupling the fluid does not feel the drag
 //!   (`hydrodynamic_pa`), so the sum does not close.
+//! - forces.csv (`output.forces_every`): the x force each wall exerts on the
+//!   fluid (N per metre of depth, summed along the wall; `cpu::fluid::wall_force`
+//!   with the sign turned), the fluid's total force (N/m) and torque (N m/m) on
+//!   the particles, and the particles' kinetic energy, translation plus
+//!   rotation (J/m). With `output.particle_history`, particles.csv: each
+//!   particle's position, velocity, spin, force and torque at the same steps.
+//!   With `output.average_after = STEP`, profiles_mean.csv: u_x(y) and u_y(y)
+//!   averaged over x and over the forces rows after STEP (written at each
+//!   save; the count of rows averaged in its header comment).
 //! - across.csv (`output.budget_every`, with particles): the particles across
 //!   the channel in bands one largest diameter wide: count of centres, their
 //!   area fraction (sum of pi r^2 of the centres in the band over the band's
@@ -100,21 +110,38 @@ impl CsvLog {
 /// probes.csv (module doc).
 pub struct Probes {
     log: CsvLog,
+    /// With an inlet and outlet: the pressure columns.
+    pressures: bool,
     /// The cells a row reads (see `Probes::cells`).
     pub cells: Vec<u64>,
 }
 
 impl Probes {
-    pub fn open(dir: &Path, start_step: u64, u: &Units, xs: &[f64]) -> Result<Self> {
+    /// `pressures`: the case has an inlet and an outlet (else the pressure
+    /// columns would mean nothing and are left out).
+    pub fn open(
+        dir: &Path,
+        start_step: u64,
+        u: &Units,
+        xs: &[f64],
+        pressures: bool,
+    ) -> Result<Self> {
         // `unitless` is the header of earlier versions (same columns)
-        let mut header = "step,time_s,p_inlet_pa,p_outlet_pa,dp_pa".to_string();
-        let mut unitless = "step,time,p_inlet,p_outlet,dp".to_string();
+        let (mut header, mut unitless) = if pressures {
+            (
+                "step,time_s,p_inlet_pa,p_outlet_pa,dp_pa".to_string(),
+                "step,time,p_inlet,p_outlet,dp".to_string(),
+            )
+        } else {
+            ("step,time_s".to_string(), "step,time".to_string())
+        };
         for k in 0..xs.len() {
             header.push_str(&format!(",u_centre_{k}_m_per_s"));
             unitless.push_str(&format!(",u_centre_{k}"));
         }
         Ok(Self {
             log: CsvLog::open(dir, "probes.csv", &header, &[&unitless], start_step),
+            pressures,
             cells: Self::cells(u, xs),
         })
     }
@@ -142,11 +169,10 @@ impl Probes {
         let mean_p =
             |col: &[[f64; 3]]| col.iter().map(|v| u.pressure(v[0])).sum::<f64>() / ny as f64;
         let (pi, po) = (mean_p(&values[..ny]), mean_p(&values[ny..2 * ny]));
-        let mut row = format!(
-            "{step},{:e},{pi:e},{po:e},{:e}",
-            step as f64 * u.dt,
-            pi - po
-        );
+        let mut row = format!("{step},{:e}", step as f64 * u.dt);
+        if self.pressures {
+            row.push_str(&format!(",{pi:e},{po:e},{:e}", pi - po));
+        }
         for v in &values[2 * ny..] {
             row.push_str(&format!(",{:e}", u.velocity(v[1])));
         }
@@ -353,5 +379,199 @@ impl Budget {
     pub fn save(&mut self) -> Result<()> {
         self.budget.save()?;
         self.across.save()
+    }
+}
+
+/// forces.csv, particles.csv and profiles_mean.csv (module doc).
+pub struct Forces {
+    forces: CsvLog,
+    history: Option<CsvLog>,
+    average_after: Option<u64>,
+    /// Sums over the averaged rows of u_x and u_y per row y, and their count.
+    sum: Vec<[f64; 2]>,
+    rows: u64,
+    /// The last step averaged.
+    through: u64,
+    mean_path: PathBuf,
+}
+
+/// (rows, per-y means of u_x and u_y in lattice units, last step, cells along x)
+/// of a profiles_mean.csv written by `Forces::save`.
+fn parse_mean(text: &str) -> Option<(u64, Vec<[f64; 2]>, u64, u64)> {
+    let mut lines = text.lines();
+    let head = lines.next()?.strip_prefix("# ")?;
+    let num = |key: &str| -> Option<u64> {
+        let at = head.find(key)? + key.len();
+        head[at..]
+            .split(|c: char| !c.is_ascii_digit())
+            .find(|w| !w.is_empty())?
+            .parse()
+            .ok()
+    };
+    let (rows, through, nx) = (
+        num("over x and over ")?,
+        num("through step ")?,
+        num("lattice nx ")?,
+    );
+    let lattice = |key: &str| -> Option<f64> {
+        let at = head.find(key)? + key.len();
+        head[at..]
+            .split_whitespace()
+            .next()?
+            .trim_end_matches(',')
+            .parse()
+            .ok()
+    };
+    let unit = lattice("velocity unit ")?;
+    let means = lines
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').filter_map(|x| x.parse().ok()).collect();
+            (v.len() == 3).then(|| [v[1] / unit, v[2] / unit])
+        })
+        .collect::<Option<Vec<_>>>()?;
+    Some((rows, means, through, nx))
+}
+
+const FORCES_HEADER: &str =
+    "step,time_s,wall_bottom_on_fluid_fx_n_per_m,wall_top_on_fluid_fx_n_per_m,\
+hydro_fx_n_per_m,hydro_fy_n_per_m,hydro_torque_n,particle_kinetic_j_per_m";
+const HISTORY_HEADER: &str = "step,time_s,id,x_m,y_m,vx_m_per_s,vy_m_per_s,omega_rad_per_s,\
+fx_n_per_m,fy_n_per_m,torque_n";
+
+impl Forces {
+    /// On a restart the average of an earlier run is taken up again when it
+    /// ends at or before `start_step` (its header says through which step), else
+    /// it starts afresh from the restart (said in the log).
+    pub fn open(dir: &Path, start_step: u64, history: bool, average_after: Option<u64>) -> Self {
+        let mean_path = dir.join("profiles_mean.csv");
+        let (mut sum, mut rows, mut through) = (Vec::new(), 0, 0);
+        if let (Some(_), Ok(old), true) = (
+            average_after,
+            std::fs::read_to_string(&mean_path),
+            start_step > 0,
+        ) {
+            match parse_mean(&old) {
+                Some((r, s, t, cells)) if t <= start_step => {
+                    // sums from the means: mean * rows * nx per row y
+                    let n = (r * cells) as f64;
+                    sum = s.iter().map(|m| [m[0] * n, m[1] * n]).collect();
+                    rows = r;
+                    through = t;
+                }
+                _ => tracing::warn!(
+                    "{}: not continued (it does not end at or before the restart step {start_step}); the average starts again",
+                    mean_path.display()
+                ),
+            }
+        }
+        Self {
+            forces: CsvLog::open(dir, "forces.csv", FORCES_HEADER, &[], start_step),
+            history: history
+                .then(|| CsvLog::open(dir, "particles.csv", HISTORY_HEADER, &[], start_step)),
+            average_after,
+            sum,
+            rows,
+            through,
+            mean_path,
+        }
+    }
+
+    /// The rows of the step just done; `fields`: this step's rho and u (lattice
+    /// units, u interleaved), for the averaged profiles.
+    pub fn record(
+        &mut self,
+        step: u64,
+        engine: &mut dyn Engine,
+        u: &Units,
+        fields: Option<&(Vec<f64>, Vec<f64>)>,
+    ) -> Result<()> {
+        let prm = *engine.params();
+        let (nx, ny) = (prm.nx as usize, prm.ny as usize);
+        let f = engine.f()?;
+        let walls = crate::cpu::fluid::wall_force(&prm, &f);
+        let t = step as f64 * u.dt;
+        let (mut fx, mut fy, mut torque, mut kinetic) = (0.0, 0.0, 0.0, 0.0);
+        if let Some(p) = engine.particles()? {
+            for k in 0..p.len() {
+                fx += p.force[k][0];
+                fy += p.force[k][1];
+                torque += p.torque[k];
+                let (v, w) = (p.v[k], p.omega[k]);
+                kinetic +=
+                    0.5 * p.mass(k) * (v[0] * v[0] + v[1] * v[1]) + 0.5 * p.inertia(k) * w * w;
+                if let Some(h) = self.history.as_mut() {
+                    h.push(&format!(
+                        "{step},{t:e},{k},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+                        u.length(p.x[k][0]),
+                        u.length(p.x[k][1]),
+                        u.velocity(v[0]),
+                        u.velocity(v[1]),
+                        u.angular(w),
+                        u.force(p.force[k][0]),
+                        u.force(p.force[k][1]),
+                        u.torque(p.torque[k])
+                    ));
+                }
+            }
+        }
+        // energy per unit depth: force per unit depth times length
+        let energy = |e_lb: f64| u.force(e_lb) * u.dx;
+        self.forces.push(&format!(
+            "{step},{t:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+            u.force(-walls[0]),
+            u.force(-walls[1]),
+            u.force(fx),
+            u.force(fy),
+            u.torque(torque),
+            energy(kinetic)
+        ));
+        if let (Some(after), Some((_, vel))) = (self.average_after, fields) {
+            if step > after {
+                self.through = step;
+                self.sum.resize(ny, [0.0; 2]);
+                for (y, s) in self.sum.iter_mut().enumerate() {
+                    for x in 0..nx {
+                        let c = y * nx + x;
+                        s[0] += vel[2 * c];
+                        s[1] += vel[2 * c + 1];
+                    }
+                }
+                self.rows += 1;
+            }
+        }
+        Ok(())
+    }
+
+    pub fn unsaved(&self) -> usize {
+        self.forces.unsaved
+    }
+
+    pub fn save(&mut self, u: &Units) -> Result<()> {
+        self.forces.save()?;
+        if let Some(h) = self.history.as_mut() {
+            h.save()?;
+        }
+        if self.rows > 0 {
+            let n = (self.rows * u.nx as u64) as f64;
+            let mut text = format!(
+                "# averaged over x and over {} rows of forces.csv after step {}, through step {}; lattice nx {}, velocity unit {:e} m/s\ny_m,ux_m_per_s,uy_m_per_s\n",
+                self.rows,
+                self.average_after.unwrap_or(0),
+                self.through,
+                u.nx,
+                u.velocity(1.0)
+            );
+            for (y, s) in self.sum.iter().enumerate() {
+                text.push_str(&format!(
+                    "{:e},{:e},{:e}\n",
+                    u.length(y as f64 + 0.5),
+                    u.velocity(s[0] / n),
+                    u.velocity(s[1] / n)
+                ));
+            }
+            output::write_atomic(&self.mean_path, text.as_bytes())?;
+        }
+        Ok(())
     }
 }

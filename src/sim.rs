@@ -12,7 +12,7 @@ use crate::engine::{Engine, EngineInit};
 pub use crate::folder::OtherCase;
 use crate::output::{self, Checkpoint, Frame, Grid, Output, ParticleFrame};
 use crate::particles::dem::{Motion, Particles};
-use crate::probes::{Budget, ParticleBody, Probes};
+use crate::probes::{Budget, Forces, ParticleBody, Probes};
 use crate::units::Units;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -399,7 +399,24 @@ pub fn run(
         contacts: s.coupling == Coupling::FourWay,
         wall_contacts: s.wall_contacts,
     });
-    let mut probes = Probes::open(&prep.out_dir, start_step, u, &case.output.profiles_at)?;
+    let inlet_outlet = case.numerical.boundary_x == crate::case::BoundaryX::InletOutlet;
+    let mut probes = Probes::open(
+        &prep.out_dir,
+        start_step,
+        u,
+        &case.output.profiles_at,
+        inlet_outlet,
+    )?;
+    let forces_every = case.output.forces_every;
+    let average_after = case.output.average_after;
+    let mut forces = (forces_every > 0).then(|| {
+        Forces::open(
+            &prep.out_dir,
+            start_step,
+            case.output.particle_history,
+            average_after,
+        )
+    });
     let budget_every = case.output.budget_every;
     let mut budget = (budget_every > 0).then(|| {
         let body = spec.map_or(Default::default(), |s| ParticleBody {
@@ -435,7 +452,12 @@ pub fn run(
         let output_now = next == end || (every > 0 && next % every == 0);
         let probe_now = probes_every > 0 && next % probes_every == 0;
         let budget_now = budget_every > 0 && next % budget_every == 0;
-        let check_now = next % check_every == 0 || output_now || next == insert_after || probe_now;
+        let forces_now = forces_every > 0 && next % forces_every == 0;
+        let check_now = next % check_every == 0
+            || output_now
+            || next == insert_after
+            || probe_now
+            || (forces_now && average_after.is_some_and(|a| next > a));
         if particles_on && !one_way {
             engine.map_solid_fraction()?;
         }
@@ -460,7 +482,7 @@ pub fn run(
         step = next;
         if check_now && fluid_on {
             if let Some(bad) = engine.check_stability(case.numerical.rho_range)? {
-                save_logs(&mut probes, budget.as_mut())?;
+                save_logs(&mut probes, budget.as_mut(), forces.as_mut(), u)?;
                 let (x, y) = (bad.cell % nx, bad.cell / nx);
                 bail!(
                     "unstable at step {step}: cell (x = {x}, y = {y}) has rho = {:e}, u = ({:e}, {:e}) (lattice units; allowed rho in {:?}). \
@@ -479,7 +501,7 @@ pub fn run(
                         pc.contacts,
                         pc.wall_contacts,
                     ) {
-                        save_logs(&mut probes, budget.as_mut())?;
+                        save_logs(&mut probes, budget.as_mut(), forces.as_mut(), u)?;
                         bail!(
                             "particles unstable at step {step}: {}. Output up to the last good frame is kept in {}.",
                             describe_bad(&bad, &p, u),
@@ -499,11 +521,27 @@ pub fn run(
         if let Some(b) = budget.as_mut().filter(|_| budget_now) {
             b.record(step, engine, u)?;
         }
+        if let Some(fr) = forces.as_mut().filter(|_| forces_now) {
+            let fields = match average_after {
+                Some(a) if step > a => match (&frozen, one_way && particles_on) {
+                    (Some(fz), true) => Some(fz.clone()),
+                    _ => Some(engine.macro_fields()?),
+                },
+                _ => None,
+            };
+            fr.record(step, engine, u, fields.as_ref())?;
+        }
         if output_now || (probe_now && probes.unsaved() >= 100) {
             probes.save()?;
         }
         if let Some(b) = budget.as_mut().filter(|b| output_now || b.unsaved() >= 100) {
             b.save()?;
+        }
+        if let Some(fr) = forces
+            .as_mut()
+            .filter(|fr| output_now || fr.unsaved() >= 100)
+        {
+            fr.save(u)?;
         }
         if output_now {
             // one-way: the fluid is the frozen field the drag used
@@ -526,7 +564,7 @@ pub fn run(
         let interrupted = stop.load(Ordering::SeqCst);
         if interrupted || (ck_every > 0 && step % ck_every == 0) || (step == end && end < total) {
             write_checkpoint(engine, &ck_path, step, &prep.case_text, frozen.as_ref())?;
-            save_logs(&mut probes, budget.as_mut())?;
+            save_logs(&mut probes, budget.as_mut(), forces.as_mut(), u)?;
             if interrupted {
                 ending = Ending::Interrupted(ck_path.clone());
                 break;
@@ -563,9 +601,17 @@ pub fn run(
 }
 
 /// Writes what the time series hold (before stopping, or with a checkpoint).
-fn save_logs(probes: &mut Probes, budget: Option<&mut Budget>) -> Result<()> {
+fn save_logs(
+    probes: &mut Probes,
+    budget: Option<&mut Budget>,
+    forces: Option<&mut Forces>,
+    u: &Units,
+) -> Result<()> {
     probes.save()?;
-    budget.map_or(Ok(()), |b| b.save())
+    if let Some(b) = budget {
+        b.save()?;
+    }
+    forces.map_or(Ok(()), |f| f.save(u))
 }
 
 /// What the particle check needs of the case.
