@@ -1,5 +1,6 @@
 /* The one translation unit build.rs hands to nvcc: every kernel file, so that the
- * crate embeds a single fatbin (src/cuda/kernels.rs loads it). */
-#include "lbm.cu"
+ * crate embeds a single fatbin (src/cuda/mod.rs; src/cuda/engine.rs loads it). */
+#include "fluid.cu"
 #include "psc.cu"
 #include "dem.cu"
+#include "drag.cu"

@@ -147,7 +147,7 @@ typedef struct DemArgs {
  * the mapping's buffers, the per-particle sums and the scalars, each kernel
  * reading what it needs; n = nx ny cells. The fluid's f, g, rho and u (f and g
  * swap every step) and LbmParams stay arguments of their own. Filled for both
- * engines by src/cuda/particles.rs (PscBuffers::args). The arrays of the
+ * engines by src/cuda/psc.rs (PscBuffers::args). The arrays of the
  * lattice precision T (float or double, the kernel's suffix _f32 or _f64) are
  * PSC_PTR(void), one struct for both precisions: the kernels cast them to T
  * (psc.cu PscReal); the Rust side fills them from buffers of that T. */

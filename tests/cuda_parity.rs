@@ -222,7 +222,7 @@ fn run_steps(e: &mut dyn Engine, steps: u64) {
 
 fn thousand_steps_of_the_channel_match_cpu() {
     let _g = gpu();
-    // the third run with the absorbing layer (kernels/lbm.cu absorb)
+    // the third run with the absorbing layer (kernels/fluid.cu absorb)
     for (collision, extra) in [("bgk", ""), ("trt", ""), ("bgk", "absorbing_layer = 40")] {
         let tol32 = 1e-4;
         let text = case_text(extra, 1000, "f32").replace(

@@ -1,7 +1,8 @@
-//! The CUDA kernels' own source (kernels/lbm.cu, psc.cu, dem.cu), compiled for the
-//! CPU by the C++ compiler and launched serially (src/cuda/host.rs), against the
-//! CPU reference: the kernel-by-kernel check of tests/cuda_parity.rs on machines
-//! without a GPU, so that CI sees a change to a kernel formula.
+//! The CUDA kernels' own source (kernels/fluid.cu, psc.cu, dem.cu, drag.cu),
+//! compiled for the CPU by the C++ compiler and launched serially
+//! (src/cuda/host.rs), against the CPU reference: the kernel-by-kernel check of
+//! tests/cuda_parity.rs on machines without a GPU, so that CI sees a change to a
+//! kernel formula.
 //!
 //! Tolerances. f64: the host compile has no FMA contraction and the kernels
 //! mirror the reference's operations and their order (kernels/common.cuh), so

@@ -1,14 +1,15 @@
-/* The kernels (kernels/lbm.cu, psc.cu, dem.cu) compiled for the CPU by the C++
- * compiler (build.rs), launched serially (shim.h): the kernels' own source
+/* The kernels (kernels/fluid.cu, psc.cu, dem.cu, drag.cu) compiled for the CPU by
+ * the C++ compiler (build.rs), launched serially (shim.h): the kernels' own source
  * checked against the CPU reference without a GPU (tests/host_kernels.rs, Rust
  * side src/cuda/host.rs). The DEM runs as a one-thread block (dem_step,
  * unstaged) or a one-block, one-thread grid (dem_step_grid, whose barrier then
  * passes at once). */
 #include "shim.h"
 
-#include "../lbm.cu"
+#include "../fluid.cu"
 #include "../psc.cu"
 #include "../dem.cu"
+#include "../drag.cu"
 
 #define FLUID(SUF, T)                                                                                       \
   extern "C" void host_stream_collide_##SUF(const LbmParams *p, const T *f, T *g, T *rho, T *u) {          \

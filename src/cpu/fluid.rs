@@ -1,5 +1,5 @@
 //! CPU reference of the fused pull stream-collide step (`stream_collide`, the twin
-//! of kernels/lbm.cu) and the per-node operators it is built from: BGK and TRT
+//! of kernels/fluid.cu) and the per-node operators it is built from: BGK and TRT
 //! collision with Guo forcing, half-way bounce-back walls, Zou-He inlet and outlet.
 //!
 //! Layout and conventions: docs/DESIGN.md. `f` holds post-collision values; one
@@ -226,7 +226,7 @@ pub fn absorb_density(p: &LbmParams, x: usize) -> f64 {
 }
 
 /// The absorbing layer in front of the outlet (twin of `absorb` in
-/// kernels/lbm.cu), on the post-collision populations of the last
+/// kernels/fluid.cu), on the post-collision populations of the last
 /// `absorb_cells` columns: f_i += sigma(x) (f_eq,i(rho_r, u_r) - f_eq,i(rho, j / rho)),
 /// which relaxes density and momentum at the same rate sigma towards the
 /// developed flow: rho_r = `absorb_density` and rho_r u_r = rho_in(y) u_in(y),
@@ -527,7 +527,7 @@ pub fn wall_force(p: &LbmParams, f: &[f64]) -> [f64; 2] {
 }
 
 /// One fused pull stream + collide step over the whole lattice, `f` -> `f_next`
-/// (CUDA twin: `stream_collide` in kernels/lbm.cu). Writes rho and u when
+/// (CUDA twin: `stream_collide` in kernels/fluid.cu). Writes rho and u when
 /// `p.write_macro` is set and `out` is given.
 pub fn stream_collide(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option<Macro>) {
     let nx = p.nx as usize;

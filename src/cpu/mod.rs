@@ -1,6 +1,8 @@
 //! The CPU reference engine (f64). The functions in `fluid` and `psc` are the
-//! reference twins of the CUDA kernels, with the same names; `CpuEngine` strings
-//! them together behind the `Engine` trait exactly as `cuda::CudaEngine` does.
+//! reference twins of the CUDA kernels, with the same names (and the same file
+//! names: kernels/fluid.cu, kernels/psc.cu; the DEM's and the drag's twins are
+//! `particles::dem` and `particles::drag`); `CpuEngine` strings them together
+//! behind the `Engine` trait exactly as `cuda::CudaEngine` does.
 pub mod fluid;
 pub mod psc;
 

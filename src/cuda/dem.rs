@@ -1,9 +1,10 @@
-//! Host side of the GPU DEM (kernels/dem.cu): the particle state and the pair
+//! DEM stage of the CUDA engine (kernels/dem.cu): the particle state and the pair
 //! list on the device, `dem_step` (all sub-steps of one LBM step: one block, or a
-//! cooperative grid for many particles) and `drag_force` (one-way). Mirrors
-//! `particles::dem::Dem`; its checkpoint history has the same format as
-//! `Dem::history`.
-use super::engine::{Ctx, CudaOptions};
+//! cooperative grid for many particles), and the engine's `dem_step` on the device
+//! or, with `CudaOptions::host_dem`, on the host. Mirrors `particles::dem::Dem`;
+//! its checkpoint history has the same format as `Dem::history`.
+use super::engine::{Ctx, CudaEngine, CudaOptions};
+use super::Real;
 use crate::engine::ParticleInit;
 use crate::params::{ParticleState, MOTION_FIXED};
 use crate::particles::dem::{dashpot_gamma, Domain, Motion, Particles};
@@ -280,7 +281,7 @@ impl<U, F, I, L> DemBuffers<U, F, I, L> {
 
 pub(crate) struct GpuDem {
     pub b: DeviceBuffers,
-    args: DemArgs,
+    pub(super) args: DemArgs,
     /// Run on the cooperative grid (`dem_step_grid`).
     pub grid: bool,
     /// Blocks of the cooperative grid (sized at the first step from the occupancy).
@@ -288,7 +289,8 @@ pub(crate) struct GpuDem {
     threads: u32,
     /// Stage the per-particle arrays in shared memory (n <= STAGE_MAX).
     pub stage: bool,
-    frozen: Option<(CudaSlice<f64>, CudaSlice<f64>)>,
+    /// The frozen fields of one-way coupling (u, rho), f64, when the case has them.
+    pub(super) frozen: Option<(CudaSlice<f64>, CudaSlice<f64>)>,
 }
 
 /// Bins of the cell-linked list, as `PairList::rebuild` sizes them (radii are fixed).
@@ -405,59 +407,6 @@ impl GpuDem {
         Ok(())
     }
 
-    /// `drag_force` kernel with the frozen (f64) fields, or the live ones given.
-    #[allow(clippy::too_many_arguments)]
-    pub fn drag_force<T: super::Real>(
-        &mut self,
-        stream: &Arc<CudaStream>,
-        f64_func: &CudaFunction,
-        t_func: &CudaFunction,
-        live: (&CudaSlice<T>, &CudaSlice<T>),
-        nx: usize,
-        ny: usize,
-        periodic: bool,
-        law: i32,
-        cd: f64,
-        nu: f64,
-    ) -> Result<()> {
-        let n = self.args.n;
-        if n == 0 {
-            return Ok(());
-        }
-        let cfg = LaunchConfig {
-            grid_dim: ((n as u32).div_ceil(128), 1, 1),
-            block_dim: (128, 1, 1),
-            shared_mem_bytes: 0,
-        };
-        let (nxl, nyl, per) = (nx as i64, ny as i64, periodic as i32);
-        let mut b = match &self.frozen {
-            Some((u, rho)) => {
-                let mut b = stream.launch_builder(f64_func);
-                b.arg(u).arg(rho);
-                b
-            }
-            None => {
-                let mut b = stream.launch_builder(t_func);
-                b.arg(live.1).arg(live.0);
-                b
-            }
-        };
-        b.arg(&nxl)
-            .arg(&nyl)
-            .arg(&per)
-            .arg(&law)
-            .arg(&cd)
-            .arg(&nu)
-            .arg(&n)
-            .arg(&self.b.x)
-            .arg(&self.b.v)
-            .arg(&self.b.rad)
-            .arg(&mut self.b.hforce)
-            .arg(&mut self.b.htorque);
-        unsafe { b.launch(cfg) }.cx("launching drag_force")?;
-        Ok(())
-    }
-
     /// Fails when a pair-list build overflowed its capacity (checked where the
     /// host waits anyway).
     pub fn check(&self, stream: &Arc<CudaStream>) -> Result<()> {
@@ -545,5 +494,45 @@ pub(crate) fn particles_from(
         p.omega[k] = om[k];
         p.force[k] = [f[2 * k], f[2 * k + 1]];
         p.torque[k] = t[k];
+    }
+}
+
+impl<T: Real> CudaEngine<T> {
+    /// DEM sub-steps on the host copy of the particles.
+    pub(crate) fn dem_step_impl(&mut self, contacts: bool) -> Result<()> {
+        let d = self.domain();
+        if self.parts.as_ref().is_some_and(|cp| cp.gpu.is_some()) {
+            // the DEM rewrites the states psc_collide (fluid stream) reads
+            self.particles_wait_psc()?;
+        }
+        let Some(cp) = self.parts.as_mut() else {
+            return Ok(());
+        };
+        match cp.gpu.as_mut() {
+            Some(g) => {
+                g.dem_step(
+                    &self.pstream,
+                    (&self.k.dem_step, &self.k.dem_step_grid),
+                    &mut cp.b.state,
+                    contacts,
+                )?;
+                cp.host_stale = true;
+                self.launched("dem_step")
+            }
+            None => {
+                cp.dem.step_with(&mut cp.particles, &d, contacts);
+                Ok(())
+            }
+        }
+    }
+
+    pub(crate) fn dem_history_impl(&mut self) -> Result<Vec<f64>> {
+        let Some(cp) = self.parts.as_ref() else {
+            return Ok(Vec::new());
+        };
+        match &cp.gpu {
+            Some(g) => g.history(&self.pstream),
+            None => Ok(cp.dem.history()),
+        }
     }
 }

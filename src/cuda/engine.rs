@@ -5,12 +5,12 @@
 //! for the mapping of the same step, the reduction for `psc_collide`. So the
 //! `stream_collide` of step n + 1, which needs only the populations, runs while the
 //! particles of step n are reduced, moved and mapped again (docs/DESIGN.md).
-use super::particles::GpuParticles;
+use super::psc::GpuParticles;
 use super::{context, Real, FATBIN, GIB};
 use crate::engine::{Engine, EngineInit, Unstable};
 use crate::lattice::Q;
-use crate::params::LbmParams;
-use crate::particles::dem::Particles;
+use crate::params::{LbmParams, BOUNDARY_X_PERIODIC};
+use crate::particles::dem::{Domain, Particles};
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use cudarc::driver::{
     CudaContext, CudaEvent, CudaFunction, CudaModule, CudaSlice, CudaStream, LaunchConfig,
@@ -112,7 +112,7 @@ pub struct CudaEngine<T: Real> {
     pub(crate) f_next: CudaSlice<T>,
     pub(crate) rho: CudaSlice<T>,
     pub(crate) u: CudaSlice<T>,
-    bad: CudaSlice<u64>,
+    pub(crate) bad: CudaSlice<u64>,
     /// Threads per block along x for `stream_collide`.
     pub(crate) block: u32,
     /// Rows of blocks of `stream_collide` (each block loops over every
@@ -405,73 +405,14 @@ impl<T: Real> CudaEngine<T> {
         Ok(v.into_iter().map(Into::into).collect())
     }
 
-    /// The launch grid of the fluid kernels (`stream_collide`, `stream_collide_psc`):
-    /// `block` threads along x, a row of blocks per lattice row or `grid_rows`
-    /// rows of blocks that loop over the rows.
-    pub(crate) fn fluid_grid(&self) -> LaunchConfig {
-        let (nx, ny) = (self.params.nx as u32, self.params.ny as u32);
-        let rows = if self.grid_rows == 0 {
-            ny
-        } else {
-            self.grid_rows.min(ny)
-        };
-        LaunchConfig {
-            grid_dim: (nx.div_ceil(self.block), rows.min(65535), 1),
-            block_dim: (self.block, 1, 1),
-            shared_mem_bytes: 0,
-        }
+    pub(crate) fn periodic_x(&self) -> bool {
+        self.params.boundary_x == BOUNDARY_X_PERIODIC
     }
 
-    /// `stream_collide` kernel over the whole lattice, `f` -> `f_next`, without
-    /// the PSC pass or the swap (the engine's `stream_collide` does both).
-    pub fn launch_stream_collide(&mut self, write_macro: bool) -> Result<()> {
-        let mut p = self.params;
-        p.write_macro = write_macro as i32;
-        let cfg = self.fluid_grid();
-        if self.drag_pending {
-            self.fluid_wait_particles()?;
-            self.drag_pending = false;
-        }
-        let func = match (self.wide, self.streaming) {
-            (false, false) => &self.k.stream_collide,
-            (true, false) => &self.k.stream_collide_wide,
-            (false, true) => &self.k.stream_collide_cs,
-            (true, true) => &self.k.stream_collide_wide_cs,
-        };
-        unsafe {
-            self.stream
-                .launch_builder(func)
-                .arg(&p)
-                .arg(&self.f)
-                .arg(&mut self.f_next)
-                .arg(&mut self.rho)
-                .arg(&mut self.u)
-                .launch(cfg)
-        }
-        .cx("launching stream_collide")?;
-        self.launched("stream_collide")
-    }
-
-    /// The absorbing layer on `f_next` (kernels/lbm.cu `absorb`), if the case has one.
-    fn absorb(&mut self) -> Result<()> {
-        let w = self.params.absorb_cells as u32;
-        if w == 0 {
-            return Ok(());
-        }
-        let cfg = LaunchConfig {
-            grid_dim: (w.div_ceil(128), (self.params.ny as u32).min(65535), 1),
-            block_dim: (128, 1, 1),
-            shared_mem_bytes: 0,
-        };
-        unsafe {
-            self.stream
-                .launch_builder(&self.k.absorb)
-                .arg(&self.params)
-                .arg(&mut self.f_next)
-                .launch(cfg)
-        }
-        .cx("launching absorb")?;
-        self.launched("absorb")
+    /// The particles' box: x wraps when the fluid is periodic or particles are
+    /// recycled from outlet to inlet (as cpu::CpuEngine).
+    pub(crate) fn domain(&self) -> Domain {
+        crate::particles::particle_domain(&self.params, self.parts.as_ref().map(|cp| &cp.model))
     }
 
     /// Swaps `f` and `f_next` (after a step).
@@ -497,34 +438,6 @@ impl<T: Real> CudaEngine<T> {
     /// The engine's particle stream (benchmarks).
     pub fn particle_stream(&self) -> &Arc<CudaStream> {
         &self.pstream
-    }
-
-    /// `check_stability` kernel: the first bad cell, or None.
-    pub fn check_stability_cell(&mut self, range: [f64; 2]) -> Result<Option<usize>> {
-        self.stream
-            .memcpy_htod(&[u64::MAX], &mut self.bad)
-            .cx("check_stability")?;
-        let n = self.n as u64;
-        let cfg = LaunchConfig {
-            grid_dim: (n.div_ceil(256).min(1 << 16) as u32, 1, 1),
-            block_dim: (256, 1, 1),
-            shared_mem_bytes: 0,
-        };
-        unsafe {
-            self.stream
-                .launch_builder(&self.k.check_stability)
-                .arg(&self.rho)
-                .arg(&self.u)
-                .arg(&n)
-                .arg(&range[0])
-                .arg(&range[1])
-                .arg(&mut self.bad)
-                .launch(cfg)
-        }
-        .cx("launching check_stability")?;
-        let r: Vec<u64> = self.stream.clone_dtoh(&self.bad).cx("check_stability")?;
-        self.stream.synchronize().cx("check_stability")?;
-        Ok((r[0] != u64::MAX).then_some(r[0] as usize))
     }
 
     fn value_at(&self, buf: &CudaSlice<T>, k: usize) -> Result<f64> {

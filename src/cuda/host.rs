@@ -1,14 +1,15 @@
-//! The kernels' own source (kernels/lbm.cu, psc.cu, dem.cu) compiled for the CPU
-//! by the C++ compiler (kernels/host/host.cpp, build.rs) and launched serially: a
-//! check of the kernel source against the CPU reference on machines without a GPU
-//! (tests/host_kernels.rs). Every launch runs its blocks and threads one after the
+//! The kernels' own source (kernels/fluid.cu, psc.cu, dem.cu, drag.cu) compiled
+//! for the CPU by the C++ compiler (kernels/host/host.cpp, build.rs) and launched
+//! serially: a check of the kernel source against the CPU reference on machines
+//! without a GPU (tests/host_kernels.rs). Every launch runs its blocks and threads one after the
 //! other; the kernels that use __syncthreads get one thread per block, and the
 //! DEM one block (`dem_step`, unstaged, or `dem_step_grid` as a grid of one).
 //! What this does not check: launch configurations and several threads or blocks
 //! at once, the index width, FMA contraction, the streams and events, the DEM's
 //! shared-memory staging; the parity tests on a card (tests/cuda_parity.rs) do.
 use super::dem::{history_of, particles_from, DemArgs, HostBuffers};
-use super::particles::{drag_law_code, kernel_method, PscBuffers, Store, OVERFLOW_CAP};
+use super::drag::drag_law_code;
+use super::psc::{kernel_method, PscBuffers, Store, OVERFLOW_CAP};
 use crate::engine::ParticleInit;
 use crate::params::{LbmParams, ParticleState, PscArgs};
 use crate::particles::dem::{Domain, Particles};
@@ -241,7 +242,7 @@ impl Store for Host {
     }
 }
 
-/// The PSC buffers of the CUDA engine (src/cuda/particles.rs) in host memory, and
+/// The PSC buffers of the CUDA engine (src/cuda/psc.rs) in host memory, and
 /// its launch sequence: psc_clear (when needed), map_solid_fraction,
 /// psc_finalize; psc_collide after stream_collide; reduce_particle_forces. The
 /// buffers are read through `Deref`: the final slots `count`, `pid` and `eps`

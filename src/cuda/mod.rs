@@ -6,15 +6,20 @@
 //!
 //! [`CudaEngine`] mirrors `cpu::CpuEngine` method for method; every kernel `name`
 //! has a host wrapper `CudaEngine::name` and a CPU twin `cpu::name`
-//! (docs/DESIGN.md). Precision: f32 (default) or f64 (verification), chosen by the
-//! case's `numerical.precision`. Design: docs/DESIGN.md ("CUDA engine"); measured
-//! figures: docs/PERFORMANCE.md and docs/VALIDATION.md.
+//! (docs/DESIGN.md). The launches of each stage sit in the file named as its
+//! kernels' (`fluid`, `psc`, `dem`, `drag`; docs/DESIGN.md, "Source layout"),
+//! the engine that strings them together in `engine`. Precision: f32 (default)
+//! or f64 (verification), chosen by the case's `numerical.precision`. Design:
+//! docs/DESIGN.md ("CUDA engine"); measured figures: docs/PERFORMANCE.md and
+//! docs/VALIDATION.md.
 pub mod bench;
 pub mod bench_particles;
 mod dem;
+mod drag;
 mod engine;
+mod fluid;
 pub mod host;
-mod particles;
+mod psc;
 
 pub use engine::{CudaEngine, CudaOptions};
 

@@ -5,7 +5,7 @@
 //! C_D: constant (the paper: 1.2), Stokes 24/Re_p, or Schiller & Naumann (1933)
 //! 24/Re_p (1 + 0.15 Re_p^0.687), Re_p = |v| d / nu. The Re-dependent laws are the
 //! sphere correlations applied per unit depth, a model choice documented here.
-//! The CUDA twin is `drag_force` in kernels/dem.cu.
+//! The CUDA twin is `drag_force` in kernels/drag.cu.
 
 use crate::case::DragLaw;
 

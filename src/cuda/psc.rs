@@ -1,10 +1,11 @@
-//! Particle side of the CUDA engine: the PSC mapping, collision and force
-//! reduction on the device (kernels/psc.cu), and the DEM and one-way drag either
-//! on the device too (kernels/dem.cu, default: the state stays there and the host
-//! copy is refreshed only when asked for) or, with `CudaOptions::host_dem`, on the
-//! host with the CPU reference code (`particles::dem::Dem`, `particles::drag`):
-//! then the device reads the host particles as `ParticleState` before each
-//! mapping and the reduced forces come back every step.
+//! PSC stage of the CUDA engine and its particle side (`GpuParticles`): the PSC
+//! mapping, collision and force reduction on the device (kernels/psc.cu; CPU twin
+//! cpu::psc). The DEM (cuda::dem) and the one-way drag (cuda::drag) run on the
+//! device too (default: the state stays there and the host copy is refreshed only
+//! when asked for) or, with `CudaOptions::host_dem`, on the host with the CPU
+//! reference code (`particles::dem::Dem`, `particles::drag`): then the device
+//! reads the host particles as `ParticleState` before each mapping and the
+//! reduced forces come back every step.
 //!
 //! The PSC kernels' arguments, `PscArgs` (kernels/params.h), are filled here for
 //! both engines ([`PscBuffers::args`]): with device addresses for the engine, and
@@ -15,13 +16,12 @@ use super::Real;
 use crate::cpu::particle_states;
 use crate::engine::ParticleInit;
 use crate::params::{
-    LbmParams, ParticleState, PscArgs, BOUNDARY_X_PERIODIC, DRAG_CONSTANT, DRAG_SCHILLER_NAUMANN,
-    DRAG_STOKES, FRACTION_EXACT, FRACTION_POLYGON, FRACTION_POLYGON_SECTORS, FRACTION_SUPERSAMPLE,
-    PSC_SLOTS,
+    LbmParams, ParticleState, PscArgs, BOUNDARY_X_PERIODIC, FRACTION_EXACT, FRACTION_POLYGON,
+    FRACTION_POLYGON_SECTORS, FRACTION_SUPERSAMPLE, PSC_SLOTS,
 };
 use crate::particles::dem::{Dem, Domain, Particles};
 use crate::particles::geometry::SolidFractionMethod;
-use crate::particles::{drag, ParticleModel};
+use crate::particles::ParticleModel;
 use anyhow::{bail, Result};
 use cudarc::driver::{
     CudaSlice, CudaStream, DevicePtrMut, DeviceRepr, LaunchConfig, PushKernelArg, ValidAsZeroBits,
@@ -44,15 +44,6 @@ fn part_threads(p: &Particles) -> u32 {
     let rmax = p.radius.iter().copied().fold(0.0f64, f64::max);
     let side = (2.0 * rmax).ceil().min(1e4) as u32 + 2;
     (side * side).next_power_of_two().clamp(32, PART_THREADS)
-}
-
-/// The `law` argument of the drag_force kernels (kernels/dem.cu).
-pub(crate) fn drag_law_code(law: crate::case::DragLaw) -> i32 {
-    match law {
-        crate::case::DragLaw::Constant => DRAG_CONSTANT,
-        crate::case::DragLaw::Stokes => DRAG_STOKES,
-        crate::case::DragLaw::SchillerNaumann => DRAG_SCHILLER_NAUMANN,
-    }
 }
 
 /// The kernels' (method, argument) of a solid-fraction method. Polygons:
@@ -213,7 +204,7 @@ pub(crate) struct GpuParticles<T: Real> {
     pub frozen_rho: Option<Vec<f64>>,
     states: Vec<ParticleState>,
     /// The PSC buffers on the device.
-    b: PscBuffers<Arc<CudaStream>, T>,
+    pub(super) b: PscBuffers<Arc<CudaStream>, T>,
     /// The PSC kernels' arguments (device addresses of `b`, or of the GPU DEM's
     /// hydrodynamic force for the sums).
     args: PscArgs,
@@ -224,9 +215,9 @@ pub(crate) struct GpuParticles<T: Real> {
     /// last mapping, or none was done): the next mapping needs no psc_clear.
     raw_clean: bool,
     /// The DEM on the device (None: on the host).
-    gpu: Option<GpuDem>,
+    pub(super) gpu: Option<GpuDem>,
     /// The host copy of the particles is older than the device state.
-    host_stale: bool,
+    pub(super) host_stale: bool,
     /// CudaOptions::fused_psc.
     fused: bool,
 }
@@ -311,16 +302,6 @@ fn per_particle(np: usize, threads: u32) -> LaunchConfig {
 }
 
 impl<T: Real> CudaEngine<T> {
-    fn periodic_x(&self) -> bool {
-        self.params.boundary_x == BOUNDARY_X_PERIODIC
-    }
-
-    /// The particles' box: x wraps when the fluid is periodic or particles are
-    /// recycled from outlet to inlet (as cpu::CpuEngine).
-    fn domain(&self) -> Domain {
-        crate::particles::particle_domain(&self.params, self.parts.as_ref().map(|cp| &cp.model))
-    }
-
     /// `psc_clear`, `map_solid_fraction`, `psc_finalize` kernels.
     pub(crate) fn map_solid_fraction_impl(&mut self) -> Result<()> {
         if self.parts.is_none() {
@@ -477,90 +458,6 @@ impl<T: Real> CudaEngine<T> {
         Ok(())
     }
 
-    /// One-way drag on the host (drag::drag at the interpolated frozen flow).
-    pub(crate) fn drag_force_impl(&mut self) -> Result<()> {
-        let (nx, ny, periodic) = (
-            self.params.nx as usize,
-            self.params.ny as usize,
-            self.periodic_x(),
-        );
-        if self.parts.is_none() {
-            return Ok(());
-        }
-        // the live fields (when not frozen) of the fluid stream
-        self.particles_wait_fluid()?;
-        if let Some(cp) = self.parts.as_mut().filter(|cp| cp.gpu.is_some()) {
-            let m = cp.model;
-            let law = drag_law_code(m.drag);
-            let g = cp.gpu.as_mut().expect("gpu dem");
-            g.drag_force::<T>(
-                &self.pstream,
-                &self.k.drag_force_f64,
-                &self.k.drag_force,
-                (&self.rho, &self.u),
-                nx,
-                ny,
-                periodic,
-                law,
-                m.drag_coefficient,
-                m.nu_lb,
-            )?;
-            cp.host_stale = true;
-            // it read the live rho and u (unless frozen): the next stream_collide,
-            // which rewrites them, waits for it
-            self.drag_pending = true;
-            return self.launched("drag_force");
-        }
-        let need_fields = self
-            .parts
-            .as_ref()
-            .is_some_and(|cp| cp.frozen_u.is_none() || cp.frozen_rho.is_none());
-        let fields = if need_fields {
-            Some((self.download(&self.rho)?, self.download(&self.u)?))
-        } else {
-            None
-        };
-        let cp = self.parts.as_mut().expect("particles");
-        let u = cp
-            .frozen_u
-            .as_deref()
-            .unwrap_or_else(|| &fields.as_ref().expect("fields").1);
-        let rho = cp
-            .frozen_rho
-            .as_deref()
-            .unwrap_or_else(|| &fields.as_ref().expect("fields").0);
-        drag::drag_forces(&cp.model, &mut cp.particles, u, rho, nx, ny, periodic);
-        Ok(())
-    }
-
-    /// DEM sub-steps on the host copy of the particles.
-    pub(crate) fn dem_step_impl(&mut self, contacts: bool) -> Result<()> {
-        let d = self.domain();
-        if self.parts.as_ref().is_some_and(|cp| cp.gpu.is_some()) {
-            // the DEM rewrites the states psc_collide (fluid stream) reads
-            self.particles_wait_psc()?;
-        }
-        let Some(cp) = self.parts.as_mut() else {
-            return Ok(());
-        };
-        match cp.gpu.as_mut() {
-            Some(g) => {
-                g.dem_step(
-                    &self.pstream,
-                    (&self.k.dem_step, &self.k.dem_step_grid),
-                    &mut cp.b.state,
-                    contacts,
-                )?;
-                cp.host_stale = true;
-                self.launched("dem_step")
-            }
-            None => {
-                cp.dem.step_with(&mut cp.particles, &d, contacts);
-                Ok(())
-            }
-        }
-    }
-
     pub(crate) fn solid_fraction_impl(&mut self) -> Result<Vec<f64>> {
         let n = self.n;
         let Some(cp) = self.parts.as_ref() else {
@@ -602,15 +499,5 @@ impl<T: Real> CudaEngine<T> {
             cp.host_stale = false;
         }
         Ok(Some(cp.particles.clone()))
-    }
-
-    pub(crate) fn dem_history_impl(&mut self) -> Result<Vec<f64>> {
-        let Some(cp) = self.parts.as_ref() else {
-            return Ok(Vec::new());
-        };
-        match &cp.gpu {
-            Some(g) => g.history(&self.pstream),
-            None => Ok(cp.dem.history()),
-        }
     }
 }

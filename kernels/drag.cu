@@ -1,0 +1,80 @@
+/* One-way coupling on the GPU: `drag_force`, one thread per particle, the drag law
+ * at the fluid velocity and density interpolated bilinearly to the particle's
+ * centre, written as its hydrodynamic force (torque zero). CPU reference:
+ * src/particles/drag.rs (`interpolate`, `drag`, `drag_forces`); host side:
+ * src/cuda/drag.rs. */
+#include "common.cuh"
+
+template <typename F>
+__device__ void interpolate(const F *field, int comps, long long nx, long long ny, bool periodic, double x, double y,
+                            double *out) {
+  const double gx = x - 0.5;
+  const double gy = fmin(fmax(y - 0.5, 0.0), double(ny - 1));
+  long long x0;
+  double tx;
+  if (periodic) {
+    const double fl = floor(gx);
+    x0 = (long long)fl;
+    tx = gx - fl;
+  } else {
+    const double g = fmin(fmax(gx, 0.0), double(nx - 1));
+    const double fl = fmin(floor(g), double((nx > 2 ? nx : 2) - 2));
+    x0 = (long long)fl;
+    tx = g - fl;
+  }
+  const double y0f = fmin(floor(gy), double((ny > 2 ? ny : 2) - 2));
+  const double ty = gy - y0f;
+  const long long y0 = (long long)y0f;
+  const long long y1 = y0 + 1 < ny - 1 ? y0 + 1 : ny - 1;
+  auto wrap = [&](long long xi) -> long long {
+    if (periodic) return ((xi % nx) + nx) % nx;
+    return xi < 0 ? 0 : (xi > nx - 1 ? nx - 1 : xi);
+  };
+  const long long xa = wrap(x0), xb = wrap(x0 + 1);
+  for (int c = 0; c < comps; c++) {
+    const double v00 = double(field[(y0 * nx + xa) * comps + c]);
+    const double v10 = double(field[(y0 * nx + xb) * comps + c]);
+    const double v01 = double(field[(y1 * nx + xa) * comps + c]);
+    const double v11 = double(field[(y1 * nx + xb) * comps + c]);
+    out[c] = (1.0 - ty) * ((1.0 - tx) * v00 + tx * v10) + ty * ((1.0 - tx) * v01 + tx * v11);
+  }
+}
+
+/* law: 0 constant, 1 Stokes, 2 Schiller-Naumann */
+template <typename F>
+__device__ void drag_force_impl(const F *u, const F *rho, long long nx, long long ny, int periodic, int law,
+                                double cd_const, double nu, long long n, const double *x, const double *v,
+                                const double *rad, double *force, double *torque) {
+  const long long k = (long long)blockIdx.x * blockDim.x + threadIdx.x;
+  if (k >= n) return;
+  double uf[2], rf[1];
+  interpolate<F>(u, 2, nx, ny, periodic != 0, x[2 * k], x[2 * k + 1], uf);
+  interpolate<F>(rho, 1, nx, ny, periodic != 0, x[2 * k], x[2 * k + 1], rf);
+  const double d = 2.0 * rad[k];
+  const double vx = uf[0] - v[2 * k], vy = uf[1] - v[2 * k + 1];
+  const double speed = sqrt(vx * vx + vy * vy);
+  double fx = 0.0, fy = 0.0;
+  if (speed != 0.0) {
+    const double re = speed * d / nu;
+    double cd = cd_const;
+    if (law == DRAG_STOKES)
+      cd = 24.0 / fmax(re, 1e-300);
+    else if (law == DRAG_SCHILLER_NAUMANN)
+      cd = 24.0 / fmax(re, 1e-300) * (1.0 + 0.15 * pow(re, 0.687));
+    const double kk = 0.5 * cd * d * rf[0] * speed;
+    fx = kk * vx;
+    fy = kk * vy;
+  }
+  force[2 * k] = fx;
+  force[2 * k + 1] = fy;
+  torque[k] = 0.0;
+}
+
+#define DRAG(SUF, F)                                                                                               \
+  extern "C" __global__ void drag_force_##SUF(const F *u, const F *rho, long long nx, long long ny, int periodic,  \
+                                              int law, double cd_const, double nu, long long n, const double *x,   \
+                                              const double *v, const double *rad, double *force, double *torque) { \
+    drag_force_impl<F>(u, rho, nx, ny, periodic, law, cd_const, nu, n, x, v, rad, force, torque);                  \
+  }
+DRAG(f32, float)
+DRAG(f64, double)
