@@ -4,14 +4,15 @@
 //! reduce hydrodynamic force and torque (or the one-way drag) -> DEM sub-steps
 //! (pair list, contacts, integrate) -> stability check and output.
 //!
-//! Output, checkpoints and restart live here too: a checkpoint holds everything
-//! the loop needs to continue bit for bit.
+//! Output, checkpoints and restart are driven from here too (the checkpoint format
+//! is `output`'s): a checkpoint holds everything the loop needs to continue bit
+//! for bit.
 
 use crate::case::{BoundaryY, Case, Coupling};
 use crate::engine::{Engine, EngineInit};
 pub use crate::folder::OtherCase;
 use crate::output::{self, Checkpoint, Frame, Grid, Output, ParticleFrame};
-use crate::particles::dem::{Motion, Particles};
+use crate::particles::dem::Particles;
 use crate::probes::{Budget, Forces, ParticleBody, Probes};
 use crate::units::Units;
 use anyhow::{bail, Context, Result};
@@ -191,56 +192,6 @@ impl Prepared {
     }
 }
 
-/// Flattens the particle state for a checkpoint.
-fn particle_arrays(p: &Particles) -> Vec<(String, Vec<f64>)> {
-    let flat2 = |v: &[[f64; 2]]| v.iter().flatten().copied().collect::<Vec<f64>>();
-    let motion: Vec<f64> = p
-        .motion
-        .iter()
-        .flat_map(|m| {
-            let (v, omega) = match *m {
-                Motion::Prescribed { v, omega } => (v, omega),
-                _ => ([0.0; 2], 0.0),
-            };
-            [f64::from(m.code()), v[0], v[1], omega]
-        })
-        .collect();
-    vec![
-        ("x".into(), flat2(&p.x)),
-        ("v".into(), flat2(&p.v)),
-        ("omega".into(), p.omega.clone()),
-        ("radius".into(), p.radius.clone()),
-        ("density".into(), p.density.clone()),
-        ("force".into(), flat2(&p.force)),
-        ("torque".into(), p.torque.clone()),
-        ("motion".into(), motion),
-    ]
-}
-
-fn particles_from_arrays(a: &[(String, Vec<f64>)]) -> Result<Particles> {
-    let get = |k: &str| {
-        a.iter()
-            .find(|(n, _)| n == k)
-            .map(|(_, v)| v.clone())
-            .with_context(|| format!("checkpoint lacks particles/{k}"))
-    };
-    let pairs = |v: Vec<f64>| v.chunks(2).map(|c| [c[0], c[1]]).collect::<Vec<_>>();
-    let motion = get("motion")?
-        .chunks(4)
-        .map(|c| Motion::from_code(c[0] as i32, [c[1], c[2]], c[3]))
-        .collect();
-    Ok(Particles {
-        x: pairs(get("x")?),
-        v: pairs(get("v")?),
-        omega: get("omega")?,
-        radius: get("radius")?,
-        density: get("density")?,
-        force: pairs(get("force")?),
-        torque: get("torque")?,
-        motion,
-    })
-}
-
 /// Builds the engine's start: fresh from the case, or from a checkpoint. Returns
 /// the init and the step it starts at. A checkpoint of another case is refused
 /// (see [`start_checked`]).
@@ -268,11 +219,7 @@ pub fn start_checked(
         Ok(old) => crate::identity::diff(&old, &prep.case),
         Err(e) => vec![format!("the checkpoint's case does not parse here ({e})")],
     };
-    let ck_np = ck
-        .particles
-        .iter()
-        .find(|(n, _)| n == "x")
-        .map(|(_, x)| x.len() / 2);
+    let ck_np = ck.particle_count();
     let np = init.particles.as_ref().map(|p| p.particles.len());
     match (ck_np, np) {
         (Some(a), None) => differs.push(format!(
@@ -311,27 +258,10 @@ pub fn start_checked(
             prep.units.ny
         );
     }
-    init.f = ck.f;
     if let Some(pi) = init.particles.as_mut() {
-        if !ck.particles.is_empty() {
-            pi.particles = particles_from_arrays(&ck.particles)?;
-        }
-        if let Some((_, h)) = ck.particles.iter().find(|(n, _)| n == "dem_history") {
-            pi.dem_history = h.clone();
-        }
-        let frozen: Vec<&(String, Vec<f64>)> = ck
-            .particles
-            .iter()
-            .filter(|(n, _)| n.starts_with("frozen_"))
-            .collect();
-        for (n, v) in frozen {
-            match n.as_str() {
-                "frozen_u" => pi.frozen_u = Some(v.clone()),
-                "frozen_rho" => pi.frozen_rho = Some(v.clone()),
-                _ => {}
-            }
-        }
+        ck.restore_particles(pi)?;
     }
+    init.f = ck.f;
     Ok((init, ck.step, Some(ck.precision)))
 }
 
@@ -729,17 +659,10 @@ fn write_checkpoint(
     frozen: Option<&(Vec<f64>, Vec<f64>)>,
 ) -> Result<()> {
     let p = *engine.params();
-    let mut particles = engine
-        .particles()?
-        .map(|p| particle_arrays(&p))
-        .unwrap_or_default();
-    if !particles.is_empty() {
-        particles.push(("dem_history".into(), engine.dem_history()?));
-        if let Some((rho, u)) = frozen {
-            particles.push(("frozen_rho".into(), rho.clone()));
-            particles.push(("frozen_u".into(), u.clone()));
-        }
-    }
+    let particles = match engine.particles()? {
+        Some(p) => output::checkpoint_particles(&p, engine.dem_history()?, frozen),
+        None => Vec::new(),
+    };
     let desc = engine.describe();
     output::write_checkpoint(
         path,

@@ -1,0 +1,558 @@
+//! The frame files `fields_{step:09}.h5`: which datasets go in
+//! ([`FrameOptions`]) and their units, [`Output::write_frame`], and
+//! [`read_fields`], which reads the fluid back.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{ensure, Context, Result};
+use ndarray::ArrayView;
+
+use super::atomic::{write_atomic, write_h5_atomic};
+use super::h5::{get_attr, get_f64_dataset, put_attr, put_str_attr};
+use super::xdmf::{xdmf_text, FrameEntry, XDMF_NAME};
+use super::{Frame, Grid, Output};
+
+/// The datasets a frame may hold; `u3` is the viewer's copy of `u` (see the module
+/// doc) and `particles` the particle group.
+pub const FRAME_FIELDS: [&str; 6] = ["rho", "u", "u3", "flags", "solid_fraction", "particles"];
+
+/// What goes into each frame file: which of [`FRAME_FIELDS`] and how compressed.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameOptions {
+    /// names from [`FRAME_FIELDS`]; a field the frame does not have is skipped
+    pub fields: Vec<String>,
+    /// gzip level 0 (none) to 9 of the field datasets (chunked by rows)
+    pub compression: u8,
+}
+
+impl Default for FrameOptions {
+    /// Every field, uncompressed: a 1000 x 4000 frame writes in well under a second.
+    fn default() -> Self {
+        FrameOptions {
+            fields: FRAME_FIELDS.iter().map(|s| s.to_string()).collect(),
+            compression: 0,
+        }
+    }
+}
+
+impl FrameOptions {
+    /// Refuses unknown field names and levels above 9, naming the key.
+    pub fn check(&self) -> Result<()> {
+        for f in &self.fields {
+            ensure!(
+                FRAME_FIELDS.contains(&f.as_str()),
+                "output.fields: unknown field {f:?}; allowed: {}",
+                FRAME_FIELDS.join(", ")
+            );
+        }
+        ensure!(
+            self.compression <= 9,
+            "output.compression = {}: must be 0 (none) to 9 (gzip level)",
+            self.compression
+        );
+        Ok(())
+    }
+
+    fn has(&self, name: &str) -> bool {
+        self.fields.iter().any(|f| f == name)
+    }
+}
+
+/// Units of the datasets of a frame file (the `units` attribute of each).
+fn units_of(name: &str) -> &'static str {
+    match name {
+        "rho" => "kg/m^3",
+        "u" | "u3" | "v" | "v3" => "m/s",
+        "flags" => "1 (0 fluid, 1 solid wall)",
+        "solid_fraction" => "1",
+        "x" | "radius" => "m",
+        "omega" => "rad/s",
+        "force" | "force3" => "N/m (per unit depth)",
+        "torque" => "N (N m per unit depth)",
+        _ => "",
+    }
+}
+
+impl Output {
+    /// Sets the fields and the compression of the frames written from now on.
+    pub fn set_frame_options(&mut self, options: FrameOptions) -> Result<()> {
+        options.check()?;
+        self.options = options;
+        Ok(())
+    }
+
+    /// Writes dir/fields_{step:09}.h5 (see the module doc for its content), then rewrites
+    /// dir/fields.xdmf listing every frame written so far. Returns the path of the HDF5 file.
+    pub fn write_frame(&mut self, frame: &Frame) -> Result<PathBuf> {
+        let file = format!("fields_{:09}.h5", frame.step);
+        let path = self.dir.join(&file);
+        self.check_frame(frame)
+            .with_context(|| format!("frame for {}", path.display()))?;
+        let grid = self.grid;
+        let opts = &self.options;
+        write_h5_atomic(&path, |h5| {
+            write_frame_content(h5, grid, frame, &self.attrs, &self.case_text, opts)
+        })?;
+        let entry = FrameEntry {
+            step: frame.step,
+            time: frame.time,
+            file,
+            fields: ["rho", "u3", "flags"]
+                .into_iter()
+                .filter(|f| opts.has(f))
+                .collect(),
+            solid_fraction: frame.solid_fraction.is_some() && opts.has("solid_fraction"),
+            particles: frame
+                .particles
+                .filter(|_| opts.has("particles"))
+                .map(|p| p.x.len()),
+        };
+        self.frames.retain(|e| e.step < frame.step);
+        self.frames.push(entry);
+        let xdmf = xdmf_text(self.grid, &self.frames);
+        write_atomic(&self.dir.join(XDMF_NAME), xdmf.as_bytes())?;
+        Ok(path)
+    }
+
+    fn check_frame(&self, frame: &Frame) -> Result<()> {
+        let Grid { nx, ny, .. } = self.grid;
+        let n = nx * ny;
+        ensure!(
+            frame.rho.len() == n,
+            "rho has {} values, expected {nx} * {ny} = {n}",
+            frame.rho.len()
+        );
+        ensure!(
+            frame.u.len() == 2 * n,
+            "u has {} values, expected 2 * {n}",
+            frame.u.len()
+        );
+        ensure!(
+            frame.flags.len() == n,
+            "flags has {} values, expected {n}",
+            frame.flags.len()
+        );
+        if let Some(sf) = frame.solid_fraction {
+            ensure!(
+                sf.len() == n,
+                "solid_fraction has {} values, expected {n}",
+                sf.len()
+            );
+        }
+        if let Some(p) = frame.particles {
+            let np = p.x.len();
+            for (name, len) in [
+                ("v", p.v.len()),
+                ("omega", p.omega.len()),
+                ("radius", p.radius.len()),
+                ("force", p.force.len()),
+                ("torque", p.torque.len()),
+            ] {
+                ensure!(
+                    len == np,
+                    "particles: {name} has {len} entries but x has {np}"
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+fn write_frame_content(
+    h5: &hdf5::File,
+    grid: Grid,
+    frame: &Frame,
+    attrs: &[(String, f64)],
+    case_text: &str,
+    opts: &FrameOptions,
+) -> Result<()> {
+    let Grid { nx, ny, dx } = grid;
+    put_attr(h5, "step", &frame.step)?;
+    put_attr(h5, "time", &frame.time)?;
+    put_attr(h5, "nx", &(nx as u64))?;
+    put_attr(h5, "ny", &(ny as u64))?;
+    put_attr(h5, "dx", &dx)?;
+    for (name, value) in attrs {
+        put_attr(h5, name, value)?;
+    }
+    put_str_attr(h5, "case", case_text)?;
+
+    // Fields: chunked by rows and gzip-compressed at `opts.compression` (0: stored
+    // raw, so that a 1000 x 4000 frame stays far below a second to write). flags
+    // compress to almost nothing for little cost and always are.
+    let level = opts.compression;
+    let rows = ny.min(64);
+    if opts.has("rho") {
+        put_field(
+            h5,
+            "rho",
+            ArrayView::from_shape((ny, nx), frame.rho)?,
+            level,
+            &[rows, nx],
+        )?;
+    }
+    if opts.has("u") {
+        put_field(
+            h5,
+            "u",
+            ArrayView::from_shape((ny, nx, 2), frame.u)?,
+            level,
+            &[rows, nx, 2],
+        )?;
+    }
+    if opts.has("u3") {
+        let u3 = pad_to_3(frame.u.chunks_exact(2).map(|c| [c[0], c[1]]), |v| v as f32);
+        put_field(
+            h5,
+            "u3",
+            ArrayView::from_shape((ny, nx, 3), &u3[..])?,
+            level,
+            &[rows, nx, 3],
+        )?;
+    }
+    if opts.has("flags") {
+        put_field(
+            h5,
+            "flags",
+            ArrayView::from_shape((ny, nx), frame.flags)?,
+            level.max(1),
+            &[rows, nx],
+        )?;
+    }
+    if let Some(sf) = frame.solid_fraction.filter(|_| opts.has("solid_fraction")) {
+        put_field(
+            h5,
+            "solid_fraction",
+            ArrayView::from_shape((ny, nx), sf)?,
+            level,
+            &[rows, nx],
+        )?;
+    }
+    if let Some(p) = frame.particles.filter(|_| opts.has("particles")) {
+        let np = p.x.len();
+        let g = h5.create_group("particles").context("group particles")?;
+        put_field(
+            &g,
+            "x",
+            ArrayView::from_shape((np, 2), p.x.as_flattened())?,
+            0,
+            &[],
+        )?;
+        put_field(
+            &g,
+            "v",
+            ArrayView::from_shape((np, 2), p.v.as_flattened())?,
+            0,
+            &[],
+        )?;
+        put_field(&g, "omega", ArrayView::from_shape(np, p.omega)?, 0, &[])?;
+        put_field(&g, "radius", ArrayView::from_shape(np, p.radius)?, 0, &[])?;
+        put_field(
+            &g,
+            "force",
+            ArrayView::from_shape((np, 2), p.force.as_flattened())?,
+            0,
+            &[],
+        )?;
+        put_field(&g, "torque", ArrayView::from_shape(np, p.torque)?, 0, &[])?;
+        let v3 = pad_to_3(p.v.iter().copied(), |v| v);
+        put_field(&g, "v3", ArrayView::from_shape((np, 3), &v3[..])?, 0, &[])?;
+        let f3 = pad_to_3(p.force.iter().copied(), |v| v);
+        put_field(
+            &g,
+            "force3",
+            ArrayView::from_shape((np, 3), &f3[..])?,
+            0,
+            &[],
+        )?;
+    }
+    Ok(())
+}
+
+/// A field dataset with its `units`, chunked by `chunk` and gzip level `level` (0: raw).
+fn put_field<T: hdf5::H5Type, D: ndarray::Dimension>(
+    group: &hdf5::Group,
+    name: &str,
+    data: ArrayView<T, D>,
+    level: u8,
+    chunk: &[usize],
+) -> Result<()> {
+    let b = group.new_dataset_builder();
+    let ds = if level > 0 && !data.is_empty() {
+        b.chunk(chunk.to_vec())
+            .deflate(level)
+            .with_data(data)
+            .create(name)
+    } else {
+        b.with_data(data).create(name)
+    }
+    .with_context(|| format!("dataset {name}"))?;
+    put_str_attr(&ds, "units", units_of(name))
+}
+
+/// `[a, b]` pairs to a flat `[a, b, 0]` array, converted by `conv`.
+fn pad_to_3<T: Default + Copy>(
+    pairs: impl Iterator<Item = [f64; 2]>,
+    conv: impl Fn(f64) -> T,
+) -> Vec<T> {
+    let mut out = Vec::with_capacity(3 * pairs.size_hint().0);
+    for [a, b] in pairs {
+        out.extend_from_slice(&[conv(a), conv(b), T::default()]);
+    }
+    out
+}
+
+/// Reads rho (kg/m^3) and u (m/s, interleaved) and nx, ny back from a fields_*.h5 written
+/// by [`Output::write_frame`], for starting a run from an earlier run's output.
+/// Returns `(nx, ny, rho, u)`.
+pub fn read_fields(path: &Path) -> Result<(usize, usize, Vec<f64>, Vec<f64>)> {
+    (|| -> Result<_> {
+        let h5 = hdf5::File::open(path)?;
+        let nx = usize::try_from(get_attr::<u64>(&h5, "nx")?)?;
+        let ny = usize::try_from(get_attr::<u64>(&h5, "ny")?)?;
+        let rho = get_f64_dataset(&h5, "rho", &[ny, nx])?;
+        let u = get_f64_dataset(&h5, "u", &[ny, nx, 2])?;
+        Ok((nx, ny, rho, u))
+    })()
+    .with_context(|| format!("reading fields {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::h5::get_str_attr;
+    use crate::output::testing::{attrs, fields, names_in, particles, pframe, scratch, CASE, GRID};
+    use crate::output::xdmf::tests::check_xdmf;
+    use std::fs;
+
+    fn read_f64(h5: &hdf5::Group, name: &str) -> (Vec<usize>, Vec<f64>) {
+        let ds = h5.dataset(name).unwrap();
+        (ds.shape(), ds.read_raw::<f64>().unwrap())
+    }
+
+    #[test]
+    fn frame_round_trip_values_shapes_attributes() {
+        let root = scratch("frame");
+        let dir = root.join("nested/out");
+        let mut out = Output::create(&dir, GRID, CASE, &attrs()).unwrap();
+        assert_eq!(out.dir(), dir);
+        let fl = fields(GRID, 1.0);
+        let p = particles(2);
+        let frame = Frame {
+            step: 7,
+            time: 1.25e-5,
+            rho: &fl.rho,
+            u: &fl.u,
+            flags: &fl.flags,
+            solid_fraction: Some(&fl.sf),
+            particles: Some(pframe(&p)),
+        };
+        let path = out.write_frame(&frame).unwrap();
+        assert_eq!(path, dir.join("fields_000000007.h5"));
+        assert_eq!(names_in(&dir), ["fields.xdmf", "fields_000000007.h5"]);
+
+        let h5 = hdf5::File::open(&path).unwrap();
+        assert_eq!(read_f64(&h5, "rho"), (vec![3, 5], fl.rho.clone()));
+        assert_eq!(read_f64(&h5, "u"), (vec![3, 5, 2], fl.u.clone()));
+        assert_eq!(read_f64(&h5, "solid_fraction"), (vec![3, 5], fl.sf.clone()));
+        let flags = h5.dataset("flags").unwrap();
+        assert_eq!(flags.shape(), [3, 5]);
+        assert!(flags.dtype().unwrap().is::<u8>());
+        assert_eq!(flags.read_raw::<u8>().unwrap(), fl.flags);
+        // rho[y][x] is cell y*nx + x: element (2, 1) is cell 11
+        let rho2: ndarray::Array2<f64> = h5.dataset("rho").unwrap().read_2d().unwrap();
+        assert_eq!(rho2[[2, 1]], fl.rho[11]);
+        let u3 = h5.dataset("u3").unwrap();
+        assert_eq!(u3.shape(), [3, 5, 3]);
+        let u3 = u3.read_raw::<f32>().unwrap();
+        for c in 0..15 {
+            assert_eq!(u3[3 * c], fl.u[2 * c] as f32);
+            assert_eq!(u3[3 * c + 1], fl.u[2 * c + 1] as f32);
+            assert_eq!(u3[3 * c + 2], 0.0);
+        }
+
+        let g = h5.group("particles").unwrap();
+        assert_eq!(read_f64(&g, "x"), (vec![2, 2], p.x.as_flattened().to_vec()));
+        assert_eq!(read_f64(&g, "v"), (vec![2, 2], p.v.as_flattened().to_vec()));
+        assert_eq!(
+            read_f64(&g, "force"),
+            (vec![2, 2], p.force.as_flattened().to_vec())
+        );
+        assert_eq!(read_f64(&g, "omega"), (vec![2], p.omega.clone()));
+        assert_eq!(read_f64(&g, "radius"), (vec![2], p.radius.clone()));
+        assert_eq!(read_f64(&g, "torque"), (vec![2], p.torque.clone()));
+        let (shape, v3) = read_f64(&g, "v3");
+        assert_eq!(shape, [2, 3]);
+        assert_eq!(v3, [p.v[0][0], p.v[0][1], 0.0, p.v[1][0], p.v[1][1], 0.0]);
+        let (shape, f3) = read_f64(&g, "force3");
+        assert_eq!(shape, [2, 3]);
+        assert_eq!(f3[3..], [p.force[1][0], p.force[1][1], 0.0]);
+
+        assert_eq!(get_attr::<u64>(&h5, "step").unwrap(), 7);
+        assert_eq!(get_attr::<f64>(&h5, "time").unwrap(), 1.25e-5);
+        assert_eq!(get_attr::<u64>(&h5, "nx").unwrap(), 5);
+        assert_eq!(get_attr::<u64>(&h5, "ny").unwrap(), 3);
+        assert_eq!(get_attr::<f64>(&h5, "dx").unwrap(), 2e-6);
+        assert_eq!(get_attr::<f64>(&h5, "dt").unwrap(), 3.5e-8);
+        assert_eq!(get_attr::<f64>(&h5, "tau").unwrap(), 0.8);
+        assert_eq!(get_str_attr(&h5, "case").unwrap(), CASE);
+        let mut attr_names = h5.attr_names().unwrap();
+        attr_names.sort();
+        assert_eq!(
+            attr_names,
+            ["case", "dt", "dx", "nx", "ny", "step", "tau", "time"]
+        );
+
+        // a frame without the optional parts has none of their datasets
+        let bare = Frame {
+            step: 8,
+            solid_fraction: None,
+            particles: None,
+            ..frame
+        };
+        let path = out.write_frame(&bare).unwrap();
+        let h5 = hdf5::File::open(&path).unwrap();
+        assert!(!h5.link_exists("solid_fraction"));
+        assert!(!h5.link_exists("particles"));
+        assert!(h5.link_exists("rho"));
+    }
+
+    /// Every dataset of a frame names its units; `FrameOptions` selects the
+    /// datasets and compresses them, and the XDMF index lists only what is there.
+    #[test]
+    fn datasets_carry_units_and_frame_options_select_and_compress() {
+        let dir = scratch("units");
+        let mut out = Output::create(&dir, GRID, CASE, &attrs()).unwrap();
+        let fl = fields(GRID, 0.0);
+        let p = particles(2);
+        let frame = Frame {
+            step: 1,
+            time: 1e-6,
+            rho: &fl.rho,
+            u: &fl.u,
+            flags: &fl.flags,
+            solid_fraction: Some(&fl.sf),
+            particles: Some(pframe(&p)),
+        };
+        out.write_frame(&frame).unwrap();
+        let h5 = hdf5::File::open(dir.join("fields_000000001.h5")).unwrap();
+        for (ds, unit) in [
+            ("rho", "kg/m^3"),
+            ("u", "m/s"),
+            ("u3", "m/s"),
+            ("flags", "1 (0 fluid, 1 solid wall)"),
+            ("solid_fraction", "1"),
+            ("particles/x", "m"),
+            ("particles/v", "m/s"),
+            ("particles/v3", "m/s"),
+            ("particles/omega", "rad/s"),
+            ("particles/radius", "m"),
+            ("particles/force", "N/m (per unit depth)"),
+            ("particles/force3", "N/m (per unit depth)"),
+            ("particles/torque", "N (N m per unit depth)"),
+        ] {
+            let d = h5.dataset(ds).unwrap();
+            assert_eq!(get_str_attr(&d, "units").unwrap(), unit, "{ds}");
+        }
+        assert!(h5.dataset("rho").unwrap().filters().is_empty());
+
+        out.set_frame_options(FrameOptions {
+            fields: vec!["u".into(), "particles".into()],
+            compression: 4,
+        })
+        .unwrap();
+        out.write_frame(&Frame { step: 2, ..frame }).unwrap();
+        let h5 = hdf5::File::open(dir.join("fields_000000002.h5")).unwrap();
+        for absent in ["rho", "u3", "flags", "solid_fraction"] {
+            assert!(!h5.link_exists(absent), "{absent}");
+        }
+        let u = h5.dataset("u").unwrap();
+        assert_eq!(u.filters(), [hdf5::filters::Filter::Deflate(4)]);
+        assert_eq!(u.read_raw::<f64>().unwrap(), fl.u);
+        assert!(h5.link_exists("particles/x"));
+        check_xdmf(&dir);
+        let xml = fs::read_to_string(dir.join("fields.xdmf")).unwrap();
+        assert_eq!(
+            xml.matches("Name=\"rho\"").count(),
+            1,
+            "rho listed for step 1 only"
+        );
+        assert_eq!(xml.matches("Name=\"radius\"").count(), 2);
+
+        for bad in [
+            FrameOptions {
+                fields: vec!["velocity".into()],
+                compression: 0,
+            },
+            FrameOptions {
+                compression: 10,
+                ..FrameOptions::default()
+            },
+        ] {
+            let e = out.set_frame_options(bad).unwrap_err().to_string();
+            assert!(e.starts_with("output."), "{e}");
+        }
+    }
+
+    #[test]
+    fn frame_with_wrong_lengths_is_refused_and_names_the_file() {
+        let dir = scratch("badframe");
+        let mut out = Output::create(&dir, GRID, CASE, &attrs()).unwrap();
+        let fl = fields(GRID, 0.0);
+        let frame = Frame {
+            step: 3,
+            time: 0.0,
+            rho: &fl.rho[1..],
+            u: &fl.u,
+            flags: &fl.flags,
+            solid_fraction: None,
+            particles: None,
+        };
+        let err = format!("{:#}", out.write_frame(&frame).unwrap_err());
+        assert!(
+            err.contains("fields_000000003.h5") && err.contains("rho"),
+            "{err}"
+        );
+        let mut p = particles(3);
+        p.torque.pop();
+        let frame = Frame {
+            rho: &fl.rho,
+            particles: Some(pframe(&p)),
+            ..frame
+        };
+        let err = format!("{:#}", out.write_frame(&frame).unwrap_err());
+        assert!(err.contains("torque"), "{err}");
+        assert!(names_in(&dir).is_empty());
+    }
+
+    #[test]
+    fn read_fields_round_trip() {
+        let dir = scratch("read-fields");
+        let grid = Grid {
+            nx: 7,
+            ny: 4,
+            dx: 1e-3,
+        };
+        let mut out = Output::create(&dir, grid, CASE, &[]).unwrap();
+        let fl = fields(grid, 2.0);
+        let frame = Frame {
+            step: 42,
+            time: 0.5,
+            rho: &fl.rho,
+            u: &fl.u,
+            flags: &fl.flags,
+            solid_fraction: None,
+            particles: None,
+        };
+        let path = out.write_frame(&frame).unwrap();
+        let (nx, ny, rho, u) = read_fields(&path).unwrap();
+        assert_eq!((nx, ny), (7, 4));
+        assert_eq!(rho, fl.rho);
+        assert_eq!(u, fl.u);
+        let err = format!(
+            "{:#}",
+            read_fields(&dir.join("fields_000000043.h5")).unwrap_err()
+        );
+        assert!(err.contains("fields_000000043.h5"), "{err}");
+    }
+}
