@@ -237,12 +237,16 @@ impl Budget {
         let (nx, ny) = (prm.nx as usize, prm.ny as usize);
         let n = nx * ny;
         let f = engine.f()?;
-        let moments = |c: usize| {
-            let rho: f64 = (0..Q).map(|i| f[i * n + c]).sum();
-            let jx: f64 = (0..Q).map(|i| CX[i] as f64 * f[i * n + c]).sum();
-            (rho, jx)
-        };
-        let fluid: f64 = (0..n).map(|c| moments(c).1).sum();
+        // (rho, j_x) of every cell, once
+        let cells: Vec<(f64, f64)> = (0..n)
+            .map(|c| {
+                let rho: f64 = (0..Q).map(|i| f[i * n + c]).sum();
+                let jx: f64 = (0..Q).map(|i| CX[i] as f64 * f[i * n + c]).sum();
+                (rho, jx)
+            })
+            .collect();
+        let moments = |c: usize| cells[c];
+        let fluid: f64 = cells.iter().map(|m| m.1).sum();
         // relative to the reference pressure (rho = 1) on the two ends, which
         // cancels between them
         let [inlet, outlet] = boundary_momentum(&prm, &f);

@@ -23,52 +23,9 @@
 //!    walls line, 4.7 % less wall, less the end columns' own pressure
 //!    corrections (measured 2.9 %).
 
-use psc_lbm::case::Case;
-use psc_lbm::cpu::CpuEngine;
-use psc_lbm::sim::{self, Prepared, RunOptions};
+mod run_common;
+use run_common::{columns, out_dir, run};
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
-
-fn run(text: &str, name: &str) -> PathBuf {
-    let out = std::env::temp_dir().join(format!("psc-lbm-budget-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let case = Case::parse(text).unwrap();
-    let prep = Prepared::new(
-        case,
-        text.to_string(),
-        Path::new("t.toml"),
-        Some(out.clone()),
-    )
-    .unwrap();
-    let (init, start) = sim::start(&prep, None).unwrap();
-    let mut e = CpuEngine::new(init).unwrap();
-    sim::run(
-        &prep,
-        &mut e,
-        start,
-        &RunOptions::default(),
-        None,
-        Arc::new(AtomicBool::new(false)),
-    )
-    .unwrap();
-    out
-}
-
-/// The CSV's columns by name.
-fn columns(path: &Path) -> HashMap<String, Vec<f64>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let names: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    let mut cols: HashMap<String, Vec<f64>> = names.iter().map(|n| (n.clone(), vec![])).collect();
-    for l in lines {
-        for (n, v) in names.iter().zip(l.split(',')) {
-            cols.get_mut(n).unwrap().push(v.parse().unwrap());
-        }
-    }
-    cols
-}
 
 /// A channel with a parabolic inlet, a pressure outlet, no-slip walls, an
 /// absorbing layer and gravity (x and y) on heavy four-way particles.
@@ -107,7 +64,8 @@ budget_every = 1
 /// each term of `terms` acted (a mean size of at least 1e-3 of the walls');
 /// returns the columns of across.csv.
 fn closes(name: &str, particles: &str, terms: &[&str]) -> HashMap<String, Vec<f64>> {
-    let out = run(&channel(particles), name);
+    let out = out_dir(name);
+    run(&channel(particles), &out, None, None);
     let c = columns(&out.join("budget.csv"));
     let col = |n: &str| &c[n];
     let (pf, pp) = (col("fluid_momentum_pa_s"), col("particle_momentum_pa_s"));
@@ -197,7 +155,8 @@ absorbing_layer = 16
 [output]
 budget_every = 5000
 "#;
-    let out = run(text, "settled");
+    let out = out_dir("settled");
+    run(text, &out, None, None);
     let c = columns(&out.join("budget.csv"));
     let last = |n: &str| *c[n].last().unwrap();
     let ends = last("inlet_pa") + last("outlet_pa") + last("layer_pa");
