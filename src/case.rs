@@ -304,6 +304,75 @@ pub enum DragLaw {
     SchillerNaumann,
 }
 
+/// How drawn particles are placed (`particles.placement`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Placement {
+    /// A jittered grid of sites (the paper's "with some randomness").
+    #[default]
+    Lattice,
+    /// Random sequential addition.
+    Random,
+}
+
+/// The initial spin of drawn particles (`particles.spin`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Spin {
+    /// "none" or "flow".
+    Named(SpinFrom),
+    /// rad/s, counter-clockwise.
+    Rate(f64),
+}
+
+impl<'de> Deserialize<'de> for Spin {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        const ALLOWED: &str = "must be \"none\", \"flow\" or a rate in rad/s";
+        impl serde::de::Visitor<'_> for V {
+            type Value = Spin;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(f, "\"none\", \"flow\" or a number")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Spin, E> {
+                match v {
+                    "none" => Ok(Spin::Named(SpinFrom::None)),
+                    "flow" => Ok(Spin::Named(SpinFrom::Flow)),
+                    _ => Err(E::custom(format!("particles.spin = {v:?}: {ALLOWED}"))),
+                }
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Spin, E> {
+                Ok(Spin::Rate(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Spin, E> {
+                Ok(Spin::Rate(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Spin, E> {
+                Ok(Spin::Rate(v as f64))
+            }
+            fn visit_bool<E: serde::de::Error>(self, v: bool) -> Result<Spin, E> {
+                Err(E::custom(format!("particles.spin = {v}: {ALLOWED}")))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Default for Spin {
+    fn default() -> Self {
+        Spin::Named(SpinFrom::None)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SpinFrom {
+    /// No spin.
+    None,
+    /// Half the local vorticity of the fluid.
+    Flow,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum FractionMethod {
@@ -391,6 +460,24 @@ pub struct ParticlesSpec {
     /// Region [x0, x1] (m) where particles are drawn. Default the whole channel.
     #[serde(default)]
     pub region_x: Option<[f64; 2]>,
+    /// Region [y0, y1] (m) where particles are drawn. Default the whole width.
+    /// `volume_fraction` is of region_x times region_y.
+    #[serde(default)]
+    pub region_y: Option<[f64; 2]>,
+    /// Smallest distance (m) between a drawn disk and a wall. Default half a
+    /// lattice cell.
+    #[serde(default)]
+    pub wall_margin: Option<f64>,
+    /// How the drawn particles are placed: "lattice" (default: a jittered grid
+    /// of sites, `randomness`) or "random" (random sequential addition:
+    /// uniform random, non-overlapping, up to an area fraction of about 0.5 of
+    /// the region; 0.547 is its jamming limit).
+    #[serde(default)]
+    pub placement: Placement,
+    /// Smallest distance (m) between the surfaces of two drawn disks. Default
+    /// one lattice cell with "lattice" (its sites keep it), zero with "random".
+    #[serde(default)]
+    pub gap: Option<f64>,
     /// Randomness of the positions: 0 = a regular grid, 1 = uniform random in the
     /// grid cell (jittered lattice). Default 0.5.
     #[serde(default = "default_randomness")]
@@ -398,6 +485,15 @@ pub struct ParticlesSpec {
     /// Initial velocity as a fraction of the local fluid velocity (the paper: 0.9).
     #[serde(default = "default_velocity_fraction")]
     pub velocity_fraction: f64,
+    /// Initial velocity (m/s) of every drawn particle, instead of
+    /// `velocity_fraction` of the local fluid's.
+    #[serde(default)]
+    pub initial_velocity: Option<[f64; 2]>,
+    /// Initial spin of the drawn particles: "none" (default), "flow" (half the
+    /// local vorticity of the fluid, the torque-free rate of a small disk in a
+    /// shear), or a number (rad/s, counter-clockwise).
+    #[serde(default)]
+    pub spin: Spin,
     /// Solid-fraction method. Default "polygon" (the paper's).
     #[serde(default = "default_method")]
     pub fraction_method: FractionMethod,
@@ -1059,6 +1155,23 @@ impl ParticlesSpec {
         if let Some([x0, x1]) = self.region_x {
             finite("particles.region_x[0]", x0)?;
             finite("particles.region_x[1]", x1)?;
+        }
+        if let Some([y0, y1]) = self.region_y {
+            finite("particles.region_y[0]", y0)?;
+            finite("particles.region_y[1]", y1)?;
+        }
+        if let Some(m) = self.wall_margin {
+            in_range("particles.wall_margin", m, 0.0, true, 1.0)?;
+        }
+        if let Some(g) = self.gap {
+            in_range("particles.gap", g, 0.0, true, 1.0)?;
+        }
+        if let Some(v) = self.initial_velocity {
+            finite("particles.initial_velocity[0]", v[0])?;
+            finite("particles.initial_velocity[1]", v[1])?;
+        }
+        if let Spin::Rate(w) = self.spin {
+            finite("particles.spin", w)?;
         }
         for (k, pp) in self.placed.iter().enumerate() {
             if !matches!(

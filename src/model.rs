@@ -2,8 +2,8 @@
 //! the lattice parameters, the initial state and the particles (lattice units).
 
 use crate::case::{
-    invalid, BoundaryX, BoundaryY, Case, CaseError, Collision, Coupling, FractionMethod, Initial,
-    InletProfile, PscOperator, PscWeight, WallKind,
+    invalid, num, BoundaryX, BoundaryY, Case, CaseError, Collision, Coupling, FractionMethod,
+    Initial, InletProfile, Placement, PscOperator, PscWeight, Spin, SpinFrom, WallKind,
 };
 use crate::engine::{EngineInit, ParticleInit};
 use crate::lattice::{feq, trt_omega_minus, Q};
@@ -215,15 +215,106 @@ pub fn fraction_method(spec: &crate::case::ParticlesSpec) -> SolidFractionMethod
 /// How many particles `spec` seeds: `count`, or the number of particles of
 /// `volume_fraction` of `region_x` (not counting `placed`).
 pub fn seeded_count(spec: &crate::case::ParticlesSpec, case: &Case, u: &Units) -> usize {
-    let region = spec.region_x.unwrap_or([0.0, case.physical.length]);
     let r = 0.5 * spec.diameter / u.dx;
     match (spec.count, spec.volume_fraction) {
         (Some(c), _) => c,
         (_, Some(phi)) => {
-            let area = (region[1] - region[0]) / u.dx * u.ny as f64;
-            (phi * area / (std::f64::consts::PI * r * r)).round() as usize
+            (phi * region_area(spec, case, u) / (std::f64::consts::PI * r * r)).round() as usize
         }
         _ => 0,
+    }
+}
+
+/// The area (lattice units) of the region particles are drawn in:
+/// `region_x` times `region_y`, by default the whole channel.
+pub fn region_area(spec: &crate::case::ParticlesSpec, case: &Case, u: &Units) -> f64 {
+    let rx = spec.region_x.unwrap_or([0.0, case.physical.length]);
+    let ry = spec.region_y.unwrap_or([0.0, u.ny as f64 * u.dx]);
+    (rx[1] - rx[0]) * (ry[1] - ry[0]) / (u.dx * u.dx)
+}
+
+/// The centres (lattice units) of the `count` drawn particles of radius `r`:
+/// the region of `region_x`, `region_y` and `wall_margin`, placed by
+/// `placement`.
+fn drawn_centres(
+    spec: &crate::case::ParticlesSpec,
+    case: &Case,
+    u: &Units,
+    count: usize,
+    r: f64,
+) -> Result<Vec<[f64; 2]>, CaseError> {
+    let (nx, ny) = (u.nx as f64, u.ny as f64);
+    let width = ny * u.dx;
+    let rx = spec.region_x.unwrap_or([0.0, case.physical.length]);
+    let ry = spec.region_y.unwrap_or([0.0, width]);
+    if !(ry[0] >= 0.0 && ry[1] <= width && ry[0] < ry[1]) {
+        return Err(invalid(
+            "particles.region_y",
+            format!("{ry:?}"),
+            format!("must satisfy 0 <= y0 < y1 <= the channel's width {width}"),
+        ));
+    }
+    let margin = spec.wall_margin.map_or(0.5, |m| m / u.dx);
+    let (y0, y1) = (ry[0] / u.dx, ry[1] / u.dx);
+    let (y0, y1) = (y0.max(margin), y1.min(ny - margin));
+    let (x0, x1) = (rx[0] / u.dx, rx[1] / u.dx);
+    let key = if spec.count.is_some() {
+        "particles.count"
+    } else {
+        "particles.volume_fraction"
+    };
+    let value = spec.count.map_or_else(
+        || num(spec.volume_fraction.unwrap_or(0.0)),
+        |c| c.to_string(),
+    );
+    if y1 - y0 < 2.0 * r || x1 - x0 < 2.0 * r {
+        return Err(invalid(
+            "particles.wall_margin",
+            num(spec.wall_margin.unwrap_or(0.5 * u.dx)),
+            format!(
+                "leaves a region of {:.2} x {:.2} cells, narrower than a disk ({:.2} cells)",
+                x1 - x0,
+                y1 - y0,
+                2.0 * r
+            ),
+        ));
+    }
+    match spec.placement {
+        Placement::Lattice => {
+            let gap = spec.gap.map_or(1.0, |g| g / u.dx);
+            seed::jittered_lattice(count, r, [x0, x1, y0, y1], gap, spec.randomness, spec.seed)
+                .map_err(|m| invalid(key, value, m))
+        }
+        Placement::Random => {
+            let periodic_x = case.numerical.boundary_x == BoundaryX::Periodic;
+            // the region spans the periodic length: x wraps
+            let wrap = (periodic_x && x0 <= 0.0 && x1 >= nx).then_some(nx);
+            let reg = seed::Region {
+                x0,
+                x1,
+                y0,
+                y1,
+                gap: spec.gap.map_or(0.0, |g| g / u.dx),
+                wrap,
+            };
+            seed::random_sequential(count, r, reg, spec.seed).map_err(|(placed, attempts)| {
+                let area = region_area(spec, case, u);
+                let disk = std::f64::consts::PI * r * r;
+                invalid(
+                    key,
+                    value,
+                    format!(
+                        "random sequential addition placed {placed} of {count} disks (area fraction {:.3} of the region, \
+                         target {:.3}) in {attempts} attempts: random packings of equal disks jam near {} \
+                         (Hinrichsen, Feder & Jossang 1986), less with a gap or a margin; lower the fraction, \
+                         or use particles.placement = \"lattice\"",
+                        placed as f64 * disk / area,
+                        count as f64 * disk / area,
+                        seed::RSA_JAMMING
+                    ),
+                )
+            })
+        }
     }
 }
 
@@ -274,11 +365,7 @@ pub fn particles(
     }
     let count = seeded_count(spec, case, u);
     if count > 0 {
-        let (x0, x1) = (region[0] / u.dx, region[1] / u.dx);
-        let centres =
-            seed::jittered_lattice(count, r, x0, x1, ny as f64, spec.randomness, spec.seed)
-                .map_err(|m| invalid("particles.count", count, m))?;
-        for c in centres {
+        for c in drawn_centres(spec, case, u, count, r)? {
             p.push(c, [0.0; 2], 0.0, r, density, Motion::Free);
         }
     }
@@ -325,8 +412,9 @@ pub fn particles(
         };
         p.push(x, v, omega, r, density, motion);
     }
-    // no overlaps at insertion
-    for i in 0..p.len() {
+    // no overlaps at insertion: the placed particles against every other (the
+    // drawn ones keep their gap by construction, tested in particles::seed)
+    for i in count..p.len() {
         for j in 0..i {
             let mut dx = p.x[i][0] - p.x[j][0];
             if periodic_x {
@@ -345,9 +433,32 @@ pub fn particles(
             }
         }
     }
+    // the drawn particles' velocity and spin where given
+    if let Some(v) = spec.initial_velocity {
+        for k in 0..count {
+            p.v[k] = [u.velocity_lb(v[0]), u.velocity_lb(v[1])];
+        }
+    }
+    match spec.spin {
+        Spin::Rate(w) => p.omega[..count].iter_mut().for_each(|o| *o = w * u.dt),
+        Spin::Named(SpinFrom::Flow) => {
+            if let Some(vel) = vel {
+                let w = vorticity(vel, nx, ny, periodic_x);
+                for k in 0..count {
+                    let mut wk = [0.0];
+                    drag::interpolate(&w, 1, nx, ny, periodic_x, p.x[k][0], p.x[k][1], &mut wk);
+                    p.omega[k] = 0.5 * wk[0];
+                }
+            }
+        }
+        Spin::Named(SpinFrom::None) => {}
+    }
     // initial velocity: a fraction of the local fluid velocity (the paper: 90 %)
     for k in 0..p.len() {
         let Some(vel) = vel else { break };
+        if k < count && spec.initial_velocity.is_some() {
+            continue;
+        }
         if p.motion[k] == Motion::Free
             && spec
                 .placed
@@ -402,6 +513,37 @@ pub fn particles(
         frozen_rho: None,
         dem_history: vec![],
     }))
+}
+
+/// The vorticity du_y/dx - du_x/dy of a cell-centred velocity field (`vel`, 2
+/// per cell interleaved) at every cell: central differences inside, one-sided
+/// second-order ones on the first and last rows and, unless x is periodic,
+/// columns (exact for a quadratic field: Poiseuille flow's parabola).
+pub fn vorticity(vel: &[f64], nx: usize, ny: usize, periodic_x: bool) -> Vec<f64> {
+    let at = |i: usize, j: usize, c: usize| vel[2 * (j * nx + i) + c];
+    // d/ds of component c along a line of n points, at point k (unit spacing)
+    let d = |n: usize, k: usize, wrap: bool, g: &dyn Fn(usize) -> f64| -> f64 {
+        if n < 3 {
+            return 0.0;
+        }
+        if wrap {
+            return 0.5 * (g((k + 1) % n) - g((k + n - 1) % n));
+        }
+        match k {
+            0 => 0.5 * (-3.0 * g(0) + 4.0 * g(1) - g(2)),
+            k if k == n - 1 => 0.5 * (3.0 * g(n - 1) - 4.0 * g(n - 2) + g(n - 3)),
+            k => 0.5 * (g(k + 1) - g(k - 1)),
+        }
+    };
+    let mut w = vec![0.0; nx * ny];
+    for j in 0..ny {
+        for i in 0..nx {
+            let dvx = d(nx, i, periodic_x, &|ii| at(ii, j, 1));
+            let duy = d(ny, j, false, &|jj| at(i, jj, 0));
+            w[j * nx + i] = dvx - duy;
+        }
+    }
+    w
 }
 
 /// Fewest DEM sub-steps a contact may last. Velocity Verlet on a linear spring

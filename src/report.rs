@@ -232,6 +232,27 @@ pub fn check_table(prep: &Prepared) -> String {
             phi * 1e6,
             phi * ratio
         );
+        let drawn = crate::model::seeded_count(p, c, u);
+        if drawn > 0 {
+            let r = 0.5 * p.diameter / u.dx;
+            let region = crate::model::region_area(p, c, u);
+            let achieved = drawn as f64 * std::f64::consts::PI * r * r / region;
+            let rx = p.region_x.unwrap_or([0.0, c.physical.length]);
+            let ry = p.region_y.unwrap_or([0.0, width]);
+            let _ = writeln!(
+                s,
+                "  placement      {drawn} drawn by {} in x [{:.4}, {:.4}] mm, y [{:.4}, {:.4}] mm: area fraction {achieved:.4} of that region{}",
+                match p.placement {
+                    crate::case::Placement::Lattice => "a jittered lattice",
+                    crate::case::Placement::Random => "random sequential addition",
+                },
+                rx[0] * 1e3,
+                rx[1] * 1e3,
+                ry[0] * 1e3,
+                ry[1] * 1e3,
+                p.volume_fraction.map_or(String::new(), |t| format!(" (target {t})"))
+            );
+        }
         let _ = writeln!(
             s,
             "  Stokes number  {:.4} = tau_p U_mean / W, tau_p = rho_p d^2 / (18 mu) = {tau_p:.3e} s ({:.4} on d)",
