@@ -430,6 +430,40 @@ pub struct PlacedParticle {
     /// "rotating" (centre held, free to spin from omega under the torques).
     #[serde(default = "default_motion")]
     pub motion: String,
+    /// Diameter (m). Default `particles.diameter`.
+    #[serde(default)]
+    pub diameter: Option<f64>,
+    /// Density (kg/m^3). Default `particles.density`.
+    #[serde(default)]
+    pub density: Option<f64>,
+}
+
+/// A size class of drawn particles (`[[particles.classes]]`).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SizeClass {
+    /// Diameter (m).
+    pub diameter: f64,
+    /// Density (kg/m^3). Default `particles.density`.
+    #[serde(default)]
+    pub density: Option<f64>,
+    /// Share of the drawn particles (by number); the shares sum to 1.
+    pub fraction: f64,
+}
+
+/// A log-normal distribution of diameters (`particles.size_distribution`):
+/// ln d is normal with mean ln `median` and standard deviation ln `gsd`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SizeDistribution {
+    /// Median diameter (m).
+    pub median: f64,
+    /// Geometric standard deviation (>= 1; 1 is one size).
+    pub gsd: f64,
+    /// Smallest diameter drawn (m).
+    pub min: f64,
+    /// Largest diameter drawn (m).
+    pub max: f64,
 }
 
 fn default_motion() -> String {
@@ -441,10 +475,21 @@ fn default_motion() -> String {
 #[serde(deny_unknown_fields)]
 pub struct ParticlesSpec {
     pub coupling: Coupling,
-    /// Particle diameter (m).
+    /// Particle diameter (m): of every particle that gives none of its own (the
+    /// drawn ones without `classes` or `size_distribution`, the placed ones
+    /// without `diameter`). The pair-list skin is in it.
     pub diameter: f64,
-    /// Particle density (kg/m^3).
+    /// Particle density (kg/m^3), likewise of every particle without its own.
     pub density: f64,
+    /// Drawn particles of several sizes: each class's diameter, density
+    /// (default `density`) and share of the drawn particles by number. With
+    /// `volume_fraction`, the count is what fills that fraction in these shares.
+    #[serde(default)]
+    pub classes: Vec<SizeClass>,
+    /// Drawn particles' diameters from a log-normal distribution (by number),
+    /// truncated to [min, max]; with `volume_fraction`, drawn until they fill it.
+    #[serde(default)]
+    pub size_distribution: Option<SizeDistribution>,
     /// Number of particles drawn at random. Give this or `volume_fraction`, or `placed`.
     #[serde(default)]
     pub count: Option<usize>,
@@ -1155,6 +1200,72 @@ impl ParticlesSpec {
         if let Some([x0, x1]) = self.region_x {
             finite("particles.region_x[0]", x0)?;
             finite("particles.region_x[1]", x1)?;
+        }
+        for (k, c) in self.classes.iter().enumerate() {
+            positive(&format!("particles.classes[{k}].diameter"), c.diameter)?;
+            if let Some(d) = c.density {
+                at_most(
+                    &format!("particles.classes[{k}].density"),
+                    d,
+                    MAX_DENSITY,
+                    "kg/m^3",
+                )?;
+            }
+            in_range(
+                &format!("particles.classes[{k}].fraction"),
+                c.fraction,
+                0.0,
+                false,
+                1.0,
+            )?;
+        }
+        if !self.classes.is_empty() {
+            let sum: f64 = self.classes.iter().map(|c| c.fraction).sum();
+            if (sum - 1.0).abs() > 1e-9 {
+                return Err(invalid(
+                    "particles.classes",
+                    format!("fractions summing to {}", num(sum)),
+                    "the fractions (shares by number) must sum to 1",
+                ));
+            }
+            if self.size_distribution.is_some() {
+                return Err(invalid(
+                    "particles.classes",
+                    "given together with particles.size_distribution",
+                    "give one of classes and size_distribution",
+                ));
+            }
+        }
+        if let Some(sd) = &self.size_distribution {
+            positive("particles.size_distribution.min", sd.min)?;
+            positive("particles.size_distribution.max", sd.max)?;
+            positive("particles.size_distribution.median", sd.median)?;
+            if !(sd.min <= sd.median && sd.median <= sd.max && sd.min < sd.max) {
+                return Err(invalid(
+                    "particles.size_distribution",
+                    format!(
+                        "min {}, median {}, max {}",
+                        num(sd.min),
+                        num(sd.median),
+                        num(sd.max)
+                    ),
+                    "must satisfy min <= median <= max and min < max",
+                ));
+            }
+            in_range("particles.size_distribution.gsd", sd.gsd, 1.0, true, 10.0)?;
+        }
+        for (k, pp) in self.placed.iter().enumerate() {
+            if let Some(d) = pp.diameter {
+                positive(&format!("particles.placed[{k}].diameter"), d)?;
+            }
+            if let Some(d) = pp.density {
+                at_most(
+                    &format!("particles.placed[{k}].density"),
+                    d,
+                    MAX_DENSITY,
+                    "kg/m^3",
+                )?;
+            }
         }
         if let Some([y0, y1]) = self.region_y {
             finite("particles.region_y[0]", y0)?;

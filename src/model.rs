@@ -215,15 +215,118 @@ pub fn fraction_method(spec: &crate::case::ParticlesSpec) -> SolidFractionMethod
 /// How many particles `spec` seeds: `count`, or the number of particles of
 /// `volume_fraction` of `region_x` (not counting `placed`).
 pub fn seeded_count(spec: &crate::case::ParticlesSpec, case: &Case, u: &Units) -> usize {
-    let r = 0.5 * spec.diameter / u.dx;
-    match (spec.count, spec.volume_fraction) {
+    drawn_sizes(spec, case, u).map_or(0, |s| s.len())
+}
+
+/// Radius (lattice units) and density (relative to the fluid's) of each drawn
+/// particle, in the order they are placed: one size (`diameter`, `density`),
+/// the `classes` in their shares (largest remainder) shuffled, or diameters
+/// from the `size_distribution`. `count` fixes their number; `volume_fraction`
+/// the solid area they fill of the region (for one size or classes, the count
+/// whose expected area is nearest it; for a distribution, drawing until the
+/// area is nearest it). A generator of its own (seed from `seed`) draws them,
+/// so the positions of one size are those of before.
+pub fn drawn_sizes(
+    spec: &crate::case::ParticlesSpec,
+    case: &Case,
+    u: &Units,
+) -> Result<Vec<(f64, f64)>, CaseError> {
+    use std::f64::consts::PI;
+    let rho_f = case.physical.density;
+    let r_of = |d: f64| 0.5 * d / u.dx;
+    let area = region_area(spec, case, u);
+    let mut rng = seed::SplitMix64(spec.seed ^ SIZE_STREAM);
+    if let Some(sd) = &spec.size_distribution {
+        let (mu, sigma) = (sd.median.ln(), sd.gsd.ln());
+        let mut draw = || -> Result<f64, CaseError> {
+            for _ in 0..1_000_000 {
+                // Box-Muller
+                let (a, b) = (rng.uniform(), rng.uniform());
+                let z = (-2.0 * (1.0 - a).ln()).sqrt() * (2.0 * PI * b).cos();
+                let d = (mu + sigma * z).exp();
+                if (sd.min..=sd.max).contains(&d) {
+                    return Ok(d);
+                }
+            }
+            Err(invalid(
+                "particles.size_distribution",
+                format!("min {}, max {}", num(sd.min), num(sd.max)),
+                "hold almost none of the distribution (no diameter in 1e6 draws fell inside): widen them",
+            ))
+        };
+        let rho = spec.density / rho_f;
+        let mut out = Vec::new();
+        match (spec.count, spec.volume_fraction) {
+            (Some(c), _) => {
+                for _ in 0..c {
+                    out.push((r_of(draw()?), rho));
+                }
+            }
+            (_, Some(phi)) => {
+                let target = phi * area;
+                let mut filled = 0.0;
+                while filled < target {
+                    let r = r_of(draw()?);
+                    let a = PI * r * r;
+                    // the disk that would overshoot by more than it fills is left out
+                    if filled + a - target > target - filled {
+                        break;
+                    }
+                    out.push((r, rho));
+                    filled += a;
+                }
+            }
+            _ => {}
+        }
+        return Ok(out);
+    }
+    let classes: Vec<(f64, f64, f64)> = if spec.classes.is_empty() {
+        vec![(r_of(spec.diameter), spec.density / rho_f, 1.0)]
+    } else {
+        spec.classes
+            .iter()
+            .map(|c| {
+                (
+                    r_of(c.diameter),
+                    c.density.unwrap_or(spec.density) / rho_f,
+                    c.fraction,
+                )
+            })
+            .collect()
+    };
+    let total = match (spec.count, spec.volume_fraction) {
         (Some(c), _) => c,
         (_, Some(phi)) => {
-            (phi * region_area(spec, case, u) / (std::f64::consts::PI * r * r)).round() as usize
+            let mean_area: f64 = classes.iter().map(|&(r, _, f)| f * PI * r * r).sum();
+            (phi * area / mean_area).round() as usize
         }
         _ => 0,
+    };
+    // shares by the largest remainder: the counts sum to `total`
+    let ideal: Vec<f64> = classes.iter().map(|c| c.2 * total as f64).collect();
+    let mut counts: Vec<usize> = ideal.iter().map(|x| x.floor() as usize).collect();
+    let mut order: Vec<usize> = (0..classes.len()).collect();
+    order.sort_by(|&a, &b| (ideal[b] - ideal[b].floor()).total_cmp(&(ideal[a] - ideal[a].floor())));
+    let short = total.saturating_sub(counts.iter().sum::<usize>());
+    for &k in order.iter().take(short) {
+        counts[k] += 1;
     }
+    let mut out: Vec<(f64, f64)> = Vec::with_capacity(total);
+    for (c, &n) in classes.iter().zip(&counts) {
+        out.extend(std::iter::repeat_n((c.0, c.1), n));
+    }
+    if classes.len() > 1 {
+        // Fisher-Yates: the classes mixed over the region
+        for k in (1..out.len()).rev() {
+            let j = (rng.next_u64() % (k as u64 + 1)) as usize;
+            out.swap(k, j);
+        }
+    }
+    Ok(out)
 }
+
+/// Mixed into `particles.seed` for the generator of the drawn sizes.
+const SIZE_STREAM: u64 = 0x5123_D15C_0000_0001;
 
 /// The area (lattice units) of the region particles are drawn in:
 /// `region_x` times `region_y`, by default the whole channel.
@@ -240,9 +343,10 @@ fn drawn_centres(
     spec: &crate::case::ParticlesSpec,
     case: &Case,
     u: &Units,
-    count: usize,
-    r: f64,
+    radii: &[f64],
 ) -> Result<Vec<[f64; 2]>, CaseError> {
+    let count = radii.len();
+    let r = radii.iter().copied().fold(0.0, f64::max);
     let (nx, ny) = (u.nx as f64, u.ny as f64);
     let width = ny * u.dx;
     let rx = spec.region_x.unwrap_or([0.0, case.physical.length]);
@@ -282,7 +386,7 @@ fn drawn_centres(
     match spec.placement {
         Placement::Lattice => {
             let gap = spec.gap.map_or(1.0, |g| g / u.dx);
-            seed::jittered_lattice(count, r, [x0, x1, y0, y1], gap, spec.randomness, spec.seed)
+            seed::jittered_lattice(radii, [x0, x1, y0, y1], gap, spec.randomness, spec.seed)
                 .map_err(|m| invalid(key, value, m))
         }
         Placement::Random => {
@@ -297,9 +401,9 @@ fn drawn_centres(
                 gap: spec.gap.map_or(0.0, |g| g / u.dx),
                 wrap,
             };
-            seed::random_sequential(count, r, reg, spec.seed).map_err(|(placed, attempts)| {
+            seed::random_sequential(radii, reg, spec.seed).map_err(|(placed, attempts)| {
                 let area = region_area(spec, case, u);
-                let disk = std::f64::consts::PI * r * r;
+                let disk = |k: &[f64]| k.iter().map(|r| std::f64::consts::PI * r * r).sum::<f64>();
                 invalid(
                     key,
                     value,
@@ -308,8 +412,8 @@ fn drawn_centres(
                          target {:.3}) in {attempts} attempts: random packings of equal disks jam near {} \
                          (Hinrichsen, Feder & Jossang 1986), less with a gap or a margin; lower the fraction, \
                          or use particles.placement = \"lattice\"",
-                        placed as f64 * disk / area,
-                        count as f64 * disk / area,
+                        disk(&radii[..placed]) / area,
+                        disk(radii) / area,
                         seed::RSA_JAMMING
                     ),
                 )
@@ -332,22 +436,48 @@ pub fn particles(
     };
     let (nx, ny) = (u.nx, u.ny);
     let r = 0.5 * spec.diameter / u.dx;
-    if r < 1.0 {
-        return Err(invalid(
-            "particles.diameter",
-            spec.diameter,
-            format!(
-                "is {:.2} cells; PSC resolves nothing below a radius of 1 cell (2 or more recommended): raise numerical.cells_across",
-                2.0 * r
-            ),
-        ));
+    let mut sizes: Vec<(String, f64)> = vec![("particles.diameter".into(), spec.diameter)];
+    for (k, c) in spec.classes.iter().enumerate() {
+        sizes.push((format!("particles.classes[{k}].diameter"), c.diameter));
     }
-    if r < 2.0 {
-        tracing::warn!(
-            "particles.diameter = {} m is {:.2} cells: below a radius of 2 cells PSC forces are inaccurate",
-            spec.diameter,
-            2.0 * r
-        );
+    if let Some(sd) = &spec.size_distribution {
+        sizes.push(("particles.size_distribution.min".into(), sd.min));
+    }
+    for (k, pp) in spec.placed.iter().enumerate() {
+        if let Some(d) = pp.diameter {
+            sizes.push((format!("particles.placed[{k}].diameter"), d));
+        }
+    }
+    for (key, d) in sizes {
+        let cells = d / u.dx;
+        if cells < 2.0 {
+            return Err(invalid(
+                &key,
+                d,
+                format!(
+                    "is {cells:.2} cells; PSC resolves nothing below a radius of 1 cell (2 or more recommended): raise numerical.cells_across",
+                ),
+            ));
+        }
+        if cells < 4.0 {
+            tracing::warn!(
+                "{key} = {d} m is {cells:.2} cells: below a radius of 2 cells PSC forces are inaccurate"
+            );
+        }
+    }
+    if (!spec.classes.is_empty() || spec.size_distribution.is_some())
+        && spec.count.is_none()
+        && spec.volume_fraction.is_none()
+    {
+        return Err(invalid(
+            if spec.classes.is_empty() {
+                "particles.size_distribution"
+            } else {
+                "particles.classes"
+            },
+            "given without drawn particles",
+            "sizes the drawn particles: give particles.count or particles.volume_fraction",
+        ));
     }
     let density = spec.density / case.physical.density;
     let periodic_x = case.numerical.boundary_x == BoundaryX::Periodic;
@@ -363,13 +493,17 @@ pub fn particles(
             ),
         ));
     }
-    let count = seeded_count(spec, case, u);
+    let drawn = drawn_sizes(spec, case, u)?;
+    let count = drawn.len();
     if count > 0 {
-        for c in drawn_centres(spec, case, u, count, r)? {
-            p.push(c, [0.0; 2], 0.0, r, density, Motion::Free);
+        let radii: Vec<f64> = drawn.iter().map(|s| s.0).collect();
+        for (c, (r, rho)) in drawn_centres(spec, case, u, &radii)?.into_iter().zip(drawn) {
+            p.push(c, [0.0; 2], 0.0, r, rho, Motion::Free);
         }
     }
     for (k, pp) in spec.placed.iter().enumerate() {
+        let r = 0.5 * pp.diameter.unwrap_or(spec.diameter) / u.dx;
+        let density = pp.density.map_or(density, |d| d / case.physical.density);
         let x = [pp.x[0] / u.dx, pp.x[1] / u.dx];
         let key = format!("particles.placed[{k}].x");
         if !(x[1] - r >= 0.0 && x[1] + r <= ny as f64) {
@@ -378,7 +512,7 @@ pub fn particles(
                 format!("{:?}", pp.x),
                 format!(
                     "the disk (radius {} m) must lie inside the channel, y in [r, width - r]",
-                    0.5 * spec.diameter
+                    r * u.dx
                 ),
             ));
         }

@@ -13,8 +13,12 @@ struct ParticleNumbers {
     d: f64,
     /// Area fraction of the channel.
     phi: f64,
-    /// Particle / fluid density.
+    /// Particle / fluid density (of `particles.density`).
     ratio: f64,
+    /// Particle mass over the channel's fluid mass.
+    mass_loading: f64,
+    /// Smallest and largest diameter, in cells.
+    d_range: (f64, f64),
     /// Stokes relaxation time of a sphere rho_p d^2 / (18 mu) (s), the drag law's.
     tau_p: f64,
 }
@@ -22,14 +26,27 @@ struct ParticleNumbers {
 fn particle_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
     let (u, c) = (&prep.units, &prep.case);
     let p = c.particles.as_ref()?;
-    let count = crate::model::seeded_count(p, c, u) + p.placed.len();
-    let area = c.physical.length * (u.ny as f64 * u.dx);
+    // (radius in cells, density / fluid density) of every particle
+    let mut sizes = crate::model::drawn_sizes(p, c, u).unwrap_or_default();
+    for pp in &p.placed {
+        sizes.push((
+            0.5 * pp.diameter.unwrap_or(p.diameter) / u.dx,
+            pp.density.unwrap_or(p.density) / c.physical.density,
+        ));
+    }
+    let area = c.physical.length * u.ny as f64 / u.dx;
+    let disk = |r: f64| std::f64::consts::PI * r * r;
     let mu = c.physical.density * u.nu;
+    let d_range = sizes.iter().fold((f64::INFINITY, 0.0f64), |(a, b), s| {
+        (a.min(2.0 * s.0), b.max(2.0 * s.0))
+    });
     Some(ParticleNumbers {
-        count,
+        count: sizes.len(),
         d: p.diameter / u.dx,
-        phi: count as f64 * std::f64::consts::PI * 0.25 * p.diameter * p.diameter / area,
+        phi: sizes.iter().map(|s| disk(s.0)).sum::<f64>() / area,
         ratio: p.density / c.physical.density,
+        mass_loading: sizes.iter().map(|s| s.1 * disk(s.0)).sum::<f64>() / area,
+        d_range,
         tau_p: p.density * p.diameter * p.diameter / (18.0 * mu),
     })
 }
@@ -69,7 +86,7 @@ pub fn check_json(prep: &Prepared) -> String {
             ("particle_diameter", json_num(p.diameter)),
             ("particle_diameter_cells", json_num(n.d)),
             ("area_fraction", json_num(n.phi)),
-            ("mass_loading", json_num(n.phi * n.ratio)),
+            ("mass_loading", json_num(n.mass_loading)),
             ("density_ratio", json_num(n.ratio)),
             ("stokes_width", json_num(n.tau_p * mean / width)),
             ("reynolds_particle_mean", json_num(mean * p.diameter / u.nu)),
@@ -211,6 +228,8 @@ pub fn check_table(prep: &Prepared) -> String {
             d,
             phi,
             ratio,
+            mass_loading,
+            d_range,
             tau_p,
         } = particle_numbers(prep).expect("particles");
         let _ = writeln!(
@@ -220,6 +239,16 @@ pub fn check_table(prep: &Prepared) -> String {
             p.diameter,
             d
         );
+        if d_range.0 < d_range.1 {
+            let _ = writeln!(
+                s,
+                "  sizes          diameters {:.3} to {:.3} cells ({:.3e} to {:.3e} m); Re and Stokes below are of particles.diameter",
+                d_range.0,
+                d_range.1,
+                d_range.0 * u.dx,
+                d_range.1 * u.dx
+            );
+        }
         let _ = writeln!(
             s,
             "  Re particle    {:.4} on the mean velocity and the diameter (U_mean d / nu); {:.4} on the max",
@@ -230,13 +259,17 @@ pub fn check_table(prep: &Prepared) -> String {
             s,
             "  loading        area fraction {:.1} ppm ({phi:.3e}), mass loading {:.4} (particle / fluid mass)",
             phi * 1e6,
-            phi * ratio
+            mass_loading
         );
-        let drawn = crate::model::seeded_count(p, c, u);
+        let sizes = crate::model::drawn_sizes(p, c, u).unwrap_or_default();
+        let drawn = sizes.len();
         if drawn > 0 {
-            let r = 0.5 * p.diameter / u.dx;
             let region = crate::model::region_area(p, c, u);
-            let achieved = drawn as f64 * std::f64::consts::PI * r * r / region;
+            let achieved = sizes
+                .iter()
+                .map(|s| std::f64::consts::PI * s.0 * s.0)
+                .sum::<f64>()
+                / region;
             let rx = p.region_x.unwrap_or([0.0, c.physical.length]);
             let ry = p.region_y.unwrap_or([0.0, width]);
             let _ = writeln!(

@@ -624,6 +624,7 @@ fn write_frame(
             p.radius.iter().map(|&r| u.length(r)).collect::<Vec<_>>(),
             l2(&p.force, &|a| u.force(a)),
             p.torque.iter().map(|&t| u.torque(t)).collect::<Vec<_>>(),
+            p.density.iter().map(|&d| u.density(d)).collect::<Vec<_>>(),
         )
     });
     debug_assert_eq!(rho.len(), n);
@@ -640,6 +641,7 @@ fn write_frame(
             v: &c.1,
             omega: &c.2,
             radius: &c.3,
+            density: &c.6,
             force: &c.4,
             torque: &c.5,
         }),

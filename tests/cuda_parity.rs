@@ -850,6 +850,11 @@ fn gpu_fluid_plus_particle_momentum_is_conserved_to_round_off() {
     momentum::fluid_plus_particle_momentum_is_conserved_to_round_off(Backend::Cuda("f64"));
 }
 
+fn gpu_bidisperse_momentum_is_conserved_to_round_off() {
+    let _g = gpu();
+    momentum::bidisperse_momentum_is_conserved_to_round_off(Backend::Cuda("f64"));
+}
+
 fn gpu_body_force_adds_exactly_f_per_cell_to_fluid_plus_particles() {
     let _g = gpu();
     momentum::body_force_adds_exactly_f_per_cell_to_fluid_plus_particles(Backend::Cuda("f64"));
@@ -863,6 +868,13 @@ fn gpu_fixed_cylinder_drag_at_10_cells_per_diameter() {
 fn gpu_four_way_collision_matches_the_spring_dashpot() {
     let _g = gpu();
     collision::four_way_collision_through_the_engine_matches_the_spring_dashpot(Backend::Cuda(
+        "f32",
+    ));
+}
+
+fn gpu_bidisperse_collision_matches_the_spring_dashpot() {
+    let _g = gpu();
+    collision::bidisperse_collision_through_the_engine_matches_the_spring_dashpot(Backend::Cuda(
         "f32",
     ));
 }
@@ -947,6 +959,8 @@ fn main() {
         gpu_body_force_adds_exactly_f_per_cell_to_fluid_plus_particles,
         gpu_fixed_cylinder_drag_at_10_cells_per_diameter,
         gpu_four_way_collision_matches_the_spring_dashpot,
+        gpu_bidisperse_collision_matches_the_spring_dashpot,
+        gpu_bidisperse_momentum_is_conserved_to_round_off,
         gpu_two_way_coupling_has_no_particle_contacts,
         gpu_free_slip_matches_cpu,
         gpu_dem_with_moving_walls_matches_cpu_dem,

@@ -11,6 +11,11 @@ fn four_way_collision_through_the_engine_matches_the_spring_dashpot() {
 }
 
 #[test]
+fn bidisperse_collision_through_the_engine_matches_the_spring_dashpot() {
+    collision::bidisperse_collision_through_the_engine_matches_the_spring_dashpot(Backend::Cpu);
+}
+
+#[test]
 fn two_way_coupling_has_no_particle_contacts() {
     collision::two_way_coupling_has_no_particle_contacts(Backend::Cpu);
 }

@@ -10,6 +10,11 @@ fn fluid_plus_particle_momentum_is_conserved_to_round_off() {
 }
 
 #[test]
+fn bidisperse_momentum_is_conserved_to_round_off() {
+    momentum::bidisperse_momentum_is_conserved_to_round_off(Backend::Cpu);
+}
+
+#[test]
 fn body_force_adds_exactly_f_per_cell_to_fluid_plus_particles() {
     momentum::body_force_adds_exactly_f_per_cell_to_fluid_plus_particles(Backend::Cpu);
 }

@@ -156,3 +156,88 @@ fn spin_from_the_flow_is_half_the_vorticity() {
         assert_eq!(pi.particles.v[k], [u.velocity_lb(0.5), u.velocity_lb(-0.1)]);
     }
 }
+
+/// Size classes: the counts follow the shares by number exactly (largest
+/// remainder), each class has its diameter and density, the classes are mixed
+/// over the drawing order (so over the region), and a volume fraction is
+/// filled to within one disk of the largest class.
+#[test]
+fn size_classes_share_the_count_and_fill_the_fraction() {
+    let classes = "\n[[particles.classes]]\ndiameter = 1.0e-4\nfraction = 0.7\n\
+                   [[particles.classes]]\ndiameter = 1.6e-4\ndensity = 3000.0\nfraction = 0.3\n";
+    let text = case(&format!("count = 40\nplacement = \"random\"{classes}"));
+    let (pi, u) = start(&text).unwrap();
+    let p = &pi.particles;
+    let small = (0..p.len()).filter(|&k| p.radius[k] == 2.5).count();
+    let large = (0..p.len()).filter(|&k| p.radius[k] == 4.0).count();
+    assert_eq!((small, large), (28, 12));
+    for k in 0..p.len() {
+        let rho = if p.radius[k] == 2.5 { 2000.0 } else { 3000.0 };
+        assert_eq!(p.density[k], rho / 1.205, "particle {k}");
+    }
+    // mixed: the larger class is not all at one end of the order
+    let first_large = (0..p.len()).position(|k| p.radius[k] == 4.0).unwrap();
+    let last_large = (0..p.len()).rposition(|k| p.radius[k] == 4.0).unwrap();
+    assert!(
+        first_large < 20 && last_large >= 20,
+        "{first_large} {last_large}"
+    );
+    // the pairs keep apart across the sizes
+    for i in 0..p.len() {
+        for j in 0..i {
+            let d = ((p.x[i][0] - p.x[j][0]).powi(2) + (p.x[i][1] - p.x[j][1]).powi(2)).sqrt();
+            assert!(d >= p.radius[i] + p.radius[j], "{i} {j}");
+        }
+    }
+    let text = case(&format!("volume_fraction = 0.2{classes}"));
+    let (pi, _) = start(&text).unwrap();
+    let area: f64 = pi
+        .particles
+        .radius
+        .iter()
+        .map(|r| std::f64::consts::PI * r * r)
+        .sum();
+    let region = (u.nx * u.ny) as f64;
+    assert!(
+        (area / region - 0.2).abs() < std::f64::consts::PI * 16.0 / region,
+        "{}",
+        area / region
+    );
+}
+
+/// A log-normal size distribution: 20 000 diameters drawn with median 300 um
+/// and geometric standard deviation 1.4 (bounds 100 and 1200 um, 3.3 and 4.1
+/// geometric deviations out, so the truncation moves neither by more than
+/// 0.3 %) have that median and that geometric deviation to 2 % (sampling error
+/// of the median 1.25 sigma / sqrt(n) = 0.3 %, of sigma 0.5 %), all inside
+/// the bounds; a volume fraction is filled to within one largest disk.
+#[test]
+fn log_normal_sizes_have_their_median_and_spread() {
+    let text = case("count = 20000\n[particles.size_distribution]\nmedian = 3.0e-4\ngsd = 1.4\nmin = 1.0e-4\nmax = 1.2e-3")
+        .replace("cells_across = 50", "cells_across = 500");
+    let case_ = Case::parse(&text).unwrap();
+    let u = Units::new(&case_).unwrap();
+    let spec = case_.particles.as_ref().unwrap();
+    let sizes = psc_lbm::model::drawn_sizes(spec, &case_, &u).unwrap();
+    assert_eq!(sizes.len(), 20000);
+    let mut d: Vec<f64> = sizes.iter().map(|s| 2.0 * s.0 * u.dx).collect();
+    assert!(d.iter().all(|&x| (1.0e-4..=1.2e-3).contains(&x)));
+    d.sort_by(f64::total_cmp);
+    let median = 0.5 * (d[9999] + d[10000]);
+    let ln: Vec<f64> = d.iter().map(|x| x.ln()).collect();
+    let mean = ln.iter().sum::<f64>() / ln.len() as f64;
+    let sd = (ln.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (ln.len() - 1) as f64).sqrt();
+    eprintln!(
+        "log-normal: median {median:.4e} m (3e-4), gsd {:.4} (1.4)",
+        sd.exp()
+    );
+    assert!((median / 3.0e-4 - 1.0).abs() < 0.02, "median {median}");
+    assert!((sd.exp() / 1.4 - 1.0).abs() < 0.02, "gsd {}", sd.exp());
+    let text = text.replace("count = 20000", "volume_fraction = 0.1");
+    let case_ = Case::parse(&text).unwrap();
+    let sizes = psc_lbm::model::drawn_sizes(case_.particles.as_ref().unwrap(), &case_, &u).unwrap();
+    let area: f64 = sizes.iter().map(|s| std::f64::consts::PI * s.0 * s.0).sum();
+    let region = (u.nx * u.ny) as f64;
+    let largest = std::f64::consts::PI * (0.5 * 1.2e-3 / u.dx).powi(2);
+    assert!((area - 0.1 * region).abs() <= largest, "{}", area / region);
+}

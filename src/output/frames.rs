@@ -61,7 +61,7 @@ impl FrameOptions {
 /// Units of the datasets of a frame file (the `units` attribute of each).
 fn units_of(name: &str) -> &'static str {
     match name {
-        "rho" => "kg/m^3",
+        "rho" | "density" => "kg/m^3",
         "u" | "u3" | "v" | "v3" => "m/s",
         "flags" => "1 (0 fluid, 1 solid wall)",
         "solid_fraction" => "1",
@@ -145,6 +145,7 @@ impl Output {
                 ("v", p.v.len()),
                 ("omega", p.omega.len()),
                 ("radius", p.radius.len()),
+                ("density", p.density.len()),
                 ("force", p.force.len()),
                 ("torque", p.torque.len()),
             ] {
@@ -247,6 +248,7 @@ fn write_frame_content(
         )?;
         put_field(&g, "omega", ArrayView::from_shape(np, p.omega)?, 0, &[])?;
         put_field(&g, "radius", ArrayView::from_shape(np, p.radius)?, 0, &[])?;
+        put_field(&g, "density", ArrayView::from_shape(np, p.density)?, 0, &[])?;
         put_field(
             &g,
             "force",
@@ -447,6 +449,7 @@ mod tests {
             ("particles/v3", "m/s"),
             ("particles/omega", "rad/s"),
             ("particles/radius", "m"),
+            ("particles/density", "kg/m^3"),
             ("particles/force", "N/m (per unit depth)"),
             ("particles/force3", "N/m (per unit depth)"),
             ("particles/torque", "N (N m per unit depth)"),

@@ -95,6 +95,8 @@ pub struct ParticleFrame<'a> {
     pub v: &'a [[f64; 2]],
     pub omega: &'a [f64],
     pub radius: &'a [f64],
+    /// kg/m^3
+    pub density: &'a [f64],
     pub force: &'a [[f64; 2]],
     pub torque: &'a [f64],
 }

@@ -86,6 +86,7 @@ pub(super) struct Particles {
     pub(super) v: Vec<[f64; 2]>,
     pub(super) omega: Vec<f64>,
     pub(super) radius: Vec<f64>,
+    pub(super) density: Vec<f64>,
     pub(super) force: Vec<[f64; 2]>,
     pub(super) torque: Vec<f64>,
 }
@@ -99,6 +100,7 @@ pub(super) fn particles(np: usize) -> Particles {
         v: (0..np).map(|i| [k(i, 0.1), -k(i, 0.2)]).collect(),
         omega: (0..np).map(|i| k(i, 10.0)).collect(),
         radius: (0..np).map(|i| k(i, 1.0) * 1e-7).collect(),
+        density: (0..np).map(|i| k(i, 1000.0)).collect(),
         force: (0..np)
             .map(|i| [k(i, 3.0) * 1e-9, k(i, 4.0) * 1e-9])
             .collect(),
@@ -112,6 +114,7 @@ pub(super) fn pframe(p: &Particles) -> ParticleFrame<'_> {
         v: &p.v,
         omega: &p.omega,
         radius: &p.radius,
+        density: &p.density,
         force: &p.force,
         torque: &p.torque,
     }

@@ -200,6 +200,17 @@ pub(super) fn xdmf_text(grid: Grid, frames: &[FrameEntry]) -> String {
             );
             xdmf_attr(
                 w,
+                "density",
+                "Scalar",
+                "Node",
+                &np_dims,
+                "Float",
+                8,
+                f,
+                "particles/density",
+            );
+            xdmf_attr(
+                w,
                 "v",
                 "Vector",
                 "Node",

@@ -45,17 +45,18 @@ pub const RSA_JAMMING: f64 = 0.547;
 /// Attempts random sequential addition makes per disk before it gives up.
 pub const RSA_ATTEMPTS_PER_DISK: usize = 2000;
 
-/// Centres of `count` disks of radius `r` in `reg` by random sequential
-/// addition: uniform random centres, each kept if it keeps `reg.gap` from every
-/// disk kept before. A grid of cells of side >= 2 r + gap finds the disks near a
-/// candidate, so an attempt costs a look at 9 cells. Gives up after
-/// `RSA_ATTEMPTS_PER_DISK * count` attempts with (placed so far, attempts).
+/// Centres of disks of radii `radii` in `reg` by random sequential addition, in
+/// the order given: uniform random centres, each kept if it keeps `reg.gap`
+/// from every disk kept before. A grid of cells of side >= 2 r_max + gap finds
+/// the disks near a candidate, so an attempt costs a look at 9 cells. Gives up
+/// after `RSA_ATTEMPTS_PER_DISK` attempts a disk with (placed so far, attempts).
 pub fn random_sequential(
-    count: usize,
-    r: f64,
+    radii: &[f64],
     reg: Region,
     seed: u64,
 ) -> Result<Vec<[f64; 2]>, (usize, usize)> {
+    let count = radii.len();
+    let r = radii.iter().copied().fold(0.0, f64::max);
     let (cx0, cx1) = match reg.wrap {
         Some(_) => (reg.x0, reg.x1),
         None => (reg.x0 + r, reg.x1 - r),
@@ -87,9 +88,12 @@ pub fn random_sequential(
             return Err((out.len(), attempts));
         }
         attempts += 1;
+        // the box of this disk's centre (the bins' box less the margin it leaves)
+        let ri = radii[out.len()];
+        let (m, mx) = (r - ri, if reg.wrap.is_some() { 0.0 } else { r - ri });
         let c = [
-            cx0 + rng.uniform() * (cx1 - cx0),
-            cy0 + rng.uniform() * (cy1 - cy0),
+            cx0 - mx + rng.uniform() * (cx1 - cx0 + 2.0 * mx),
+            cy0 - m + rng.uniform() * (cy1 - cy0 + 2.0 * m),
         ];
         let (i, j) = bin(c[0], c[1]);
         let clear = (j.saturating_sub(1)..=(j + 1).min(by - 1)).all(|jj| {
@@ -107,7 +111,8 @@ pub fn random_sequential(
                         dx -= len * (dx / len).round();
                     }
                     let dy = c[1] - q[1];
-                    dx * dx + dy * dy >= reach * reach
+                    let lim = ri + radii[k as usize] + reg.gap;
+                    dx * dx + dy * dy >= lim * lim
                 })
             })
         });
@@ -119,19 +124,20 @@ pub fn random_sequential(
     Ok(out)
 }
 
-/// Centres of `count` disks of radius `r` in [x0, x1] x [y0, y1] (lattice
-/// units): the region is cut into a grid of sites whose aspect matches the region,
-/// one disk per site, displaced from the site centre by `randomness` times the
-/// free room of the site (what a site holds beyond the disk and `gap`). Errors
-/// when the sites are too small for the disks.
+/// Centres of disks of radii `radii` in [x0, x1] x [y0, y1] (lattice units):
+/// the region is cut into a grid of sites whose aspect matches the region, one
+/// disk per site, displaced from the site centre by `randomness` times the free
+/// room of the site (what a site holds beyond the largest disk and `gap`).
+/// Errors when the sites are too small for the disks.
 pub fn jittered_lattice(
-    count: usize,
-    r: f64,
+    radii: &[f64],
     [x0, x1, y0, y1]: [f64; 4],
     gap: f64,
     randomness: f64,
     seed: u64,
 ) -> Result<Vec<[f64; 2]>, String> {
+    let count = radii.len();
+    let r = radii.iter().copied().fold(0.0, f64::max);
     if count == 0 {
         return Ok(vec![]);
     }
@@ -170,8 +176,8 @@ mod tests {
     #[test]
     fn placement_is_reproducible_and_disjoint() {
         let reg = [100.0, 3900.0, 0.5, 999.5];
-        let a = jittered_lattice(64, 2.5, reg, 1.0, 1.0, 7).unwrap();
-        let b = jittered_lattice(64, 2.5, reg, 1.0, 1.0, 7).unwrap();
+        let a = jittered_lattice(&[2.5; 64], reg, 1.0, 1.0, 7).unwrap();
+        let b = jittered_lattice(&[2.5; 64], reg, 1.0, 1.0, 7).unwrap();
         assert_eq!(a, b);
         for (i, p) in a.iter().enumerate() {
             assert!(p[1] > 2.5 && p[1] < 997.5 && p[0] > 102.5 && p[0] < 3897.5);
@@ -180,7 +186,7 @@ mod tests {
                 assert!(d > 5.0, "overlap {d}");
             }
         }
-        assert!(jittered_lattice(1000, 20.0, [0.0, 100.0, 0.5, 99.5], 1.0, 0.5, 1).is_err());
+        assert!(jittered_lattice(&[20.0; 1000], [0.0, 100.0, 0.5, 99.5], 1.0, 0.5, 1).is_err());
     }
 
     /// Every pair at least 2 r + gap apart (brute force, across the wrap too),
@@ -196,9 +202,9 @@ mod tests {
                 gap: 1.5,
                 wrap,
             };
-            let a = random_sequential(200, 2.5, reg, 3).unwrap();
-            assert_eq!(a, random_sequential(200, 2.5, reg, 3).unwrap());
-            assert_ne!(a, random_sequential(200, 2.5, reg, 4).unwrap());
+            let a = random_sequential(&[2.5; 200], reg, 3).unwrap();
+            assert_eq!(a, random_sequential(&[2.5; 200], reg, 3).unwrap());
+            assert_ne!(a, random_sequential(&[2.5; 200], reg, 4).unwrap());
             for (i, p) in a.iter().enumerate() {
                 assert!(p[1] >= 12.5 && p[1] <= 87.5, "{p:?}");
                 if wrap.is_none() {
@@ -236,10 +242,12 @@ mod tests {
         let disk = std::f64::consts::PI * 2.5 * 2.5;
         let n = |phi: f64| (phi * area / disk).round() as usize;
         assert_eq!(
-            random_sequential(n(0.45), 2.5, reg, 1).unwrap().len(),
+            random_sequential(&vec![2.5; n(0.45)], reg, 1)
+                .unwrap()
+                .len(),
             n(0.45)
         );
-        let (placed, attempts) = random_sequential(n(0.60), 2.5, reg, 1).unwrap_err();
+        let (placed, attempts) = random_sequential(&vec![2.5; n(0.60)], reg, 1).unwrap_err();
         assert_eq!(attempts, RSA_ATTEMPTS_PER_DISK * n(0.60));
         let reached = placed as f64 * disk / area;
         assert!(reached > 0.45 && reached < RSA_JAMMING, "reached {reached}");

@@ -57,14 +57,26 @@ v = [-1.0e-4, 0.0]
 "#;
 
 /// Runs the collision; returns (gaps after each step, velocities before contact
-/// and at the end, expected contact time).
-fn collide(coupling: Coupling, backend: Backend) -> (Vec<f64>, [f64; 2], [f64; 2], f64, f64) {
+/// and at the end, expected contact time, restitution). `second`: the second
+/// disk's diameter (m) and density (kg/m^3), else the first's.
+fn collide(
+    coupling: Coupling,
+    backend: Backend,
+    second: Option<(f64, f64)>,
+) -> (Vec<f64>, [f64; 2], [f64; 2], f64, f64) {
     let mut case = Case::parse(CASE).unwrap();
     let spec = case.particles.as_mut().unwrap();
     spec.coupling = coupling;
+    let (m0, m1) = masses(second);
+    if let Some((d, rho)) = second {
+        // keep the 2-cell gap: centre at 0.060 + 0.004 + d / 2 + 0.002
+        let b = &mut spec.placed[1];
+        b.diameter = Some(d);
+        b.density = Some(rho);
+        b.x[0] = 0.066 + 0.5 * d;
+    }
     // k so that the undamped contact lasts 25 steps: k = m_eff (pi / 25)^2
-    let (r, rho) = (4.0, 1.0e5);
-    let m_eff = 0.5 * rho * PI * r * r;
+    let m_eff = m0 * m1 / (m0 + m1);
     let k = m_eff * (PI / 25.0f64).powi(2);
     spec.stiffness_lattice = Some(k);
     let e: f64 = spec.restitution.unwrap();
@@ -90,6 +102,13 @@ fn collide(coupling: Coupling, backend: Backend) -> (Vec<f64>, [f64; 2], [f64; 2
     (gaps, before, [p.v[0][0], p.v[1][0]], tc, e)
 }
 
+/// Lattice masses of the two disks (dx = 1 mm, fluid density 1000 kg/m^3).
+fn masses(second: Option<(f64, f64)>) -> (f64, f64) {
+    let m = |d_m: f64, rho: f64| rho / 1000.0 * PI * (0.5 * d_m / 1.0e-3).powi(2);
+    let m0 = m(0.008, 1.0e8);
+    (m0, second.map_or(m0, |(d, rho)| m(d, rho)))
+}
+
 /// Crossing times of the gap through 0, by linear interpolation between steps.
 fn crossings(gap: &[f64]) -> Option<(f64, f64)> {
     let cross = |k: usize| k as f64 + gap[k] / (gap[k] - gap[k + 1]);
@@ -99,7 +118,7 @@ fn crossings(gap: &[f64]) -> Option<(f64, f64)> {
 }
 
 pub fn four_way_collision_through_the_engine_matches_the_spring_dashpot(backend: Backend) {
-    let (gaps, before, after, tc, e) = collide(Coupling::FourWay, backend);
+    let (gaps, before, after, tc, e) = collide(Coupling::FourWay, backend, None);
     let (tin, tout) = crossings(&gaps).expect("the disks must touch and separate");
     let e_meas = -(after[1] - after[0]) / (before[1] - before[0]);
     eprintln!(
@@ -119,7 +138,7 @@ pub fn four_way_collision_through_the_engine_matches_the_spring_dashpot(backend:
 }
 
 pub fn two_way_coupling_has_no_particle_contacts(backend: Backend) {
-    let (gaps, before, after, _, _) = collide(Coupling::TwoWay, backend);
+    let (gaps, before, after, _, _) = collide(Coupling::TwoWay, backend, None);
     let min = gaps.iter().cloned().fold(f64::INFINITY, f64::min);
     eprintln!(
         "two-way ({backend:?}): deepest overlap {:.2} cells, v {before:?} -> {after:?}",
@@ -132,4 +151,45 @@ pub fn two_way_coupling_has_no_particle_contacts(backend: Backend) {
     // shared cells, an unphysical state only two-way coupling can reach.)
     assert!(min < -2.0, "deepest overlap only {}", -min);
     assert!(after[0] > 0.5 * before[0] && after[1] < 0.5 * before[1]);
+}
+
+/// Two disks of different size and density (radius 4 and 6 cells, density
+/// ratio 1e5 and 5e4: masses 1.6e5 pi and 1.8e5 pi) in a head-on collision: the
+/// contact time of the reduced mass, the restitution of the relative velocity,
+/// and each disk's velocity after it from the momentum and restitution of the
+/// pair: v0' = v_cm - e m1 / (m0 + m1) (v0 - v1), v1' = v_cm + e m0 / (m0 + m1)
+/// (v0 - v1). Tolerances as for equal disks: 1 % on t_c and e (sub-step and
+/// sampling), 1e-3 of the approach speed on the momentum and on each velocity
+/// (the hydrodynamic impulse, ~1e-4).
+pub fn bidisperse_collision_through_the_engine_matches_the_spring_dashpot(backend: Backend) {
+    let second = Some((0.012, 5.0e7));
+    let (m0, m1) = masses(second);
+    let (gaps, before, after, tc, e) = collide(Coupling::FourWay, backend, second);
+    let (tin, tout) = crossings(&gaps).expect("the disks must touch and separate");
+    let approach = before[0] - before[1];
+    let e_meas = (after[1] - after[0]) / approach;
+    let v_cm = (m0 * before[0] + m1 * before[1]) / (m0 + m1);
+    let want = [
+        v_cm - e * m1 / (m0 + m1) * approach,
+        v_cm + e * m0 / (m0 + m1) * approach,
+    ];
+    eprintln!(
+        "bidisperse collision ({backend:?}): t_c = {:.3} steps (expected {tc:.3}), e = {e_meas:.4} (expected {e}), \
+         v after {after:?} (expected {want:?}), momentum {:.3e} -> {:.3e}",
+        tout - tin,
+        m0 * before[0] + m1 * before[1],
+        m0 * after[0] + m1 * after[1]
+    );
+    assert!(((tout - tin) / tc - 1.0).abs() < 0.01, "t_c {}", tout - tin);
+    assert!((e_meas / e - 1.0).abs() < 0.01, "e {e_meas}");
+    let dp = (m0 * (after[0] - before[0]) + m1 * (after[1] - before[1])) / (m0 + m1);
+    assert!(dp.abs() < 1e-3 * approach, "momentum changed by {dp:e}");
+    for k in 0..2 {
+        assert!(
+            (after[k] - want[k]).abs() < 1e-3 * approach,
+            "disk {k}: {} vs {}",
+            after[k],
+            want[k]
+        );
+    }
 }

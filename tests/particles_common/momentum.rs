@@ -16,7 +16,33 @@ use super::{particle_momentum, Backend, Sim};
 const CASE: &str = include_str!("../../cases/validation/momentum_periodic.toml");
 
 pub fn fluid_plus_particle_momentum_is_conserved_to_round_off(backend: Backend) {
-    let case = psc_lbm::case::Case::parse(CASE).unwrap();
+    conserved(
+        backend,
+        psc_lbm::case::Case::parse(CASE).unwrap(),
+        "one size",
+    );
+}
+
+/// The same box with three sizes and densities (placed particles' own
+/// `diameter` and `density`): disk 1 of radius 4 cells at 8000 kg/m^3, disk 2
+/// of radius 8 at 6000, disk 0 as before (radius 6, 4000); disks 0 and 1
+/// collide. The argument and
+/// the tolerance are those of one size: nothing in the exchange depends on the
+/// sizes being equal, and a size mixed up between the PSC, the DEM and the
+/// momentum (say the mass of one disk from another's radius) breaks it at once.
+pub fn bidisperse_momentum_is_conserved_to_round_off(backend: Backend) {
+    let mut case = psc_lbm::case::Case::parse(CASE).unwrap();
+    let spec = case.particles.as_mut().unwrap();
+    spec.placed[1].diameter = Some(0.008);
+    spec.placed[1].density = Some(8000.0);
+    // the same half-cell gap to disk 0 as with one size
+    spec.placed[1].x[0] = 0.0405;
+    spec.placed[2].diameter = Some(0.016);
+    spec.placed[2].density = Some(6000.0);
+    conserved(backend, case, "three sizes");
+}
+
+fn conserved(backend: Backend, case: psc_lbm::case::Case, what: &str) {
     let mut sim = Sim::on(backend, case, |_| {});
     let p0 = sim.particles();
     let (m0, j0) = sim.fluid_moments();
@@ -45,7 +71,7 @@ pub fn fluid_plus_particle_momentum_is_conserved_to_round_off(backend: Backend) 
     }
     let p = sim.particles();
     eprintln!(
-        "momentum ({backend:?}): P0 = {total0:?}, worst |dP|/|P0| = {worst:.2e}, worst |dM|/M = {worst_mass:.2e}, \
+        "momentum, {what} ({backend:?}): P0 = {total0:?}, worst |dP|/|P0| = {worst:.2e}, worst |dM|/M = {worst_mass:.2e}, \
          max |P_fluid|/|P0| = {max_fluid:.3}, min gap {min_gap:.3} cells, final v {:?}",
         p.v
     );
