@@ -155,20 +155,30 @@ if has sweep; then
   # averages; its own fluid-only reference of the same steps; last frame only.
   long=(--set numerical.steps=163732 --set output.every=0)
   [ "$quick" = 1 ] && long=(--set numerical.steps=5500 --set output.every=0)
-  fluid_case "$out/cases/sweep_fluid.toml" "${long[@]}"
-  run_case sweep_fluid "$out/cases/sweep_fluid.toml"
-  done_counts=" "
-  for n in ${PAPER_SWEEP_COUNTS:-1 5 20 163 600}; do  # e.g. PAPER_SWEEP_COUNTS="163 600"
-    # --quick scales 1, 5 and 20 all to 1 particle: each particle count runs once,
-    # named by the count it runs
-    n="$(scale "$n")"
-    [[ "$done_counts" == *" $n "* ]] && continue
-    done_counts="$done_counts$n "
-    for m in oneway fourway; do
-      variant "$here/cases/paper/${m}_64.toml" "$out/cases/sweep_${m}_$n.toml" --set particles.count="$n" "${long[@]}"
-      run_case "sweep_${m}_$n" "$out/cases/sweep_${m}_$n.toml"
+  # One `psc-lbm sweep` (src/sweep.rs): the base is the four-way case with the
+  # sweep's steps; the one-way runs differ from it in the coupling alone
+  # (cases/paper/oneway_64.toml and fourway_64.toml differ in nothing else).
+  variant "$here/cases/paper/fourway_64.toml" "$out/cases/sweep_base.toml" "${long[@]}"
+  {
+    echo 'base = "sweep_base.toml"'
+    printf 'out = "%s"\n' "$out"
+    printf '[[runs]]\nname = "sweep_fluid"\nunset = ["particles"]\n'
+    done_counts=" "
+    for n in ${PAPER_SWEEP_COUNTS:-1 5 20 163 600}; do  # e.g. PAPER_SWEEP_COUNTS="163 600"
+      # --quick scales 1, 5 and 20 all to 1 particle: each particle count runs once,
+      # named by the count it runs
+      n="$(scale "$n")"
+      [[ "$done_counts" == *" $n "* ]] && continue
+      done_counts="$done_counts$n "
+      for m in oneway fourway; do
+        c=four-way; [ $m = oneway ] && c=one-way
+        printf '[[runs]]\nname = "sweep_%s_%s"\nset = { "particles.coupling" = "%s", "particles.count" = %s }\n' "$m" "$n" "$c" "$n"
+      done
     done
-  done
+  } > "$out/cases/sweep.toml"
+  # a sweep resumes what it finds; without PAPER_RESUME every run starts afresh
+  [ "${PAPER_RESUME:-0}" = 1 ] || rm -rf "${out:?}"/sweep_fluid "${out:?}"/sweep_oneway_* "${out:?}"/sweep_fourway_*
+  "$bin" sweep "$out/cases/sweep.toml" --backend "$backend"
 fi
 
 if has res; then

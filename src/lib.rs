@@ -22,4 +22,5 @@ pub mod probes;
 pub mod report;
 pub mod resources;
 pub mod sim;
+pub mod sweep;
 pub mod units;

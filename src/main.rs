@@ -98,6 +98,31 @@ enum Cmd {
         #[arg(long)]
         print_case: bool,
     },
+    /// Run a parameter study: every run of a sweep file (a base case and the
+    /// keys to vary, or a table of runs), each a `run` of its own, with resume
+    /// (a finished run is not rerun, a stopped one continues from its
+    /// checkpoint), and one CSV summary (src/sweep.rs documents the file).
+    Sweep {
+        /// The TOML sweep file.
+        sweep: PathBuf,
+        /// Engine of every run.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: Backend,
+        /// CUDA devices to use, one run on each at a time (e.g. 0,1,2,3).
+        #[arg(long, value_delimiter = ',', default_value = "0")]
+        devices: Vec<usize>,
+        /// Runs at a time on each device (small runs that fit on one card together).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=64))]
+        per_device: u64,
+        /// Runs at a time with --backend cpu (each uses every core: more than 1
+        /// only for small runs).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=256))]
+        jobs: u64,
+        /// Only the runs whose place in the sweep is i modulo N (a job array's
+        /// task i of N); the summary is summary_i_of_N.csv.
+        #[arg(long, value_name = "i/N")]
+        shard: Option<String>,
+    },
     /// Build features and the CUDA devices this machine has.
     Info,
     /// Benchmark the engines (MLUPS) on the 4000 x 1000 channel.
@@ -189,6 +214,48 @@ fn real_main(cli: Cli) -> Result<()> {
             let pf = prep.preflight(backend.into(), false)?;
             out(&psc_lbm::report::check_table(&prep));
             out(&pf.describe());
+            Ok(())
+        }
+        Cmd::Sweep {
+            sweep,
+            backend,
+            devices,
+            per_device,
+            jobs,
+            shard,
+        } => {
+            let opts = psc_lbm::sweep::Options {
+                backend: match backend {
+                    Backend::Auto => "auto",
+                    Backend::Cpu => "cpu",
+                    Backend::Cuda => "cuda",
+                }
+                .into(),
+                devices,
+                per_device: per_device as usize,
+                jobs: jobs as usize,
+                shard: shard
+                    .as_deref()
+                    .map(psc_lbm::sweep::parse_shard)
+                    .transpose()?,
+                progress: !quiet,
+            };
+            let (summary, results) = psc_lbm::sweep::run(&sweep, &opts)?;
+            let failed = results
+                .iter()
+                .filter(|(_, s)| matches!(s, psc_lbm::sweep::Status::Failed(_)))
+                .count();
+            println!(
+                "sweep: {} runs, {failed} failed; summary {}",
+                results.len(),
+                summary.display()
+            );
+            if failed > 0 {
+                anyhow::bail!(
+                    "{failed} of {} runs failed (their run.log says why)",
+                    results.len()
+                );
+            }
             Ok(())
         }
         Cmd::Info => {
