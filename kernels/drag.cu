@@ -42,21 +42,24 @@ __device__ void interpolate(const F *field, int comps, long long nx, long long n
 
 /* law: 0 constant, 1 Stokes, 2 Schiller-Naumann */
 template <typename F>
-__device__ void drag_force_impl(const F *u, const F *rho, long long nx, long long ny, int periodic, int law,
-                                double cd_const, double nu, long long n, const double *x, const double *v,
-                                const double *rad, double *force, double *torque) {
+__device__ void drag_force_impl(const DragArgs &a) {
   const long long k = (long long)blockIdx.x * blockDim.x + threadIdx.x;
-  if (k >= n) return;
+  if (k >= a.np) return;
+  const F *u = (const F *)a.u, *rho = (const F *)a.rho;
+  const double *x = a.x, *v = a.v, *rad = a.rad;
+  const long long nx = a.nx, ny = a.ny;
+  const int law = a.law;
+  const double nu = a.nu;
   double uf[2], rf[1];
-  interpolate<F>(u, 2, nx, ny, periodic != 0, x[2 * k], x[2 * k + 1], uf);
-  interpolate<F>(rho, 1, nx, ny, periodic != 0, x[2 * k], x[2 * k + 1], rf);
+  interpolate<F>(u, 2, nx, ny, a.periodic != 0, x[2 * k], x[2 * k + 1], uf);
+  interpolate<F>(rho, 1, nx, ny, a.periodic != 0, x[2 * k], x[2 * k + 1], rf);
   const double d = 2.0 * rad[k];
   const double vx = uf[0] - v[2 * k], vy = uf[1] - v[2 * k + 1];
   const double speed = sqrt(vx * vx + vy * vy);
   double fx = 0.0, fy = 0.0;
   if (speed != 0.0) {
     const double re = speed * d / nu;
-    double cd = cd_const;
+    double cd = a.cd;
     if (law == DRAG_STOKES)
       cd = 24.0 / fmax(re, 1e-300);
     else if (law == DRAG_SCHILLER_NAUMANN)
@@ -65,16 +68,12 @@ __device__ void drag_force_impl(const F *u, const F *rho, long long nx, long lon
     fx = kk * vx;
     fy = kk * vy;
   }
-  force[2 * k] = fx;
-  force[2 * k + 1] = fy;
-  torque[k] = 0.0;
+  a.force[2 * k] = fx;
+  a.force[2 * k + 1] = fy;
+  a.torque[k] = 0.0;
 }
 
-#define DRAG(SUF, F)                                                                                               \
-  extern "C" __global__ void drag_force_##SUF(const F *u, const F *rho, long long nx, long long ny, int periodic,  \
-                                              int law, double cd_const, double nu, long long n, const double *x,   \
-                                              const double *v, const double *rad, double *force, double *torque) { \
-    drag_force_impl<F>(u, rho, nx, ny, periodic, law, cd_const, nu, n, x, v, rad, force, torque);                  \
-  }
+#define DRAG(SUF, F) \
+  extern "C" __global__ void drag_force_##SUF(DragArgs a) { drag_force_impl<F>(a); }
 DRAG(f32, float)
 DRAG(f64, double)

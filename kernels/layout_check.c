@@ -62,6 +62,26 @@ size_t psc_layout_dem_args(size_t *out, size_t cap) {
   return k;
 }
 
+size_t psc_layout_drag_args(size_t *out, size_t cap) {
+  size_t k = 0;
+  PUT(sizeof(DragArgs));
+  PUT(offsetof(DragArgs, u));
+  PUT(offsetof(DragArgs, rho));
+  PUT(offsetof(DragArgs, x));
+  PUT(offsetof(DragArgs, v));
+  PUT(offsetof(DragArgs, rad));
+  PUT(offsetof(DragArgs, force));
+  PUT(offsetof(DragArgs, torque));
+  PUT(offsetof(DragArgs, cd));
+  PUT(offsetof(DragArgs, nu));
+  PUT(offsetof(DragArgs, nx));
+  PUT(offsetof(DragArgs, ny));
+  PUT(offsetof(DragArgs, np));
+  PUT(offsetof(DragArgs, periodic));
+  PUT(offsetof(DragArgs, law));
+  return k;
+}
+
 size_t psc_layout_psc_args(size_t *out, size_t cap) {
   size_t k = 0;
   PUT(sizeof(PscArgs));

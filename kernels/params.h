@@ -176,4 +176,26 @@ typedef struct PscArgs {
   uint32_t ovf_cap;
 } PscArgs;
 
+/* The one-way drag (kernels/drag.cu drag_force): the fluid's fields, of the
+ * kernel's precision (drag_force_f64 on the frozen f64 fields, or the live
+ * ones of the lattice precision; PSC_PTR(void), cast in the kernel), the
+ * particles (the device DEM's arrays) and the drag law. Filled for both
+ * engines by src/cuda/drag.rs (drag_args). */
+typedef struct DragArgs {
+  PSC_PTR(const void) u;     /* 2 nx ny, interleaved */
+  PSC_PTR(const void) rho;   /* nx ny */
+  PSC_PTR(const double) x;   /* 2 np */
+  PSC_PTR(const double) v;   /* 2 np */
+  PSC_PTR(const double) rad; /* np */
+  PSC_PTR(double) force;     /* 2 np: the held hydrodynamic force */
+  PSC_PTR(double) torque;    /* np: zero */
+  double cd;                 /* C_D of DRAG_CONSTANT */
+  double nu;                 /* lattice viscosity */
+  int64_t nx;
+  int64_t ny;
+  int64_t np;
+  int32_t periodic; /* 1: x wraps */
+  int32_t law;      /* DRAG_* */
+} DragArgs;
+
 #endif

@@ -294,3 +294,40 @@ const _: () = {
         [::std::mem::offset_of!(PscArgs, method_arg) - 140usize];
     ["Offset of field: PscArgs::ovf_cap"][::std::mem::offset_of!(PscArgs, ovf_cap) - 144usize];
 };
+#[repr(C)]
+#[derive(Debug, Default, Copy, Clone, PartialEq)]
+pub struct DragArgs {
+    pub u: u64,
+    pub rho: u64,
+    pub x: u64,
+    pub v: u64,
+    pub rad: u64,
+    pub force: u64,
+    pub torque: u64,
+    pub cd: f64,
+    pub nu: f64,
+    pub nx: i64,
+    pub ny: i64,
+    pub np: i64,
+    pub periodic: i32,
+    pub law: i32,
+}
+#[allow(clippy::unnecessary_operation, clippy::identity_op)]
+const _: () = {
+    ["Size of DragArgs"][::std::mem::size_of::<DragArgs>() - 104usize];
+    ["Alignment of DragArgs"][::std::mem::align_of::<DragArgs>() - 8usize];
+    ["Offset of field: DragArgs::u"][::std::mem::offset_of!(DragArgs, u) - 0usize];
+    ["Offset of field: DragArgs::rho"][::std::mem::offset_of!(DragArgs, rho) - 8usize];
+    ["Offset of field: DragArgs::x"][::std::mem::offset_of!(DragArgs, x) - 16usize];
+    ["Offset of field: DragArgs::v"][::std::mem::offset_of!(DragArgs, v) - 24usize];
+    ["Offset of field: DragArgs::rad"][::std::mem::offset_of!(DragArgs, rad) - 32usize];
+    ["Offset of field: DragArgs::force"][::std::mem::offset_of!(DragArgs, force) - 40usize];
+    ["Offset of field: DragArgs::torque"][::std::mem::offset_of!(DragArgs, torque) - 48usize];
+    ["Offset of field: DragArgs::cd"][::std::mem::offset_of!(DragArgs, cd) - 56usize];
+    ["Offset of field: DragArgs::nu"][::std::mem::offset_of!(DragArgs, nu) - 64usize];
+    ["Offset of field: DragArgs::nx"][::std::mem::offset_of!(DragArgs, nx) - 72usize];
+    ["Offset of field: DragArgs::ny"][::std::mem::offset_of!(DragArgs, ny) - 80usize];
+    ["Offset of field: DragArgs::np"][::std::mem::offset_of!(DragArgs, np) - 88usize];
+    ["Offset of field: DragArgs::periodic"][::std::mem::offset_of!(DragArgs, periodic) - 96usize];
+    ["Offset of field: DragArgs::law"][::std::mem::offset_of!(DragArgs, law) - 100usize];
+};

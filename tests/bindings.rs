@@ -35,7 +35,7 @@ fn bindings_match_header() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let generated = bindgen::Builder::default()
         .header(root.join("kernels/params.h").to_string_lossy())
-        .allowlist_type("LbmParams|ParticleState|DemArgs|PscArgs")
+        .allowlist_type("LbmParams|ParticleState|DemArgs|PscArgs|DragArgs")
         .clang_arg("-DPSC_LBM_BINDGEN")
         .allowlist_var(
             "PSC_.*|COLLISION_.*|BOUNDARY_.*|INLET_.*|FLAG_.*|FRACTION_.*|MOTION_.*|DRAG_.*",
@@ -66,6 +66,7 @@ extern "C" {
     fn psc_layout_particle_state(out: *mut usize, cap: usize) -> usize;
     fn psc_layout_dem_args(out: *mut usize, cap: usize) -> usize;
     fn psc_layout_psc_args(out: *mut usize, cap: usize) -> usize;
+    fn psc_layout_drag_args(out: *mut usize, cap: usize) -> usize;
 }
 
 fn c_layout(f: unsafe extern "C" fn(*mut usize, usize) -> usize) -> Vec<usize> {
@@ -160,6 +161,26 @@ fn layout_matches_c_compiler() {
         offset_of!(PscArgs, ovf_cap),
     ];
     assert_eq!(rust, c_layout(psc_layout_psc_args));
+    // DragArgs: every field
+    use psc_lbm::params::DragArgs;
+    let rust = vec![
+        size_of::<DragArgs>(),
+        offset_of!(DragArgs, u),
+        offset_of!(DragArgs, rho),
+        offset_of!(DragArgs, x),
+        offset_of!(DragArgs, v),
+        offset_of!(DragArgs, rad),
+        offset_of!(DragArgs, force),
+        offset_of!(DragArgs, torque),
+        offset_of!(DragArgs, cd),
+        offset_of!(DragArgs, nu),
+        offset_of!(DragArgs, nx),
+        offset_of!(DragArgs, ny),
+        offset_of!(DragArgs, np),
+        offset_of!(DragArgs, periodic),
+        offset_of!(DragArgs, law),
+    ];
+    assert_eq!(rust, c_layout(psc_layout_drag_args));
 }
 
 fn main() {

@@ -59,12 +59,7 @@ extern "C" void host_dem_step(const DemArgs *a, int grid) {
     launch(dim(1), dim(1), dem_step, *a, 0);
 }
 
-#define HOST_DRAG(SUF, F)                                                                                     \
-  extern "C" void host_drag_force_##SUF(const F *u, const F *rho, long long nx, long long ny, int periodic,  \
-                                        int law, double cd_const, double nu, long long n, const double *x,   \
-                                        const double *v, const double *rad, double *force, double *torque) { \
-    launch(dim(unsigned(n)), dim(1), drag_force_##SUF, u, rho, nx, ny, periodic, law, cd_const, nu, n, x, v, \
-           rad, force, torque);                                                                              \
-  }
+#define HOST_DRAG(SUF, F) \
+  extern "C" void host_drag_force_##SUF(const DragArgs *a) { launch(dim(unsigned(a->np)), dim(1), drag_force_##SUF, *a); }
 HOST_DRAG(f32, float)
 HOST_DRAG(f64, double)

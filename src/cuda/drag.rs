@@ -4,10 +4,10 @@
 use super::dem::GpuDem;
 use super::engine::{Ctx, CudaEngine};
 use super::Real;
-use crate::params::{DRAG_CONSTANT, DRAG_SCHILLER_NAUMANN, DRAG_STOKES};
-use crate::particles::drag;
+use crate::params::{DragArgs, DRAG_CONSTANT, DRAG_SCHILLER_NAUMANN, DRAG_STOKES};
+use crate::particles::{drag, ParticleModel};
 use anyhow::Result;
-use cudarc::driver::{CudaFunction, CudaSlice, CudaStream, LaunchConfig, PushKernelArg};
+use cudarc::driver::{CudaFunction, CudaSlice, CudaStream, DevicePtr, LaunchConfig, PushKernelArg};
 use std::sync::Arc;
 
 /// The `law` argument of the drag_force kernels (kernels/drag.cu).
@@ -19,21 +19,45 @@ pub(crate) fn drag_law_code(law: crate::case::DragLaw) -> i32 {
     }
 }
 
+/// The drag kernel's arguments (kernels/params.h `DragArgs`), for both engines:
+/// the addresses (device or host) of the fields u and rho of an `nx` x `ny`
+/// lattice, and of the particles' x, v, rad and of the force and torque written;
+/// `np` particles; the drag law of `m`.
+pub(crate) fn drag_args(
+    (u, rho): (u64, u64),
+    [x, v, rad, force, torque]: [u64; 5],
+    np: usize,
+    (nx, ny, periodic): (usize, usize, bool),
+    m: &ParticleModel,
+) -> DragArgs {
+    DragArgs {
+        u,
+        rho,
+        x,
+        v,
+        rad,
+        force,
+        torque,
+        cd: m.drag_coefficient,
+        nu: m.nu_lb,
+        nx: nx as i64,
+        ny: ny as i64,
+        np: np as i64,
+        periodic: periodic as i32,
+        law: drag_law_code(m.drag),
+    }
+}
+
 impl GpuDem {
-    /// `drag_force` kernel with the frozen (f64) fields, or the live ones given.
-    #[allow(clippy::too_many_arguments)]
+    /// `drag_force` kernel with the frozen (f64) fields, or the live ones given
+    /// (rho, u) of lattice `(nx, ny, periodic)`.
     pub fn drag_force<T: super::Real>(
         &mut self,
         stream: &Arc<CudaStream>,
-        f64_func: &CudaFunction,
-        t_func: &CudaFunction,
+        (f64_func, t_func): (&CudaFunction, &CudaFunction),
         live: (&CudaSlice<T>, &CudaSlice<T>),
-        nx: usize,
-        ny: usize,
-        periodic: bool,
-        law: i32,
-        cd: f64,
-        nu: f64,
+        lattice: (usize, usize, bool),
+        m: &ParticleModel,
     ) -> Result<()> {
         let n = self.args.n;
         if n == 0 {
@@ -44,32 +68,25 @@ impl GpuDem {
             block_dim: (128, 1, 1),
             shared_mem_bytes: 0,
         };
-        let (nxl, nyl, per) = (nx as i64, ny as i64, periodic as i32);
-        let mut b = match &self.frozen {
-            Some((u, rho)) => {
-                let mut b = stream.launch_builder(f64_func);
-                b.arg(u).arg(rho);
-                b
-            }
-            None => {
-                let mut b = stream.launch_builder(t_func);
-                b.arg(live.1).arg(live.0);
-                b
-            }
+        // device addresses; cudarc's event tracking is off (cuda::context), so
+        // their guards order nothing
+        let (func, fields) = match &self.frozen {
+            Some((u, rho)) => (f64_func, (u.device_ptr(stream).0, rho.device_ptr(stream).0)),
+            None => (
+                t_func,
+                (live.1.device_ptr(stream).0, live.0.device_ptr(stream).0),
+            ),
         };
-        b.arg(&nxl)
-            .arg(&nyl)
-            .arg(&per)
-            .arg(&law)
-            .arg(&cd)
-            .arg(&nu)
-            .arg(&n)
-            .arg(&self.b.x)
-            .arg(&self.b.v)
-            .arg(&self.b.rad)
-            .arg(&mut self.b.hforce)
-            .arg(&mut self.b.htorque);
-        unsafe { b.launch(cfg) }.cx("launching drag_force")?;
+        let b = &mut self.b;
+        let parts = [
+            b.x.device_ptr(stream).0,
+            b.v.device_ptr(stream).0,
+            b.rad.device_ptr(stream).0,
+            b.hforce.device_ptr(stream).0,
+            b.htorque.device_ptr(stream).0,
+        ];
+        let a = drag_args(fields, parts, n as usize, lattice, m);
+        unsafe { stream.launch_builder(func).arg(&a).launch(cfg) }.cx("launching drag_force")?;
         Ok(())
     }
 }
@@ -89,19 +106,13 @@ impl<T: Real> CudaEngine<T> {
         self.particles_wait_fluid()?;
         if let Some(cp) = self.parts.as_mut().filter(|cp| cp.gpu.is_some()) {
             let m = cp.model;
-            let law = drag_law_code(m.drag);
             let g = cp.gpu.as_mut().expect("gpu dem");
             g.drag_force::<T>(
                 &self.pstream,
-                &self.k.drag_force_f64,
-                &self.k.drag_force,
+                (&self.k.drag_force_f64, &self.k.drag_force),
                 (&self.rho, &self.u),
-                nx,
-                ny,
-                periodic,
-                law,
-                m.drag_coefficient,
-                m.nu_lb,
+                (nx, ny, periodic),
+                &m,
             )?;
             cp.host_stale = true;
             // it read the live rho and u (unless frozen): the next stream_collide,

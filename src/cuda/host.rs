@@ -8,7 +8,7 @@
 //! at once, the index width, FMA contraction, the streams and events, the DEM's
 //! shared-memory staging; the parity tests on a card (tests/cuda_parity.rs) do.
 use super::dem::{history_of, particles_from, DemArgs, HostBuffers};
-use super::drag::drag_law_code;
+use super::drag::drag_args;
 use super::psc::{kernel_method, PscBuffers, Store, OVERFLOW_CAP};
 use crate::engine::ParticleInit;
 use crate::params::{LbmParams, ParticleState, PscArgs};
@@ -85,10 +85,7 @@ mod ffi {
     );
     import! {
         fn host_dem_step(a: *const super::DemArgs, grid: i32);
-        fn host_drag_force_f64(
-            u: *const f64, rho: *const f64, nx: i64, ny: i64, periodic: i32, law: i32, cd: f64, nu: f64,
-            n: i64, x: *const f64, v: *const f64, rad: *const f64, force: *mut f64, torque: *mut f64
-        );
+        fn host_drag_force_f64(a: *const crate::params::DragArgs);
         fn host_psc_clear(a: *const PscArgs);
     }
 }
@@ -507,25 +504,21 @@ impl HostDem {
             "drag_force: fields of the wrong size"
         );
         let b = &mut self.b;
+        let a = drag_args(
+            (u.as_ptr() as u64, rho.as_ptr() as u64),
+            [
+                b.x.as_ptr() as u64,
+                b.v.as_ptr() as u64,
+                b.rad.as_ptr() as u64,
+                b.hforce.as_mut_ptr() as u64,
+                b.htorque.as_mut_ptr() as u64,
+            ],
+            self.args.n as usize,
+            (nx, ny, periodic),
+            m,
+        );
         // SAFETY: sizes checked; x, v, rad, hforce and htorque hold n particles
-        unsafe {
-            ffi::host_drag_force_f64(
-                u.as_ptr(),
-                rho.as_ptr(),
-                nx as i64,
-                ny as i64,
-                periodic as i32,
-                drag_law_code(m.drag),
-                m.drag_coefficient,
-                m.nu_lb,
-                self.args.n,
-                b.x.as_ptr(),
-                b.v.as_ptr(),
-                b.rad.as_ptr(),
-                b.hforce.as_mut_ptr(),
-                b.htorque.as_mut_ptr(),
-            )
-        };
+        unsafe { ffi::host_drag_force_f64(&a) };
         Ok(())
     }
 }

@@ -111,6 +111,7 @@ pub fn unstore<T: Real>(mut stored: Vec<f64>) -> Vec<f64> {
 unsafe impl DeviceRepr for crate::params::LbmParams {}
 unsafe impl DeviceRepr for crate::params::ParticleState {}
 unsafe impl DeviceRepr for crate::params::PscArgs {}
+unsafe impl DeviceRepr for crate::params::DragArgs {}
 unsafe impl ValidAsZeroBits for crate::params::ParticleState {}
 
 /// Runs a driver call that may panic when no driver library is present
