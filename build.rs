@@ -16,6 +16,13 @@
 //!    Without nvcc the build succeeds with a warning and the CUDA engine reports
 //!    that it was built without kernels. With nvcc, a kernel compile error fails
 //!    the build. No --use_fast_math: the f64 kernels are checked against the CPU.
+//! 4. With CUDA 12's NVRTC (PSC_LBM_NVRTC12, the path of libnvrtc.so.12, else
+//!    target/nvrtc12-venv from scripts/nvrtc12): the same kernels as PTX for
+//!    compute_61 (Pascal, the GeForce GTX 10 series, which CUDA 13 does not
+//!    target), by scripts/ptx61.py, embedded beside the fatbin with
+//!    `cfg(psc_lbm_ptx61)`; the engine loads it on cards the fatbin has no image
+//!    for. Without NVRTC the build goes on without it (PSC_LBM_REQUIRE_PTX61=1
+//!    makes that an error).
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -29,6 +36,8 @@ fn main() {
         "CUDA_PATH",
         "PSC_LBM_CUDA_ARCHS",
         "PSC_LBM_NO_CUDA",
+        "PSC_LBM_NVRTC12",
+        "PSC_LBM_REQUIRE_PTX61",
     ] {
         println!("cargo:rerun-if-env-changed={v}");
     }
@@ -40,6 +49,55 @@ fn main() {
         .compile("psc_layout_check");
     build_host_kernels();
     build_kernels();
+    build_ptx61();
+}
+
+/// libnvrtc.so.12 from PSC_LBM_NVRTC12 or target/nvrtc12-venv.
+fn find_nvrtc12() -> Option<PathBuf> {
+    if let Ok(p) = std::env::var("PSC_LBM_NVRTC12") {
+        return Some(PathBuf::from(p));
+    }
+    let lib = manifest_dir().join("target/nvrtc12-venv/lib");
+    std::fs::read_dir(lib).ok()?.flatten().find_map(|e| {
+        let p = e
+            .path()
+            .join("site-packages/nvidia/cuda_nvrtc/lib/libnvrtc.so.12");
+        p.exists().then_some(p)
+    })
+}
+
+/// Step 4 of the module doc: the compute_61 PTX.
+fn build_ptx61() {
+    println!("cargo::rustc-check-cfg=cfg(psc_lbm_ptx61)");
+    println!("cargo:rerun-if-changed=scripts/ptx61.py");
+    if std::env::var("PSC_LBM_NO_CUDA").is_ok_and(|v| v == "1") {
+        return;
+    }
+    let Some(lib) = find_nvrtc12() else {
+        if std::env::var("PSC_LBM_REQUIRE_PTX61").is_ok_and(|v| v == "1") {
+            panic!(
+                "PSC_LBM_REQUIRE_PTX61 is set but no CUDA 12 NVRTC was found: run scripts/nvrtc12"
+            );
+        }
+        return;
+    };
+    let out =
+        PathBuf::from(std::env::var("OUT_DIR").expect("OUT_DIR")).join("psc_lbm_kernels_sm61.ptx");
+    let r = Command::new("python3")
+        .arg(manifest_dir().join("scripts/ptx61.py"))
+        .arg(&lib)
+        .arg(manifest_dir().join("kernels"))
+        .arg(&out)
+        .output()
+        .unwrap_or_else(|e| panic!("running python3 scripts/ptx61.py: {e}"));
+    if !r.status.success() {
+        panic!(
+            "NVRTC ({}) failed compiling kernels/all.cu for compute_61:\n{}",
+            lib.display(),
+            String::from_utf8_lossy(&r.stderr)
+        );
+    }
+    println!("cargo:rustc-cfg=psc_lbm_ptx61");
 }
 
 /// kernels/host/host.cpp with the C++ compiler, when there is one (else the

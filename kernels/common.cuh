@@ -5,7 +5,13 @@
 #ifndef PSC_LBM_COMMON_CUH
 #define PSC_LBM_COMMON_CUH
 
+#ifdef __CUDACC_RTC__
+/* NVRTC: no math.h (params.h defines the integer types) */
+#define M_PI 3.14159265358979323846
+#define INFINITY __int_as_float(0x7f800000)
+#else
 #include <stdint.h>
+#endif
 #include "params.h"
 
 #define Q 9

@@ -10,7 +10,19 @@
 #ifndef PSC_LBM_PARAMS_H
 #define PSC_LBM_PARAMS_H
 
+#ifdef __CUDACC_RTC__
+/* NVRTC (scripts/ptx61.py) has no C library headers: the fixed-width types */
+typedef signed char int8_t;
+typedef short int16_t;
+typedef int int32_t;
+typedef long long int64_t;
+typedef unsigned char uint8_t;
+typedef unsigned short uint16_t;
+typedef unsigned int uint32_t;
+typedef unsigned long long uint64_t;
+#else
 #include <stdint.h>
+#endif
 
 #define PSC_SLOTS 2 /* particles that can share one cell */
 

@@ -3,7 +3,7 @@
 #
 #   scripts/gpu.sh build    (here, no GPU needed) builds psc-lbm and the CUDA test
 #                           binary with the pinned nvcc (scripts/nvcc-venv, unless
-#                           CUDA_HOME is set), strips their debug info and puts them,
+#                           CUDA_HOME is set) and the compute_61 PTX (scripts/nvrtc12), strips their debug info and puts them,
 #                           with this script, into carry/ (git-ignored). Prints the
 #                           command to run on the GPU machine.
 #   scripts/gpu.sh run      (on the GPU machine) runs `psc-lbm info`, the parity tests
@@ -31,6 +31,11 @@ build)
   if [ -z "${CUDA_HOME:-}" ]; then
     CUDA_HOME="$(scripts/nvcc-venv)"
     export CUDA_HOME
+  fi
+  # the compute_61 PTX for Pascal cards too (CUDA 12.0's NVRTC)
+  if [ -z "${PSC_LBM_NVRTC12:-}" ]; then
+    PSC_LBM_NVRTC12="$(scripts/nvrtc12)"
+    export PSC_LBM_NVRTC12
   fi
   echo "nvcc: $CUDA_HOME/bin/nvcc" >&2
   cargo build --release --bin psc-lbm >&2

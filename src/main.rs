@@ -265,7 +265,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 rayon::current_num_threads()
             );
             if psc_lbm::cuda::built_with_kernels() {
-                outln!("cuda kernels: {}", psc_lbm::cuda::KERNEL_TARGETS);
+                outln!("cuda kernels: {}", psc_lbm::cuda::images());
             } else {
                 outln!("cuda kernels: {}", psc_lbm::cuda::NOT_BUILT);
             }

@@ -236,6 +236,27 @@ pub fn drawn_sizes(
     let r_of = |d: f64| 0.5 * d / u.dx;
     let area = region_area(spec, case, u);
     let mut rng = seed::SplitMix64(spec.seed ^ SIZE_STREAM);
+    // more disks than the region holds side by side is refused before anything
+    // is allocated for them
+    if let Some(c) = spec.count {
+        let smallest = spec
+            .size_distribution
+            .as_ref()
+            .map(|sd| sd.min)
+            .or_else(|| spec.classes.iter().map(|k| k.diameter).reduce(f64::min))
+            .unwrap_or(spec.diameter);
+        let r = r_of(smallest);
+        if c as f64 * PI * r * r > area {
+            return Err(invalid(
+                "particles.count",
+                c,
+                format!(
+                    "disks of diameter {} m (at the smallest) would cover more than the region they are drawn in ({area:.0} cells)",
+                    num(smallest)
+                ),
+            ));
+        }
+    }
     if let Some(sd) = &spec.size_distribution {
         let (mu, sigma) = (sd.median.ln(), sd.gsd.ln());
         let mut draw = || -> Result<f64, CaseError> {
@@ -311,7 +332,7 @@ pub fn drawn_sizes(
     for &k in order.iter().take(short) {
         counts[k] += 1;
     }
-    let mut out: Vec<(f64, f64)> = Vec::with_capacity(total);
+    let mut out: Vec<(f64, f64)> = Vec::new();
     for (c, &n) in classes.iter().zip(&counts) {
         out.extend(std::iter::repeat_n((c.0, c.1), n));
     }

@@ -205,15 +205,15 @@ fn size_classes_share_the_count_and_fill_the_fraction() {
     );
 }
 
-/// A log-normal size distribution: 20 000 diameters drawn with median 300 um
-/// and geometric standard deviation 1.4 (bounds 100 and 1200 um, 3.3 and 4.1
+/// A log-normal size distribution: 20 000 diameters drawn with median 30 um
+/// and geometric standard deviation 1.4 (bounds 10 and 120 um, 3.3 and 4.1
 /// geometric deviations out, so the truncation moves neither by more than
 /// 0.3 %) have that median and that geometric deviation to 2 % (sampling error
 /// of the median 1.25 sigma / sqrt(n) = 0.3 %, of sigma 0.5 %), all inside
 /// the bounds; a volume fraction is filled to within one largest disk.
 #[test]
 fn log_normal_sizes_have_their_median_and_spread() {
-    let text = case("count = 20000\n[particles.size_distribution]\nmedian = 3.0e-4\ngsd = 1.4\nmin = 1.0e-4\nmax = 1.2e-3")
+    let text = case("count = 20000\n[particles.size_distribution]\nmedian = 3.0e-5\ngsd = 1.4\nmin = 1.0e-5\nmax = 1.2e-4")
         .replace("cells_across = 50", "cells_across = 500");
     let case_ = Case::parse(&text).unwrap();
     let u = Units::new(&case_).unwrap();
@@ -221,23 +221,23 @@ fn log_normal_sizes_have_their_median_and_spread() {
     let sizes = psc_lbm::model::drawn_sizes(spec, &case_, &u).unwrap();
     assert_eq!(sizes.len(), 20000);
     let mut d: Vec<f64> = sizes.iter().map(|s| 2.0 * s.0 * u.dx).collect();
-    assert!(d.iter().all(|&x| (1.0e-4..=1.2e-3).contains(&x)));
+    assert!(d.iter().all(|&x| (1.0e-5..=1.2e-4).contains(&x)));
     d.sort_by(f64::total_cmp);
     let median = 0.5 * (d[9999] + d[10000]);
     let ln: Vec<f64> = d.iter().map(|x| x.ln()).collect();
     let mean = ln.iter().sum::<f64>() / ln.len() as f64;
     let sd = (ln.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (ln.len() - 1) as f64).sqrt();
     eprintln!(
-        "log-normal: median {median:.4e} m (3e-4), gsd {:.4} (1.4)",
+        "log-normal: median {median:.4e} m (3e-5), gsd {:.4} (1.4)",
         sd.exp()
     );
-    assert!((median / 3.0e-4 - 1.0).abs() < 0.02, "median {median}");
+    assert!((median / 3.0e-5 - 1.0).abs() < 0.02, "median {median}");
     assert!((sd.exp() / 1.4 - 1.0).abs() < 0.02, "gsd {}", sd.exp());
     let text = text.replace("count = 20000", "volume_fraction = 0.1");
     let case_ = Case::parse(&text).unwrap();
     let sizes = psc_lbm::model::drawn_sizes(case_.particles.as_ref().unwrap(), &case_, &u).unwrap();
     let area: f64 = sizes.iter().map(|s| std::f64::consts::PI * s.0 * s.0).sum();
     let region = (u.nx * u.ny) as f64;
-    let largest = std::f64::consts::PI * (0.5 * 1.2e-3 / u.dx).powi(2);
+    let largest = std::f64::consts::PI * (0.5 * 1.2e-4 / u.dx).powi(2);
     assert!((area - 0.1 * region).abs() <= largest, "{}", area / region);
 }

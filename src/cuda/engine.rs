@@ -54,12 +54,22 @@ pub(crate) struct Kernels {
 
 impl Kernels {
     fn load<T: Real>(ctx: &Arc<CudaContext>) -> Result<Self> {
-        let bytes = FATBIN.ok_or_else(|| anyhow!(super::NOT_BUILT))?;
-        let module = ctx.load_module(Ptx::from_binary(bytes.to_vec())).map_err(|e| {
+        let (ma, mi) = ctx.compute_capability().cx("compute capability")?;
+        let image = super::image_for((10 * ma + mi) as u32, super::force_ptx61())?;
+        let (ptx, what) = match image {
+            super::Image::Fatbin => (
+                Ptx::from_binary(FATBIN.ok_or_else(|| anyhow!(super::NOT_BUILT))?.to_vec()),
+                super::KERNEL_TARGETS,
+            ),
+            super::Image::Ptx61 => (
+                Ptx::from_src(super::PTX61.expect("image_for checked it")),
+                "compute_61 PTX from NVRTC 12.0",
+            ),
+        };
+        let module = ctx.load_module(ptx).map_err(|e| {
             anyhow!(
-                "loading the CUDA kernels ({}) failed: {e:?}; the driver may be older than the nvcc \
-                 that built them, or the GPU not among the targets",
-                super::KERNEL_TARGETS
+                "loading the CUDA kernels ({what}) failed: {e:?}; the driver may be older than the \
+                 compiler that built them, or the GPU not among the targets"
             )
         })?;
         let get = |name: &str| -> Result<CudaFunction> {
@@ -287,6 +297,12 @@ impl<T: Real> CudaEngine<T> {
         let k = Kernels::load::<T>(&ctx)?;
         let name = ctx.name().cx("device name")?;
         let (ma, mi) = ctx.compute_capability().cx("compute capability")?;
+        if T::NAME == "f64" && name.contains("GeForce") {
+            tracing::warn!(
+                "numerical.precision = \"f64\" on {name}: GeForce cards run f64 at 1/32 (Pascal) to 1/64 of \
+                 the f32 rate; f32 (the default) is the one to run there"
+            );
+        }
         let (free, total) = ctx.mem_get_info().cx("device memory")?;
         let need = Self::bytes_needed(nx, ny, np);
         if need as f64 > 0.97 * free as f64 {
@@ -567,6 +583,57 @@ impl<T: Real> Engine for CudaEngine<T> {
 #[cfg(test)]
 mod tests {
     use super::CudaOptions;
+    use crate::cuda::{image_for, Image, FATBIN, PTX61};
+
+    /// Which image a card gets, by compute capability (no device needed), and
+    /// the compute_61 PTX, when built, targets sm_61 and holds every kernel
+    /// `Kernels::load` asks for, in both precisions.
+    #[test]
+    fn kernel_images_by_compute_capability() {
+        if FATBIN.is_some() {
+            assert_eq!(image_for(90, false).unwrap(), Image::Fatbin);
+            assert_eq!(image_for(120, false).unwrap(), Image::Fatbin);
+        }
+        assert!(image_for(52, false).is_err(), "Maxwell has no image");
+        match PTX61 {
+            Some(ptx) => {
+                assert_eq!(image_for(61, false).unwrap(), Image::Ptx61);
+                assert_eq!(image_for(90, true).unwrap(), Image::Ptx61);
+                assert!(ptx.contains(".target sm_61"));
+                let each = [
+                    "stream_collide",
+                    "stream_collide_wide",
+                    "stream_collide_cs",
+                    "stream_collide_wide_cs",
+                    "check_stability",
+                    "sample_macro",
+                    "fill_equilibrium",
+                    "absorb",
+                    "map_solid_fraction",
+                    "psc_finalize",
+                    "psc_collide",
+                    "stream_collide_psc",
+                    "reduce_particle_forces",
+                    "drag_force",
+                ];
+                let names = each
+                    .iter()
+                    .flat_map(|k| [format!("{k}_f32"), format!("{k}_f64")])
+                    .chain(["psc_clear", "dem_step", "dem_step_grid"].map(String::from));
+                for name in names {
+                    assert!(
+                        ptx.contains(&format!(".entry {name}(")),
+                        "{name} missing from the compute_61 PTX"
+                    );
+                }
+            }
+            None => {
+                let e = image_for(61, false).unwrap_err().to_string();
+                assert!(e.contains("scripts/nvrtc12"), "{e}");
+                assert!(image_for(90, true).is_err());
+            }
+        }
+    }
 
     /// The environment overrides exactly the field it names, and `Default` is the
     /// engine's own schedule (no device needed). The only test of this binary

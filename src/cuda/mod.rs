@@ -40,6 +40,88 @@ pub(crate) static FATBIN: Option<&[u8]> = Some(include_bytes!(concat!(
 #[cfg(not(psc_lbm_kernels))]
 pub(crate) static FATBIN: Option<&[u8]> = None;
 
+/// The same kernels as PTX for compute_61 (Pascal), from CUDA 12's NVRTC
+/// (build.rs, scripts/ptx61.py), when the build had it.
+#[cfg(psc_lbm_ptx61)]
+pub(crate) static PTX61: Option<&str> = Some(include_str!(concat!(
+    env!("OUT_DIR"),
+    "/psc_lbm_kernels_sm61.ptx"
+)));
+#[cfg(not(psc_lbm_ptx61))]
+pub(crate) static PTX61: Option<&str> = None;
+
+/// The kernel image a card runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Image {
+    /// The fatbin: SASS for the card, or its highest PTX JIT-compiled.
+    Fatbin,
+    /// The compute_61 PTX, JIT-compiled by the driver (Pascal cards; on any
+    /// card with PSC_LBM_FORCE_PTX61=1).
+    Ptx61,
+}
+
+/// The smallest compute capability the fatbin has SASS for (`sm_XY` in
+/// KERNEL_TARGETS), 0 without a fatbin.
+fn fatbin_min_cc() -> u32 {
+    KERNEL_TARGETS
+        .split([',', ' '])
+        .filter_map(|t| t.strip_prefix("sm_")?.parse().ok())
+        .min()
+        .unwrap_or(0)
+}
+
+/// The image a card of compute capability `cc` (e.g. 61, 90) gets: the fatbin
+/// from its lowest target up, else the compute_61 PTX from 6.1 up;
+/// `force_ptx61` (PSC_LBM_FORCE_PTX61=1) takes the PTX on any card, to check
+/// that image where no Pascal card is at hand.
+pub fn image_for(cc: u32, force_ptx61: bool) -> Result<Image> {
+    if force_ptx61 {
+        return match PTX61 {
+            Some(_) => Ok(Image::Ptx61),
+            None => bail!("PSC_LBM_FORCE_PTX61=1, but this build has no compute_61 PTX (run scripts/nvrtc12, then rebuild)"),
+        };
+    }
+    if FATBIN.is_some() && cc >= fatbin_min_cc() {
+        return Ok(Image::Fatbin);
+    }
+    if PTX61.is_some() && cc >= 61 {
+        return Ok(Image::Ptx61);
+    }
+    bail!(
+        "no kernel image for this card (compute capability {}.{}): this build has {}{}",
+        cc / 10,
+        cc % 10,
+        if FATBIN.is_some() {
+            KERNEL_TARGETS
+        } else {
+            "no fatbin"
+        },
+        if PTX61.is_some() {
+            ", and compute_61 PTX (6.1 and up)"
+        } else {
+            "; for Pascal cards (6.1) build with scripts/nvrtc12 first"
+        }
+    )
+}
+
+/// Whether PSC_LBM_FORCE_PTX61=1 (debugging: the compute_61 PTX on any card).
+pub(crate) fn force_ptx61() -> bool {
+    std::env::var("PSC_LBM_FORCE_PTX61").is_ok_and(|v| v == "1")
+}
+
+/// What `info` says of the images of this build.
+pub fn images() -> String {
+    let fat = if FATBIN.is_some() {
+        KERNEL_TARGETS.to_string()
+    } else {
+        NOT_BUILT.to_string()
+    };
+    match PTX61 {
+        Some(_) => format!("{fat}; compute_61 PTX for Pascal (CUDA 12.0 NVRTC)"),
+        None => format!("{fat}; no compute_61 PTX (Pascal cards: build after scripts/nvrtc12)"),
+    }
+}
+
 /// Why the CUDA engine cannot run in a build without kernels.
 pub const NOT_BUILT: &str =
     "built without CUDA kernels (no nvcc found: set CUDA_HOME or run scripts/nvcc-venv)";
@@ -47,9 +129,9 @@ pub const NOT_BUILT: &str =
 /// The GPU targets in the embedded fatbin ("" without kernels).
 pub const KERNEL_TARGETS: &str = env!("PSC_LBM_KERNEL_TARGETS");
 
-/// Whether this build carries the CUDA kernels.
+/// Whether this build carries the CUDA kernels (a fatbin or the compute_61 PTX).
 pub fn built_with_kernels() -> bool {
-    FATBIN.is_some()
+    FATBIN.is_some() || PTX61.is_some()
 }
 
 /// Working precision of the CUDA engine's lattice.
@@ -168,8 +250,15 @@ pub fn devices() -> Result<Vec<String>> {
             let total = ctx.total_mem().map_err(|e| anyhow!("{e:?}"))?;
             let (free, _) = ctx.mem_get_info().map_err(|e| anyhow!("{e:?}"))?;
             let (ma, mi) = ctx.compute_capability().map_err(|e| anyhow!("{e:?}"))?;
+            let image = match image_for((10 * ma + mi) as u32, force_ptx61()) {
+                Ok(Image::Fatbin) => "kernels: the fatbin".to_string(),
+                Ok(Image::Ptx61) => {
+                    "kernels: the compute_61 PTX, JIT-compiled by the driver".to_string()
+                }
+                Err(e) => format!("{e}"),
+            };
             out.push(format!(
-                "{name}, {:.1} GiB ({:.1} GiB free), sm_{ma}{mi}",
+                "{name}, {:.1} GiB ({:.1} GiB free), sm_{ma}{mi}; {image}",
                 total as f64 / GIB,
                 free as f64 / GIB
             ));
@@ -182,7 +271,7 @@ pub(crate) const GIB: f64 = (1u64 << 30) as f64;
 
 /// Opens the CUDA engine on device `ordinal` in `precision` ("f32" or "f64").
 pub fn open(init: EngineInit, ordinal: usize, precision: &str) -> Result<Box<dyn Engine>> {
-    if FATBIN.is_none() {
+    if !built_with_kernels() {
         bail!(NOT_BUILT);
     }
     Ok(match precision {
