@@ -8,7 +8,7 @@
 //! out = "out/loading"                        # default out/<sweep file name>
 //! [set]                                      # every run
 //! "numerical.steps" = 20000
-//! [vary]                                     # every combination of these
+//! [vary]                                     # every combination (keys sorted, the last fastest)
 //! "particles.count" = [16, 64, 256]
 //! "numerical.lattice_velocity" = [0.05, 0.025]
 //! # or, instead of [vary], a table of runs:
@@ -192,7 +192,8 @@ impl Sweep {
     }
 
     /// The runs, in their order: the table, or every combination of `vary`
-    /// (the last key changing fastest), each with `set` first.
+    /// (keys in alphabetical order, the last changing fastest), each with
+    /// `set` first.
     pub fn runs(&self) -> Vec<Run> {
         let common: Vec<(String, String)> = self
             .set

@@ -204,3 +204,26 @@ fn shards_split_the_runs_and_bad_keys_fail_first() {
     let _ = std::fs::remove_dir_all(&d);
     let _ = std::fs::remove_dir_all(&bad);
 }
+
+/// Every sweep shipped in cases/sweeps loads, and each of its runs is a valid case.
+#[test]
+fn shipped_sweeps_load() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/sweeps");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap().flatten() {
+        let path = e.path();
+        if path.extension().is_none_or(|x| x != "toml") {
+            continue;
+        }
+        let (sweep, base) = psc_lbm::sweep::Sweep::load(&path).unwrap();
+        let runs = sweep.runs();
+        assert!(!runs.is_empty(), "{}", path.display());
+        for r in runs {
+            let sets: Vec<String> = r.sets.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            psc_lbm::case::Case::load_with(&base, &sets, &r.unsets)
+                .unwrap_or_else(|e| panic!("{} run {}: {e:#}", path.display(), r.name));
+        }
+        n += 1;
+    }
+    assert!(n >= 1);
+}
