@@ -212,12 +212,6 @@ pub fn fraction_method(spec: &crate::case::ParticlesSpec) -> SolidFractionMethod
     }
 }
 
-/// How many particles `spec` seeds: `count`, or the number of particles of
-/// `volume_fraction` of `region_x` (not counting `placed`).
-pub fn seeded_count(spec: &crate::case::ParticlesSpec, case: &Case, u: &Units) -> usize {
-    drawn_sizes(spec, case, u).map_or(0, |s| s.len())
-}
-
 /// Radius (lattice units) and density (relative to the fluid's) of each drawn
 /// particle, in the order they are placed: one size (`diameter`, `density`),
 /// the `classes` in their shares (largest remainder) shuffled, or diameters
@@ -357,9 +351,8 @@ pub fn region_area(spec: &crate::case::ParticlesSpec, case: &Case, u: &Units) ->
     (rx[1] - rx[0]) * (ry[1] - ry[0]) / (u.dx * u.dx)
 }
 
-/// The centres (lattice units) of the `count` drawn particles of radius `r`:
-/// the region of `region_x`, `region_y` and `wall_margin`, placed by
-/// `placement`.
+/// The centres (lattice units) of the drawn particles of radii `radii`: the
+/// region of `region_x`, `region_y` and `wall_margin`, placed by `placement`.
 fn drawn_centres(
     spec: &crate::case::ParticlesSpec,
     case: &Case,

@@ -19,6 +19,8 @@ struct ParticleNumbers {
     mass_loading: f64,
     /// Smallest and largest diameter, in cells.
     d_range: (f64, f64),
+    /// Drawn particles, and their area fraction of the region they are drawn in.
+    drawn: (usize, f64),
     /// Stokes relaxation time of a sphere rho_p d^2 / (18 mu) (s), the drag law's.
     tau_p: f64,
 }
@@ -26,8 +28,11 @@ struct ParticleNumbers {
 fn particle_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
     let (u, c) = (&prep.units, &prep.case);
     let p = c.particles.as_ref()?;
-    // (radius in cells, density / fluid density) of every particle
+    // (radius in cells, density / fluid density) of every particle, the drawn first
     let mut sizes = crate::model::drawn_sizes(p, c, u).unwrap_or_default();
+    let drawn = sizes.len();
+    let disk = |r: f64| std::f64::consts::PI * r * r;
+    let drawn_area: f64 = sizes.iter().map(|s| disk(s.0)).sum();
     for pp in &p.placed {
         sizes.push((
             0.5 * pp.diameter.unwrap_or(p.diameter) / u.dx,
@@ -35,7 +40,6 @@ fn particle_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
         ));
     }
     let area = c.physical.length * u.ny as f64 / u.dx;
-    let disk = |r: f64| std::f64::consts::PI * r * r;
     let mu = c.physical.density * u.nu;
     let d_range = sizes.iter().fold((f64::INFINITY, 0.0f64), |(a, b), s| {
         (a.min(2.0 * s.0), b.max(2.0 * s.0))
@@ -47,6 +51,7 @@ fn particle_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
         ratio: p.density / c.physical.density,
         mass_loading: sizes.iter().map(|s| s.1 * disk(s.0)).sum::<f64>() / area,
         d_range,
+        drawn: (drawn, drawn_area / crate::model::region_area(p, c, u)),
         tau_p: p.density * p.diameter * p.diameter / (18.0 * mu),
     })
 }
@@ -230,6 +235,7 @@ pub fn check_table(prep: &Prepared) -> String {
             ratio,
             mass_loading,
             d_range,
+            drawn: (drawn, achieved),
             tau_p,
         } = particle_numbers(prep).expect("particles");
         let _ = writeln!(
@@ -261,15 +267,7 @@ pub fn check_table(prep: &Prepared) -> String {
             phi * 1e6,
             mass_loading
         );
-        let sizes = crate::model::drawn_sizes(p, c, u).unwrap_or_default();
-        let drawn = sizes.len();
         if drawn > 0 {
-            let region = crate::model::region_area(p, c, u);
-            let achieved = sizes
-                .iter()
-                .map(|s| std::f64::consts::PI * s.0 * s.0)
-                .sum::<f64>()
-                / region;
             let rx = p.region_x.unwrap_or([0.0, c.physical.length]);
             let ry = p.region_y.unwrap_or([0.0, width]);
             let _ = writeln!(

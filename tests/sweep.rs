@@ -5,6 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+#[allow(dead_code)]
+mod run_common;
+use run_common::out_dir as tmp;
+
 fn exe() -> &'static str {
     env!("CARGO_BIN_EXE_psc-lbm")
 }
@@ -54,12 +58,6 @@ fn sweep(file: &Path, args: &[&str]) -> (bool, String) {
         String::from_utf8_lossy(&o.stderr)
     );
     (o.status.success(), text)
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("psc-lbm-sweep-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
 }
 
 fn rows(summary: &Path) -> Vec<Vec<String>> {

@@ -1,5 +1,6 @@
 //! Whole runs through the time loop into an output folder, and their CSV
-//! files read back by column (tests/budget.rs, tests/forces.rs).
+//! files read back by column (tests/budget.rs, tests/forces.rs; tests/sweep.rs
+//! takes its folders).
 
 use psc_lbm::case::Case;
 use psc_lbm::cpu::CpuEngine;
