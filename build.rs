@@ -4,7 +4,7 @@
 //!    kernels/params.h) with the C compiler through `cc`.
 //! 2. Compiles the CUDA kernels for the CPU as well (kernels/host/host.cpp, the
 //!    .cu files with kernels/host/shim.h) with the C++ compiler, no FMA
-//!    contraction: src/cuda/host.rs runs them serially, tests/host_kernels.rs
+//!    contraction: the CUDA engine's host launcher (src/cuda/launch.rs `Host`) runs them serially, tests/host_parity.rs
 //!    checks them against the CPU reference on machines without a GPU.
 //! 3. Compiles the CUDA kernels (kernels/all.cu, which includes the others) with
 //!    nvcc into ONE fatbin in OUT_DIR, embedded by src/cuda with `include_bytes!`,
@@ -101,7 +101,7 @@ fn build_ptx61() {
 }
 
 /// kernels/host/host.cpp with the C++ compiler, when there is one (else the
-/// build goes on without, src/cuda/host.rs says so and its tests skip).
+/// build goes on without, cuda::launch::Host says so and its tests skip).
 fn build_host_kernels() {
     println!("cargo::rustc-check-cfg=cfg(psc_lbm_host_kernels)");
     let mut b = cc::Build::new();
@@ -123,7 +123,7 @@ fn build_host_kernels() {
     if !runs {
         println!(
             "cargo:warning=no C++ compiler ({}): building without the host-compiled kernels \
-             (tests/host_kernels.rs skips); install g++ to check the kernel source on the CPU",
+             (tests/host_parity.rs skips); install g++ to check the kernel source on the CPU",
             cxx.path().display()
         );
         return;

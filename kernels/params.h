@@ -63,6 +63,30 @@ typedef unsigned long long uint64_t;
 #define DRAG_STOKES 1
 #define DRAG_SCHILLER_NAUMANN 2
 
+/* The kernels by number, for the two launchers of the CUDA engine
+ * (src/cuda/launch.rs): the device looks each up by name in the fatbin
+ * (launch.rs KERNEL_NAMES, in this order), the host launcher dispatches on the
+ * number (kernels/host/host.cpp host_launch). A kernel of the lattice precision
+ * is one number for its _f32 and _f64 forms; the launch says which. */
+#define KERNEL_STREAM_COLLIDE 0
+#define KERNEL_STREAM_COLLIDE_WIDE 1    /* 64-bit indices */
+#define KERNEL_STREAM_COLLIDE_CS 2      /* streaming (evict-first) stores */
+#define KERNEL_STREAM_COLLIDE_WIDE_CS 3
+#define KERNEL_CHECK_STABILITY 4
+#define KERNEL_SAMPLE_MACRO 5
+#define KERNEL_FILL_EQUILIBRIUM 6
+#define KERNEL_ABSORB 7
+#define KERNEL_PSC_CLEAR 8              /* one form */
+#define KERNEL_MAP_SOLID_FRACTION 9
+#define KERNEL_PSC_FINALIZE 10
+#define KERNEL_PSC_COLLIDE 11
+#define KERNEL_STREAM_COLLIDE_PSC 12
+#define KERNEL_REDUCE_PARTICLE_FORCES 13
+#define KERNEL_DEM_STEP 14              /* one form */
+#define KERNEL_DEM_STEP_GRID 15         /* one form */
+#define KERNEL_DRAG_FORCE 16
+#define KERNEL_COUNT 17
+
 /* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {
   int32_t nx;          /* cells along the channel */

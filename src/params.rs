@@ -29,6 +29,24 @@ pub const MOTION_ROTATING: i32 = 3;
 pub const DRAG_CONSTANT: i32 = 0;
 pub const DRAG_STOKES: i32 = 1;
 pub const DRAG_SCHILLER_NAUMANN: i32 = 2;
+pub const KERNEL_STREAM_COLLIDE: i32 = 0;
+pub const KERNEL_STREAM_COLLIDE_WIDE: i32 = 1;
+pub const KERNEL_STREAM_COLLIDE_CS: i32 = 2;
+pub const KERNEL_STREAM_COLLIDE_WIDE_CS: i32 = 3;
+pub const KERNEL_CHECK_STABILITY: i32 = 4;
+pub const KERNEL_SAMPLE_MACRO: i32 = 5;
+pub const KERNEL_FILL_EQUILIBRIUM: i32 = 6;
+pub const KERNEL_ABSORB: i32 = 7;
+pub const KERNEL_PSC_CLEAR: i32 = 8;
+pub const KERNEL_MAP_SOLID_FRACTION: i32 = 9;
+pub const KERNEL_PSC_FINALIZE: i32 = 10;
+pub const KERNEL_PSC_COLLIDE: i32 = 11;
+pub const KERNEL_STREAM_COLLIDE_PSC: i32 = 12;
+pub const KERNEL_REDUCE_PARTICLE_FORCES: i32 = 13;
+pub const KERNEL_DEM_STEP: i32 = 14;
+pub const KERNEL_DEM_STEP_GRID: i32 = 15;
+pub const KERNEL_DRAG_FORCE: i32 = 16;
+pub const KERNEL_COUNT: i32 = 17;
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct LbmParams {

@@ -11,17 +11,13 @@
 //!   profile is exact once steady (1e-9: the decay of the start after 20 viscous
 //!   times).
 //! * The kernels' stream_collide with free-slip walls follows the CPU's one step
-//!   on random populations to the tolerances of tests/host_kernels.rs (f64
-//!   1e-14 relative, f32 2e-6); on the card, tests/cuda_parity.rs
-//!   `gpu_free_slip_matches_cpu` holds them to 1e-12 and 1e-5.
-use psc_lbm::cuda::host;
+//!   on random populations: tests/parity `gpu_free_slip_matches_cpu`, on the
+//!   host launcher (tests/host_parity.rs, f64 1e-14 relative, f32 2e-6) and on
+//!   a card (tests/cuda_parity.rs, 1e-12 and 1e-5).
 
 #[path = "fluid_common/mod.rs"]
 mod fluid_common;
 use fluid_common::run_case;
-#[path = "kernel_common/mod.rs"]
-mod kernel_common;
-use kernel_common::*;
 
 const CHANNEL: &str = r#"
 [physical]
@@ -79,41 +75,4 @@ fn one_free_slip_wall_gives_the_half_parabola() {
         eprintln!("walls {walls:?}: half-parabola error {worst:e} of u_max");
         assert!(worst < 1e-9, "{walls:?}: {worst:e}");
     }
-}
-
-#[test]
-#[cfg_attr(
-    not(psc_lbm_host_kernels),
-    ignore = "built without the host-compiled kernels (no C++ compiler found by build.rs: install g++)"
-)]
-fn host_kernels_reflect_as_the_cpu_does() {
-    if !host::available() {
-        eprintln!("skipped: {}", host::NOT_BUILT);
-        return;
-    }
-    for p in slip_params() {
-        let f = random_f((p.nx * p.ny) as usize, 7);
-        let want = cpu_step(&p, &f);
-        let g64 = kernel_step::<f64>(&p, &f);
-        let g32 = kernel_step::<f32>(&p, &f);
-        for k in 0..3 {
-            let (e64, e32) = (rel_l2(&g64[k], &want[k]), rel_l2(&g32[k], &want[k]));
-            assert!(
-                e64 < 1e-14,
-                "slip {}/{} field {k}: f64 {e64:e}",
-                p.slip_bottom,
-                p.slip_top
-            );
-            assert!(
-                e32 < 2e-6,
-                "slip {}/{} field {k}: f32 {e32:e}",
-                p.slip_bottom,
-                p.slip_top
-            );
-        }
-    }
-    eprintln!(
-        "free-slip: host kernels match the CPU in {} configurations",
-        slip_params().len()
-    );
 }

@@ -1,9 +1,13 @@
 /* The kernels (kernels/fluid.cu, psc.cu, dem.cu, drag.cu) compiled for the CPU by
- * the C++ compiler (build.rs), launched serially (shim.h): the kernels' own source
- * checked against the CPU reference without a GPU (tests/host_kernels.rs, Rust
- * side src/cuda/host.rs). The DEM runs as a one-thread block (dem_step,
- * unstaged) or a one-block, one-thread grid (dem_step_grid, whose barrier then
- * passes at once). */
+ * the C++ compiler (build.rs), launched serially (shim.h): the host launcher of
+ * the CUDA engine (src/cuda/launch.rs `Host`), which runs the engine's own launch
+ * sequence without a GPU (tests/host_parity.rs). One entry, host_launch, takes a
+ * kernel by number (kernels/params.h KERNEL_*) and its parameters as the driver's
+ * cuLaunchKernel does (one pointer per parameter). The fluid kernels and the drag
+ * run over the launch's own grid and blocks; the kernels that call __syncthreads
+ * get one thread per block (where the barrier is a no-op), and the DEM one block
+ * of one thread (dem_step unstaged, or dem_step_grid as a grid of one, whose
+ * barrier then passes at once). */
 #include "shim.h"
 
 #include "../fluid.cu"
@@ -11,55 +15,70 @@
 #include "../dem.cu"
 #include "../drag.cu"
 
-#define FLUID(SUF, T)                                                                                       \
-  extern "C" void host_stream_collide_##SUF(const LbmParams *p, const T *f, T *g, T *rho, T *u) {          \
-    launch(dim(1, unsigned(p->ny)), dim(unsigned(p->nx)), stream_collide_##SUF, *p, f, g, rho, u);         \
-  }                                                                                                         \
-  extern "C" void host_absorb_##SUF(const LbmParams *p, T *f) {                                            \
-    launch(dim(1, unsigned(p->ny)), dim(unsigned(p->absorb_cells)), absorb_##SUF, *p, f);                  \
-  }                                                                                                         \
-  extern "C" void host_fill_equilibrium_##SUF(const LbmParams *p, T *f) {                                  \
-    launch(dim(1), dim(1), fill_equilibrium_##SUF, *p, f);                                                  \
-  }                                                                                                         \
-  extern "C" unsigned long long host_check_stability_##SUF(const T *rho, const T *u, uint64_t n, double lo, \
-                                                           double hi) {                                     \
-    unsigned long long r = ~0ull;                                                                           \
-    launch(dim(1), dim(1), check_stability_##SUF, rho, u, n, lo, hi, &r);                                   \
-    return r;                                                                                               \
+/* parameter i of the launch, of type T */
+#define A(i, T) (*static_cast<T *>(params[i]))
+/* a kernel of the lattice precision: its _f32 or _f64 form with T float or double */
+#define TYPED(CALL)      \
+  if (f64) {             \
+    typedef double T;    \
+    (void)sizeof(T);     \
+    CALL(f64)            \
+  } else {               \
+    typedef float T;     \
+    (void)sizeof(T);     \
+    CALL(f32)            \
   }
-FLUID(f32, float)
-FLUID(f64, double)
 
-/* one block of one thread per particle (the kernels loop over the box's cells) */
-extern "C" void host_psc_clear(const PscArgs *a) { launch(dim(unsigned(a->np)), dim(1), psc_clear, *a); }
-#define PSC(SUF, T)                                                                                        \
-  extern "C" void host_map_solid_fraction_##SUF(const PscArgs *a) {                                        \
-    launch(dim(unsigned(a->np)), dim(1), map_solid_fraction_##SUF, *a);                                    \
-  }                                                                                                        \
-  extern "C" void host_psc_finalize_##SUF(const PscArgs *a) {                                              \
-    launch(dim(unsigned(a->np)), dim(1), psc_finalize_##SUF, *a);                                          \
-  }                                                                                                        \
-  extern "C" void host_psc_collide_##SUF(const LbmParams *p, const T *f, T *g, const PscArgs *a) {         \
-    launch(dim(unsigned(a->np)), dim(1), psc_collide_##SUF, *p, f, g, *a);                                 \
-  }                                                                                                        \
-  extern "C" void host_stream_collide_psc_##SUF(const LbmParams *p, const T *f, T *g, T *rho, T *u,        \
-                                                const PscArgs *a) {                                        \
-    launch(dim(1, unsigned(p->ny)), dim(unsigned(p->nx)), stream_collide_psc_##SUF, *p, f, g, rho, u, *a); \
-  }                                                                                                        \
-  extern "C" void host_reduce_particle_forces_##SUF(const PscArgs *a) {                                    \
-    launch(dim(unsigned(a->np)), dim(1), reduce_particle_forces_##SUF, *a);                                \
+#define RUN_STREAM_COLLIDE(S) \
+  launch(g, b, stream_collide_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *));
+#define RUN_STREAM_COLLIDE_WIDE(S) \
+  launch(g, b, stream_collide_wide_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *));
+#define RUN_STREAM_COLLIDE_CS(S) \
+  launch(g, b, stream_collide_cs_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *));
+#define RUN_STREAM_COLLIDE_WIDE_CS(S)                                                                           \
+  launch(g, b, stream_collide_wide_cs_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), \
+         A(4, T *));
+#define RUN_CHECK_STABILITY(S)                                                                               \
+  launch(g, b, check_stability_##S, A(0, const T *), A(1, const T *), A(2, uint64_t), A(3, double), \
+         A(4, double), A(5, unsigned long long *));
+#define RUN_SAMPLE_MACRO(S)                                                                                   \
+  launch(g, b, sample_macro_##S, A(0, const T *), A(1, const T *), A(2, const uint64_t *), A(3, uint64_t), \
+         A(4, double *));
+#define RUN_FILL_EQUILIBRIUM(S) launch(g, b, fill_equilibrium_##S, A(0, LbmParams), A(1, T *));
+#define RUN_ABSORB(S) launch(g, b, absorb_##S, A(0, LbmParams), A(1, T *));
+#define RUN_MAP_SOLID_FRACTION(S) launch(g, one, map_solid_fraction_##S, A(0, PscArgs));
+#define RUN_PSC_FINALIZE(S) launch(g, one, psc_finalize_##S, A(0, PscArgs));
+#define RUN_PSC_COLLIDE(S) launch(g, one, psc_collide_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, PscArgs));
+#define RUN_STREAM_COLLIDE_PSC(S)                                                                             \
+  launch(g, b, stream_collide_psc_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *), \
+         A(5, PscArgs));
+#define RUN_REDUCE_PARTICLE_FORCES(S) launch(g, one, reduce_particle_forces_##S, A(0, PscArgs));
+#define RUN_DRAG_FORCE(S) launch(g, b, drag_force_##S, A(0, DragArgs));
+
+extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned *block, void **params) {
+  const uint3 g = dim(grid[0], grid[1], grid[2]);
+  const uint3 b = dim(block[0], block[1], block[2]);
+  const uint3 one = dim(1);
+  switch (id) {
+    case KERNEL_STREAM_COLLIDE: TYPED(RUN_STREAM_COLLIDE) break;
+    case KERNEL_STREAM_COLLIDE_WIDE: TYPED(RUN_STREAM_COLLIDE_WIDE) break;
+    case KERNEL_STREAM_COLLIDE_CS: TYPED(RUN_STREAM_COLLIDE_CS) break;
+    case KERNEL_STREAM_COLLIDE_WIDE_CS: TYPED(RUN_STREAM_COLLIDE_WIDE_CS) break;
+    case KERNEL_CHECK_STABILITY: TYPED(RUN_CHECK_STABILITY) break;
+    case KERNEL_SAMPLE_MACRO: TYPED(RUN_SAMPLE_MACRO) break;
+    case KERNEL_FILL_EQUILIBRIUM: TYPED(RUN_FILL_EQUILIBRIUM) break;
+    case KERNEL_ABSORB: TYPED(RUN_ABSORB) break;
+    case KERNEL_PSC_CLEAR: launch(g, one, psc_clear, A(0, PscArgs)); break;
+    case KERNEL_MAP_SOLID_FRACTION: TYPED(RUN_MAP_SOLID_FRACTION) break;
+    case KERNEL_PSC_FINALIZE: TYPED(RUN_PSC_FINALIZE) break;
+    case KERNEL_PSC_COLLIDE: TYPED(RUN_PSC_COLLIDE) break;
+    case KERNEL_STREAM_COLLIDE_PSC: TYPED(RUN_STREAM_COLLIDE_PSC) break;
+    case KERNEL_REDUCE_PARTICLE_FORCES: TYPED(RUN_REDUCE_PARTICLE_FORCES) break;
+    /* unstaged (the host has no dynamic shared memory), whatever the launch asked */
+    case KERNEL_DEM_STEP: launch(one, one, dem_step, A(0, DemArgs), 0); break;
+    case KERNEL_DEM_STEP_GRID: launch(one, one, dem_step_grid, A(0, DemArgs)); break;
+    case KERNEL_DRAG_FORCE: TYPED(RUN_DRAG_FORCE) break;
+    default: return -1;
   }
-PSC(f32, float)
-PSC(f64, double)
-
-extern "C" void host_dem_step(const DemArgs *a, int grid) {
-  if (grid)
-    launch(dim(1), dim(1), dem_step_grid, *a);
-  else
-    launch(dim(1), dim(1), dem_step, *a, 0);
+  return 0;
 }
-
-#define HOST_DRAG(SUF, F) \
-  extern "C" void host_drag_force_##SUF(const DragArgs *a) { launch(dim(unsigned(a->np)), dim(1), drag_force_##SUF, *a); }
-HOST_DRAG(f32, float)
-HOST_DRAG(f64, double)

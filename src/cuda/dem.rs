@@ -3,16 +3,14 @@
 //! cooperative grid for many particles), and the engine's `dem_step` on the device
 //! or, with `CudaOptions::host_dem`, on the host. Mirrors `particles::dem::Dem`;
 //! its checkpoint history has the same format as `Dem::history`.
-use super::engine::{Ctx, CudaEngine, CudaOptions};
+use super::engine::{CudaEngine, CudaOptions};
+use super::launch::{arg, Kernel, Lane, Launcher};
 use super::Real;
 use crate::engine::ParticleInit;
-use crate::params::{ParticleState, MOTION_FIXED};
+use crate::params::{KERNEL_DEM_STEP, KERNEL_DEM_STEP_GRID, MOTION_FIXED};
 use crate::particles::dem::{dashpot_gamma, Domain, Motion, Particles};
 use anyhow::{bail, Result};
-use cudarc::driver::{
-    CudaFunction, CudaSlice, CudaStream, DevicePtr, DeviceRepr, LaunchConfig, PushKernelArg,
-};
-use std::sync::Arc;
+use cudarc::driver::LaunchConfig;
 
 /// kernels/dem.cu DEM_STAGE_MAX.
 const STAGE_MAX: i64 = 240;
@@ -28,12 +26,9 @@ const GRID_MIN_PARTICLES: i64 = 1024;
 /// addresses as u64 on this side).
 pub(crate) use crate::params::DemArgs;
 
-// SAFETY: plain old data, the layout of kernels/params.h (tests/bindings.rs).
-unsafe impl DeviceRepr for DemArgs {}
-
 /// Every array of the DEM state and pair list (kernels/dem.cu `DemArgs`), with U
 /// the u32 arrays, F the f64, I the i64 and L the u64 ones: host vectors from
-/// [`HostBuffers::prepare`], uploaded by [`GpuDem`], kept by cuda::host::HostDem.
+/// [`HostBuffers::prepare`], uploaded by [`GpuDem`].
 pub(crate) struct DemBuffers<U, F, I, L> {
     pub x: F,
     pub v: F,
@@ -70,7 +65,12 @@ pub(crate) struct DemBuffers<U, F, I, L> {
 }
 
 pub(crate) type HostBuffers = DemBuffers<Vec<u32>, Vec<f64>, Vec<i64>, Vec<u64>>;
-type DeviceBuffers = DemBuffers<CudaSlice<u32>, CudaSlice<f64>, CudaSlice<i64>, CudaSlice<u64>>;
+type LaunchBuffers<L> = DemBuffers<
+    <L as Launcher>::Buf<u32>,
+    <L as Launcher>::Buf<f64>,
+    <L as Launcher>::Buf<i64>,
+    <L as Launcher>::Buf<u64>,
+>;
 
 impl HostBuffers {
     /// The initial arrays of the particles of `pi` (restart history included) and
@@ -237,50 +237,50 @@ impl<U, F, I, L> DemBuffers<U, F, I, L> {
 
     /// `a` with every array pointer set (all but `state`, set per launch).
     pub fn pointers(
-        &mut self,
+        &self,
         mut a: DemArgs,
-        mut u: impl FnMut(&mut U) -> u64,
-        mut f: impl FnMut(&mut F) -> u64,
-        mut i: impl FnMut(&mut I) -> u64,
-        mut l: impl FnMut(&mut L) -> u64,
+        u: impl Fn(&U) -> u64,
+        f: impl Fn(&F) -> u64,
+        i: impl Fn(&I) -> u64,
+        l: impl Fn(&L) -> u64,
     ) -> DemArgs {
-        a.x = f(&mut self.x);
-        a.v = f(&mut self.v);
-        a.om = f(&mut self.om);
-        a.rad = f(&mut self.rad);
-        a.dens = f(&mut self.dens);
-        a.motion = i(&mut self.motion);
-        a.presc = f(&mut self.presc);
-        a.hforce = f(&mut self.hforce);
-        a.htorque = f(&mut self.htorque);
-        a.cf = f(&mut self.cf);
-        a.ct = f(&mut self.ct);
-        a.wall_hist = f(&mut self.wall_hist);
-        a.pi = [u(&mut self.pi[0]), u(&mut self.pi[1])];
-        a.pj = [u(&mut self.pj[0]), u(&mut self.pj[1])];
-        a.hist = [f(&mut self.hist[0]), f(&mut self.hist[1])];
-        a.pf = f(&mut self.pf);
-        a.cnt = u(&mut self.cnt);
-        a.off = u(&mut self.off);
-        a.jcnt = u(&mut self.jcnt);
-        a.joff = u(&mut self.joff);
-        a.jlist = u(&mut self.jlist);
-        a.xb = f(&mut self.xb);
-        a.bin_of = u(&mut self.bin_of);
-        a.bcount = u(&mut self.bcount);
-        a.bstart = u(&mut self.bstart);
-        a.bitems = u(&mut self.bitems);
-        a.ctl = i(&mut self.ctl);
-        a.pending = f(&mut self.pending);
-        a.red = l(&mut self.red);
-        a.part = u(&mut self.part);
-        a.bar = u(&mut self.bar);
+        a.x = f(&self.x);
+        a.v = f(&self.v);
+        a.om = f(&self.om);
+        a.rad = f(&self.rad);
+        a.dens = f(&self.dens);
+        a.motion = i(&self.motion);
+        a.presc = f(&self.presc);
+        a.hforce = f(&self.hforce);
+        a.htorque = f(&self.htorque);
+        a.cf = f(&self.cf);
+        a.ct = f(&self.ct);
+        a.wall_hist = f(&self.wall_hist);
+        a.pi = [u(&self.pi[0]), u(&self.pi[1])];
+        a.pj = [u(&self.pj[0]), u(&self.pj[1])];
+        a.hist = [f(&self.hist[0]), f(&self.hist[1])];
+        a.pf = f(&self.pf);
+        a.cnt = u(&self.cnt);
+        a.off = u(&self.off);
+        a.jcnt = u(&self.jcnt);
+        a.joff = u(&self.joff);
+        a.jlist = u(&self.jlist);
+        a.xb = f(&self.xb);
+        a.bin_of = u(&self.bin_of);
+        a.bcount = u(&self.bcount);
+        a.bstart = u(&self.bstart);
+        a.bitems = u(&self.bitems);
+        a.ctl = i(&self.ctl);
+        a.pending = f(&self.pending);
+        a.red = l(&self.red);
+        a.part = u(&self.part);
+        a.bar = u(&self.bar);
         a
     }
 }
 
-pub(crate) struct GpuDem {
-    pub b: DeviceBuffers,
+pub(crate) struct GpuDem<L: Launcher> {
+    pub b: LaunchBuffers<L>,
     pub(super) args: DemArgs,
     /// Run on the cooperative grid (`dem_step_grid`).
     pub grid: bool,
@@ -290,7 +290,7 @@ pub(crate) struct GpuDem {
     /// Stage the per-particle arrays in shared memory (n <= STAGE_MAX).
     pub stage: bool,
     /// The frozen fields of one-way coupling (u, rho), f64, when the case has them.
-    pub(super) frozen: Option<(CudaSlice<f64>, CudaSlice<f64>)>,
+    pub(super) frozen: Option<(L::Buf<f64>, L::Buf<f64>)>,
 }
 
 /// Bins of the cell-linked list, as `PairList::rebuild` sizes them (radii are fixed).
@@ -298,34 +298,29 @@ fn bins(p: &Particles, d: &Domain, skin: f64) -> (usize, usize) {
     crate::particles::dem::pair_list_bins(p, d, skin)
 }
 
-fn ptr<T>(s: &CudaSlice<T>, stream: &Arc<CudaStream>) -> u64 {
-    let (p, _sync) = s.device_ptr(stream);
-    p
-}
-
-impl GpuDem {
-    /// Device copies of the particles and an empty pair list.
+impl<L: Launcher> GpuDem<L> {
+    /// The launcher's copies of the particles and an empty pair list.
     pub fn new(
-        stream: &Arc<CudaStream>,
+        l: &L,
         pi: &ParticleInit,
         d: &Domain,
         frozen: Option<(&[f64], &[f64])>,
         opts: CudaOptions,
     ) -> Result<Self> {
         let (host, scalars) = HostBuffers::prepare(pi, d);
-        let mut b = host.map(
-            |v| stream.clone_htod(&v).cx("DEM upload"),
-            |v| stream.clone_htod(&v).cx("DEM upload"),
-            |v| stream.clone_htod(&v).cx("DEM upload"),
-            |v| stream.clone_htod(&v).cx("DEM upload"),
+        let up = Lane::Fluid;
+        let b = host.map(
+            |v| l.upload(up, &v, "DEM upload"),
+            |v| l.upload(up, &v, "DEM upload"),
+            |v| l.upload(up, &v, "DEM upload"),
+            |v| l.upload(up, &v, "DEM upload"),
         )?;
-        let s = stream;
         let args = b.pointers(
             scalars,
-            |v| ptr(v, s),
-            |v| ptr(v, s),
-            |v| ptr(v, s),
-            |v| ptr(v, s),
+            |v| l.addr(v),
+            |v| l.addr(v),
+            |v| l.addr(v),
+            |v| l.addr(v),
         );
         let n = pi.particles.len();
         Ok(Self {
@@ -337,8 +332,8 @@ impl GpuDem {
             stage: opts.dem_stage,
             frozen: match frozen {
                 Some((u, rho)) => Some((
-                    stream.clone_htod(u).cx("DEM upload")?,
-                    stream.clone_htod(rho).cx("DEM upload")?,
+                    l.upload(up, u, "DEM upload")?,
+                    l.upload(up, rho, "DEM upload")?,
                 )),
                 None => None,
             },
@@ -346,33 +341,19 @@ impl GpuDem {
     }
 
     /// `dem_step` (one block) or `dem_step_grid` (cooperative grid) kernel: one
-    /// LBM step of sub-steps; writes `state` for the PSC.
-    pub fn dem_step(
-        &mut self,
-        stream: &Arc<CudaStream>,
-        funcs: (&CudaFunction, &CudaFunction),
-        state: &mut CudaSlice<ParticleState>,
-        contacts: bool,
-    ) -> Result<()> {
+    /// LBM step of sub-steps; writes the PSC states at address `state`.
+    pub fn dem_step(&mut self, l: &L, state: u64, contacts: bool) -> Result<()> {
         if self.args.n == 0 {
             return Ok(());
         }
         let mut a = self.args;
-        a.state = ptr(state, stream);
+        a.state = state;
         a.contacts = contacts as i64;
         if self.grid {
+            let k = Kernel::f64(KERNEL_DEM_STEP_GRID);
             if self.grid_blocks == 0 {
-                let per_sm = funcs
-                    .1
-                    .occupancy_max_active_blocks_per_multiprocessor(GRID_THREADS, 0, None)
-                    .cx("DEM grid occupancy")?;
-                let sms = stream
-                    .context()
-                    .attribute(
-                        cudarc::driver::sys::CUdevice_attribute::CU_DEVICE_ATTRIBUTE_MULTIPROCESSOR_COUNT,
-                    )
-                    .cx("DEM grid: multiprocessors")?;
-                let resident = (per_sm as usize * sms.max(1) as usize).clamp(1, GRID_MAX_BLOCKS);
+                let resident =
+                    (l.resident_blocks(k, GRID_THREADS)? as usize).clamp(1, GRID_MAX_BLOCKS);
                 let want = (a.n as usize).div_ceil(GRID_THREADS as usize);
                 self.grid_blocks = want.clamp(1, resident) as u32;
             }
@@ -381,14 +362,8 @@ impl GpuDem {
                 block_dim: (GRID_THREADS, 1, 1),
                 shared_mem_bytes: 0,
             };
-            unsafe {
-                stream
-                    .launch_builder(funcs.1)
-                    .arg(&a)
-                    .launch_cooperative(cfg)
-            }
-            .cx("launching dem_step_grid")?;
-            return Ok(());
+            // SAFETY: (DemArgs), the addresses of self.b; the grid is resident
+            return unsafe { l.launch_cooperative(Lane::Particles, k, cfg, &mut [arg(&a)]) };
         }
         let stage = (self.stage && a.n <= STAGE_MAX) as i32;
         let cfg = LaunchConfig {
@@ -396,22 +371,21 @@ impl GpuDem {
             block_dim: (self.threads, 1, 1),
             shared_mem_bytes: if stage != 0 { 18 * 8 * a.n as u32 } else { 0 },
         };
+        // SAFETY: (DemArgs, int stage), the staging buffer sized for n particles
         unsafe {
-            stream
-                .launch_builder(funcs.0)
-                .arg(&a)
-                .arg(&stage)
-                .launch(cfg)
+            l.launch(
+                Lane::Particles,
+                Kernel::f64(KERNEL_DEM_STEP),
+                cfg,
+                &mut [arg(&a), arg(&stage)],
+            )
         }
-        .cx("launching dem_step")?;
-        Ok(())
     }
 
     /// Fails when a pair-list build overflowed its capacity (checked where the
     /// host waits anyway).
-    pub fn check(&self, stream: &Arc<CudaStream>) -> Result<()> {
-        let c: Vec<i64> = stream.clone_dtoh(&self.b.ctl).cx("DEM state")?;
-        stream.synchronize().cx("DEM state")?;
+    pub fn check(&self, l: &L) -> Result<()> {
+        let c: Vec<i64> = l.read(Lane::Particles, &self.b.ctl, "DEM state")?;
         if c[4] != 0 {
             bail!(
                 "the GPU DEM pair list needs {} pairs, more than its capacity {}",
@@ -423,28 +397,24 @@ impl GpuDem {
     }
 
     /// Positions, velocities and hydrodynamic forces into the host particles.
-    pub fn download(&self, stream: &Arc<CudaStream>, p: &mut Particles) -> Result<()> {
-        self.check(stream)?;
-        let x: Vec<f64> = stream.clone_dtoh(&self.b.x).cx("DEM state")?;
-        let v: Vec<f64> = stream.clone_dtoh(&self.b.v).cx("DEM state")?;
-        let om: Vec<f64> = stream.clone_dtoh(&self.b.om).cx("DEM state")?;
-        let f: Vec<f64> = stream.clone_dtoh(&self.b.hforce).cx("DEM state")?;
-        let t: Vec<f64> = stream.clone_dtoh(&self.b.htorque).cx("DEM state")?;
-        stream.synchronize().cx("DEM state")?;
+    pub fn download(&self, l: &L, p: &mut Particles) -> Result<()> {
+        self.check(l)?;
+        let get = |b: &L::Buf<f64>| l.read(Lane::Particles, b, "DEM state");
+        let (x, v, om) = (get(&self.b.x)?, get(&self.b.v)?, get(&self.b.om)?);
+        let (f, t) = (get(&self.b.hforce)?, get(&self.b.htorque)?);
         particles_from(&x, &v, &om, &f, &t, p);
         Ok(())
     }
 
     /// Tangential history in `Dem::history`'s format.
-    pub fn history(&self, stream: &Arc<CudaStream>) -> Result<Vec<f64>> {
-        let c: Vec<i64> = stream.clone_dtoh(&self.b.ctl).cx("DEM state")?;
-        stream.synchronize().cx("DEM state")?;
+    pub fn history(&self, l: &L) -> Result<Vec<f64>> {
+        let what = "DEM state";
+        let c: Vec<i64> = l.read(Lane::Particles, &self.b.ctl, what)?;
         let cur = c[0] as usize;
-        let get32 = |s: &CudaSlice<u32>| stream.clone_dtoh(s).cx("DEM state");
-        let (pi, pj) = (get32(&self.b.pi[cur])?, get32(&self.b.pj[cur])?);
-        let h: Vec<f64> = stream.clone_dtoh(&self.b.hist[cur]).cx("DEM state")?;
-        let w: Vec<f64> = stream.clone_dtoh(&self.b.wall_hist).cx("DEM state")?;
-        stream.synchronize().cx("DEM state")?;
+        let pi = l.read(Lane::Particles, &self.b.pi[cur], what)?;
+        let pj = l.read(Lane::Particles, &self.b.pj[cur], what)?;
+        let h = l.read(Lane::Particles, &self.b.hist[cur], what)?;
+        let w = l.read(Lane::Particles, &self.b.wall_hist, what)?;
         Ok(history_of(self.args.n as usize, &c, &pi, &pj, &h, &w))
     }
 }
@@ -497,8 +467,8 @@ pub(crate) fn particles_from(
     }
 }
 
-impl<T: Real> CudaEngine<T> {
-    /// DEM sub-steps on the host copy of the particles.
+impl<T: Real, L: Launcher> CudaEngine<T, L> {
+    /// DEM sub-steps: the kernels' DEM, or the CPU's on the host copy of the particles.
     pub(crate) fn dem_step_impl(&mut self, contacts: bool) -> Result<()> {
         let d = self.domain();
         if self.parts.as_ref().is_some_and(|cp| cp.gpu.is_some()) {
@@ -510,14 +480,9 @@ impl<T: Real> CudaEngine<T> {
         };
         match cp.gpu.as_mut() {
             Some(g) => {
-                g.dem_step(
-                    &self.pstream,
-                    (&self.k.dem_step, &self.k.dem_step_grid),
-                    &mut cp.b.state,
-                    contacts,
-                )?;
+                g.dem_step(&self.l, self.l.addr(&cp.b.state), contacts)?;
                 cp.host_stale = true;
-                self.launched("dem_step")
+                Ok(())
             }
             None => {
                 cp.dem.step_with(&mut cp.particles, &d, contacts);
@@ -531,7 +496,7 @@ impl<T: Real> CudaEngine<T> {
             return Ok(Vec::new());
         };
         match &cp.gpu {
-            Some(g) => g.history(&self.pstream),
+            Some(g) => g.history(&self.l),
             None => Ok(cp.dem.history()),
         }
     }

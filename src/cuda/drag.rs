@@ -2,13 +2,15 @@
 //! (kernels/drag.cu) on the particle stream with the device DEM's particles, or,
 //! with the DEM on the host, the CPU reference (`particles::drag`).
 use super::dem::GpuDem;
-use super::engine::{Ctx, CudaEngine};
+use super::engine::CudaEngine;
+use super::launch::{arg, Kernel, Lane, Launcher};
 use super::Real;
-use crate::params::{DragArgs, DRAG_CONSTANT, DRAG_SCHILLER_NAUMANN, DRAG_STOKES};
+use crate::params::{
+    DragArgs, DRAG_CONSTANT, DRAG_SCHILLER_NAUMANN, DRAG_STOKES, KERNEL_DRAG_FORCE,
+};
 use crate::particles::{drag, ParticleModel};
 use anyhow::Result;
-use cudarc::driver::{CudaFunction, CudaSlice, CudaStream, DevicePtr, LaunchConfig, PushKernelArg};
-use std::sync::Arc;
+use cudarc::driver::LaunchConfig;
 
 /// The `law` argument of the drag_force kernels (kernels/drag.cu).
 pub(crate) fn drag_law_code(law: crate::case::DragLaw) -> i32 {
@@ -48,14 +50,13 @@ pub(crate) fn drag_args(
     }
 }
 
-impl GpuDem {
-    /// `drag_force` kernel with the frozen (f64) fields, or the live ones given
-    /// (rho, u) of lattice `(nx, ny, periodic)`.
-    pub fn drag_force<T: super::Real>(
+impl<L: Launcher> GpuDem<L> {
+    /// `drag_force` kernel with the frozen (f64) fields, or the live ones at
+    /// `live` (addresses of rho and u, of precision T) of lattice `(nx, ny, periodic)`.
+    pub fn drag_force<T: Real>(
         &mut self,
-        stream: &Arc<CudaStream>,
-        (f64_func, t_func): (&CudaFunction, &CudaFunction),
-        live: (&CudaSlice<T>, &CudaSlice<T>),
+        l: &L,
+        live: (u64, u64),
         lattice: (usize, usize, bool),
         m: &ParticleModel,
     ) -> Result<()> {
@@ -68,30 +69,25 @@ impl GpuDem {
             block_dim: (128, 1, 1),
             shared_mem_bytes: 0,
         };
-        // device addresses; cudarc's event tracking is off (cuda::context), so
-        // their guards order nothing
-        let (func, fields) = match &self.frozen {
-            Some((u, rho)) => (f64_func, (u.device_ptr(stream).0, rho.device_ptr(stream).0)),
-            None => (
-                t_func,
-                (live.1.device_ptr(stream).0, live.0.device_ptr(stream).0),
-            ),
+        let (k, fields) = match &self.frozen {
+            Some((u, rho)) => (Kernel::f64(KERNEL_DRAG_FORCE), (l.addr(u), l.addr(rho))),
+            None => (Kernel::of::<T>(KERNEL_DRAG_FORCE), (live.1, live.0)),
         };
-        let b = &mut self.b;
+        let b = &self.b;
         let parts = [
-            b.x.device_ptr(stream).0,
-            b.v.device_ptr(stream).0,
-            b.rad.device_ptr(stream).0,
-            b.hforce.device_ptr(stream).0,
-            b.htorque.device_ptr(stream).0,
+            l.addr(&b.x),
+            l.addr(&b.v),
+            l.addr(&b.rad),
+            l.addr(&b.hforce),
+            l.addr(&b.htorque),
         ];
         let a = drag_args(fields, parts, n as usize, lattice, m);
-        unsafe { stream.launch_builder(func).arg(&a).launch(cfg) }.cx("launching drag_force")?;
-        Ok(())
+        // SAFETY: (DragArgs), the addresses of the fields and of self.b
+        unsafe { l.launch(Lane::Particles, k, cfg, &mut [arg(&a)]) }
     }
 }
 
-impl<T: Real> CudaEngine<T> {
+impl<T: Real, L: Launcher> CudaEngine<T, L> {
     /// One-way drag on the host (drag::drag at the interpolated frozen flow).
     pub(crate) fn drag_force_impl(&mut self) -> Result<()> {
         let (nx, ny, periodic) = (
@@ -107,18 +103,13 @@ impl<T: Real> CudaEngine<T> {
         if let Some(cp) = self.parts.as_mut().filter(|cp| cp.gpu.is_some()) {
             let m = cp.model;
             let g = cp.gpu.as_mut().expect("gpu dem");
-            g.drag_force::<T>(
-                &self.pstream,
-                (&self.k.drag_force_f64, &self.k.drag_force),
-                (&self.rho, &self.u),
-                (nx, ny, periodic),
-                &m,
-            )?;
+            let live = (self.l.addr(&self.rho), self.l.addr(&self.u));
+            g.drag_force::<T>(&self.l, live, (nx, ny, periodic), &m)?;
             cp.host_stale = true;
             // it read the live rho and u (unless frozen): the next stream_collide,
             // which rewrites them, waits for it
             self.drag_pending = true;
-            return self.launched("drag_force");
+            return Ok(());
         }
         let need_fields = self
             .parts

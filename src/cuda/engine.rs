@@ -1,128 +1,38 @@
-//! `CudaEngine`: the lattice on the device, kernels launched in the order
-//! `cpu::CpuEngine` runs its functions, on two streams: the fluid (`stream`:
-//! `stream_collide`, `psc_collide`) and the particles (`pstream`, higher priority:
-//! mapping, force reduction, DEM, drag). Two events order them: `psc_collide` waits
-//! for the mapping of the same step, the reduction for `psc_collide`. So the
-//! `stream_collide` of step n + 1, which needs only the populations, runs while the
-//! particles of step n are reduced, moved and mapped again (docs/DESIGN.md).
+//! `CudaEngine`: the lattice in the launcher's memory, kernels launched in the
+//! order `cpu::CpuEngine` runs its functions, on two lanes (cuda::launch): the
+//! fluid (`stream_collide`, `psc_collide`) and the particles (mapping, force
+//! reduction, DEM, drag; on a card a stream of higher priority). Two orderings
+//! join them: `psc_collide` waits for the mapping of the same step, the
+//! reduction for `psc_collide`. So on a card the `stream_collide` of step n + 1,
+//! which needs only the populations, runs while the particles of step n are
+//! reduced, moved and mapped again (docs/DESIGN.md). The launch sequence is
+//! written once, over the launcher `L`: [`Gpu`] (a card, the default) or
+//! [`Host`] (the host-compiled kernels, serially: tests/host_parity.rs).
+use super::launch::{arg, Gpu, Kernel, Lane, Launcher};
 use super::psc::GpuParticles;
-use super::{context, Real, FATBIN, GIB};
+use super::Real;
 use crate::engine::{Engine, EngineInit, Unstable};
 use crate::lattice::Q;
-use crate::params::{LbmParams, BOUNDARY_X_PERIODIC};
+use crate::params::{LbmParams, BOUNDARY_X_PERIODIC, KERNEL_FILL_EQUILIBRIUM, KERNEL_SAMPLE_MACRO};
 use crate::particles::dem::{Domain, Particles};
-use anyhow::{anyhow, bail, ensure, Context, Result};
-use cudarc::driver::{
-    CudaContext, CudaEvent, CudaFunction, CudaModule, CudaSlice, CudaStream, LaunchConfig,
-    PushKernelArg,
-};
-use cudarc::nvrtc::Ptx;
+use anyhow::{ensure, Context, Result};
+use cudarc::driver::{CudaContext, CudaStream, LaunchConfig};
 use std::sync::Arc;
 
-/// Converts a driver error into anyhow with what was being done.
-pub(crate) trait Ctx<R> {
-    fn cx(self, what: &str) -> Result<R>;
-}
-impl<R> Ctx<R> for std::result::Result<R, cudarc::driver::DriverError> {
-    fn cx(self, what: &str) -> Result<R> {
-        self.map_err(|e| anyhow!("{what}: {e:?}"))
-    }
-}
+pub(crate) use super::launch::Ctx;
 
-/// The kernels of one precision, by name (`name_f32` / `name_f64` in the fatbin).
-pub(crate) struct Kernels {
-    pub stream_collide: CudaFunction,
-    pub stream_collide_wide: CudaFunction,
-    pub stream_collide_cs: CudaFunction,
-    pub stream_collide_wide_cs: CudaFunction,
-    pub check_stability: CudaFunction,
-    pub sample_macro: CudaFunction,
-    pub fill_equilibrium: CudaFunction,
-    pub absorb: CudaFunction,
-    pub psc_clear: CudaFunction,
-    pub map_solid_fraction: CudaFunction,
-    pub psc_finalize: CudaFunction,
-    pub psc_collide: CudaFunction,
-    pub stream_collide_psc: CudaFunction,
-    pub reduce_particle_forces: CudaFunction,
-    pub dem_step: CudaFunction,
-    pub dem_step_grid: CudaFunction,
-    pub drag_force_f64: CudaFunction,
-    pub drag_force: CudaFunction,
-    _module: Arc<CudaModule>,
-}
-
-impl Kernels {
-    fn load<T: Real>(ctx: &Arc<CudaContext>) -> Result<Self> {
-        let (ma, mi) = ctx.compute_capability().cx("compute capability")?;
-        let image = super::image_for((10 * ma + mi) as u32, super::force_ptx61())?;
-        let (ptx, what) = match image {
-            super::Image::Fatbin => (
-                Ptx::from_binary(FATBIN.ok_or_else(|| anyhow!(super::NOT_BUILT))?.to_vec()),
-                super::KERNEL_TARGETS,
-            ),
-            super::Image::Ptx61 => (
-                Ptx::from_src(super::PTX61.expect("image_for checked it")),
-                "compute_61 PTX from NVRTC 12.0",
-            ),
-        };
-        let module = ctx.load_module(ptx).map_err(|e| {
-            anyhow!(
-                "loading the CUDA kernels ({what}) failed: {e:?}; the driver may be older than the \
-                 compiler that built them, or the GPU not among the targets"
-            )
-        })?;
-        let get = |name: &str| -> Result<CudaFunction> {
-            module
-                .load_function(name)
-                .map_err(|e| anyhow!("kernel {name} not found in the fatbin: {e:?}"))
-        };
-        let t = T::NAME;
-        Ok(Self {
-            stream_collide: get(&format!("stream_collide_{t}"))?,
-            stream_collide_wide: get(&format!("stream_collide_wide_{t}"))?,
-            stream_collide_cs: get(&format!("stream_collide_cs_{t}"))?,
-            stream_collide_wide_cs: get(&format!("stream_collide_wide_cs_{t}"))?,
-            check_stability: get(&format!("check_stability_{t}"))?,
-            sample_macro: get(&format!("sample_macro_{t}"))?,
-            fill_equilibrium: get(&format!("fill_equilibrium_{t}"))?,
-            absorb: get(&format!("absorb_{t}"))?,
-            psc_clear: get("psc_clear")?,
-            map_solid_fraction: get(&format!("map_solid_fraction_{t}"))?,
-            psc_finalize: get(&format!("psc_finalize_{t}"))?,
-            psc_collide: get(&format!("psc_collide_{t}"))?,
-            stream_collide_psc: get(&format!("stream_collide_psc_{t}"))?,
-            reduce_particle_forces: get(&format!("reduce_particle_forces_{t}"))?,
-            dem_step: get("dem_step")?,
-            dem_step_grid: get("dem_step_grid")?,
-            drag_force_f64: get("drag_force_f64")?,
-            drag_force: get(&format!("drag_force_{t}"))?,
-            _module: module,
-        })
-    }
-}
-
-/// The CUDA engine of precision `T`.
-pub struct CudaEngine<T: Real> {
-    pub(crate) ctx: Arc<CudaContext>,
-    /// The fluid stream.
-    pub(crate) stream: Arc<CudaStream>,
-    /// The particle stream (higher priority than `stream`).
-    pub(crate) pstream: Arc<CudaStream>,
-    /// Recorded on `pstream` after a mapping; `psc_collide` waits for it.
-    pub(crate) ev_mapped: CudaEvent,
-    /// Recorded on `stream` after `psc_collide` (or before one-way drag); the
-    /// particle stream waits for it before reading the fluid's results.
-    pub(crate) ev_fluid: CudaEvent,
-    pub(crate) k: Kernels,
-    device: String,
+/// The CUDA engine of precision `T` on launcher `L`.
+pub struct CudaEngine<T: Real, L: Launcher = Gpu> {
+    /// First, so that it drops first: `Gpu` waits for both streams before the
+    /// buffers below are freed (cudarc's per-buffer event tracking is off).
+    pub(crate) l: L,
     pub(crate) params: LbmParams,
     pub(crate) n: usize,
-    pub(crate) f: CudaSlice<T>,
-    pub(crate) f_next: CudaSlice<T>,
-    pub(crate) rho: CudaSlice<T>,
-    pub(crate) u: CudaSlice<T>,
-    pub(crate) bad: CudaSlice<u64>,
+    pub(crate) f: L::Buf<T>,
+    pub(crate) f_next: L::Buf<T>,
+    pub(crate) rho: L::Buf<T>,
+    pub(crate) u: L::Buf<T>,
+    pub(crate) bad: L::Buf<u64>,
     /// Threads per block along x for `stream_collide`.
     pub(crate) block: u32,
     /// Rows of blocks of `stream_collide` (each block loops over every
@@ -132,13 +42,11 @@ pub struct CudaEngine<T: Real> {
     pub(crate) wide: bool,
     /// Streaming (evict-first) stores in `stream_collide`.
     pub(crate) streaming: bool,
-    /// Synchronise after every launch (PSC_LBM_CUDA_SYNC=1), for debugging.
-    sync_each: bool,
-    pub(crate) parts: Option<GpuParticles<T>>,
-    /// A one-way drag on the particle stream read rho and u since the last
+    pub(crate) parts: Option<GpuParticles<T, L>>,
+    /// A one-way drag on the particle lane read rho and u since the last
     /// `stream_collide`, which must wait for it before rewriting them.
     pub(crate) drag_pending: bool,
-    /// A `psc_collide` was queued that the particle stream has not waited for.
+    /// A `psc_collide` was queued that the particle lane has not waited for.
     pub(crate) psc_unseen: bool,
 }
 
@@ -150,7 +58,8 @@ pub const DEFAULT_STREAMING: bool = false;
 /// Choices of the CUDA engine beyond the case: how the same step is scheduled,
 /// never what it computes (tests/cuda_parity.rs checks each against the CPU).
 /// `Default` is the engine's own schedule; [`CudaOptions::from_env`] lets the
-/// environment override it (what `CudaEngine::new`, and so `psc-lbm run`, use).
+/// environment override it for debugging (what `psc-lbm run` uses; the
+/// variables are listed in docs/DESIGN.md, "Engine options").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CudaOptions {
     /// DEM (and one-way drag) on the host with the CPU code instead of the GPU
@@ -172,6 +81,13 @@ pub struct CudaOptions {
     /// f, after the mapping) instead of a second kernel over the covered cells
     /// (PSC_LBM_CUDA_FUSED_PSC=1).
     pub fused_psc: bool,
+    /// Threads per block along x of `stream_collide`, a multiple of 32 up to 256
+    /// (PSC_LBM_CUDA_BLOCK).
+    pub block: u32,
+    /// Streaming (evict-first) stores in `stream_collide` (PSC_LBM_CUDA_STREAMING=1).
+    pub streaming: bool,
+    /// Wait after every launch and name the kernel that failed (PSC_LBM_CUDA_SYNC=1).
+    pub sync_each: bool,
 }
 
 impl Default for CudaOptions {
@@ -183,6 +99,9 @@ impl Default for CudaOptions {
             dem_stage: true,
             polygon_mirror: false,
             fused_psc: false,
+            block: DEFAULT_BLOCK,
+            streaming: DEFAULT_STREAMING,
+            sync_each: false,
         }
     }
 }
@@ -203,66 +122,110 @@ impl CudaOptions {
             dem_stage: var("PSC_LBM_DEM_STAGE").map_or(d.dem_stage, |v| v != "0"),
             polygon_mirror: var("PSC_LBM_POLYGON_MIRROR").map_or(d.polygon_mirror, |v| v == "1"),
             fused_psc: var("PSC_LBM_CUDA_FUSED_PSC").map_or(d.fused_psc, |v| v == "1"),
+            block: var("PSC_LBM_CUDA_BLOCK")
+                .and_then(|s| s.parse().ok())
+                .filter(|&b: &u32| (32..=256).contains(&b) && b % 32 == 0)
+                .unwrap_or(d.block),
+            streaming: var("PSC_LBM_CUDA_STREAMING").map_or(d.streaming, |v| v == "1"),
+            sync_each: var("PSC_LBM_CUDA_SYNC").map_or(d.sync_each, |v| v == "1"),
         }
     }
 }
 
-impl<T: Real> CudaEngine<T> {
-    /// Opens device `ordinal`, checks its free memory, uploads the lattice; the
-    /// schedule of [`CudaOptions::from_env`].
+impl<T: Real, L: Launcher> CudaEngine<T, L> {
+    /// Opens device `ordinal` (of launcher `L`), checks its free memory, uploads
+    /// the lattice; the schedule of [`CudaOptions::from_env`].
     pub fn new(init: EngineInit, ordinal: usize) -> Result<Self> {
         Self::new_with(init, ordinal, CudaOptions::from_env())
     }
 
     /// [`CudaEngine::new`] with explicit options.
     pub fn new_with(init: EngineInit, ordinal: usize, opts: CudaOptions) -> Result<Self> {
-        let p = init.params;
-        let n = (p.nx as usize) * (p.ny as usize);
-        ensure!(
-            init.f.len() == Q * n,
-            "initial f has {} values, expected {}",
-            init.f.len(),
-            Q * n
-        );
-        let mut e = Self::allocate(
-            p,
-            ordinal,
-            init.particles.as_ref().map(|pi| pi.particles.len()),
-            opts.one_stream,
-        )?;
-        let host: Vec<T> = super::store(&init.f);
-        e.stream.memcpy_htod(&host, &mut e.f).cx("uploading f")?;
-        e.stream
-            .memcpy_htod(&host, &mut e.f_next)
-            .cx("uploading f")?;
-        if let Some(pi) = init.particles {
-            e.parts = Some(GpuParticles::new(&e.stream, pi, n, p, opts)?);
-        }
-        e.stream.synchronize().cx("uploading the initial state")?;
-        Ok(e)
+        Self::start(Self::open(ordinal, opts)?, init, opts)
     }
 
-    /// A fluid-only engine whose lattice is filled on the device with the
-    /// equilibrium of the inlet profile (benchmarks: no host copy of f).
+    fn open(ordinal: usize, opts: CudaOptions) -> Result<L> {
+        let l = L::open(ordinal, &opts)?;
+        if T::NAME == "f64" && l.describe().contains("GeForce") {
+            tracing::warn!(
+                "numerical.precision = \"f64\" on {}: GeForce cards run f64 at 1/32 (Pascal) to 1/64 of \
+                 the f32 rate; f32 (the default) is the one to run there",
+                l.describe()
+            );
+        }
+        Ok(l)
+    }
+
+    /// A fluid-only engine whose lattice is filled by the kernel
+    /// `fill_equilibrium` with the equilibrium of the inlet profile (benchmarks:
+    /// no host copy of f).
     pub fn new_filled(p: LbmParams, ordinal: usize) -> Result<Self> {
-        let mut e = Self::allocate(p, ordinal, None, false)?;
+        let opts = CudaOptions::from_env();
+        let e = Self::allocate(Self::open(ordinal, opts)?, p, None, opts)?;
         let n = e.n as u64;
         let cfg = LaunchConfig {
             grid_dim: (n.div_ceil(256).min(1 << 20) as u32, 1, 1),
             block_dim: (256, 1, 1),
             shared_mem_bytes: 0,
         };
-        for buf in [&mut e.f, &mut e.f_next] {
+        for buf in [e.l.addr(&e.f), e.l.addr(&e.f_next)] {
+            // SAFETY: (LbmParams, T *f) of 9 n values
             unsafe {
-                e.stream
-                    .launch_builder(&e.k.fill_equilibrium)
-                    .arg(&p)
-                    .arg(buf)
-                    .launch(cfg)
-            }
-            .cx("fill_equilibrium")?;
+                e.l.launch(
+                    Lane::Fluid,
+                    Kernel::of::<T>(KERNEL_FILL_EQUILIBRIUM),
+                    cfg,
+                    &mut [arg(&p), arg(&buf)],
+                )
+            }?;
         }
-        e.stream.synchronize().cx("fill_equilibrium")?;
+        e.l.synchronize()?;
+        Ok(e)
+    }
+}
+
+impl<T: Real> CudaEngine<T, Gpu> {
+    /// The device (name and compute capability).
+    pub fn device(&self) -> &str {
+        self.l.name()
+    }
+
+    /// The driver context (benchmarks).
+    pub fn context(&self) -> &Arc<CudaContext> {
+        &self.l.ctx
+    }
+
+    /// The engine's fluid stream (benchmarks).
+    pub fn stream(&self) -> &Arc<CudaStream> {
+        &self.l.stream
+    }
+
+    /// The engine's particle stream (benchmarks).
+    pub fn particle_stream(&self) -> &Arc<CudaStream> {
+        &self.l.pstream
+    }
+}
+
+impl<T: Real, L: Launcher> CudaEngine<T, L> {
+    /// The engine on launcher `l` with the lattice and particles of `init`.
+    fn start(l: L, init: EngineInit, opts: CudaOptions) -> Result<Self> {
+        let p = init.params;
+        let n = (p.nx.max(0) as usize) * (p.ny.max(0) as usize);
+        ensure!(
+            init.f.len() == Q * n,
+            "initial f has {} values, expected {}",
+            init.f.len(),
+            Q * n
+        );
+        let np = init.particles.as_ref().map(|pi| pi.particles.len());
+        let mut e = Self::allocate(l, p, np, opts)?;
+        let host: Vec<T> = super::store(&init.f);
+        e.l.write(Lane::Fluid, &host, &mut e.f, "uploading f")?;
+        e.l.write(Lane::Fluid, &host, &mut e.f_next, "uploading f")?;
+        if let Some(pi) = init.particles {
+            e.parts = Some(GpuParticles::new(&e.l, pi, n, p, opts)?);
+        }
+        e.l.synchronize().context("uploading the initial state")?;
         Ok(e)
     }
 
@@ -272,68 +235,33 @@ impl<T: Real> CudaEngine<T> {
         let n = nx * ny;
         let t = std::mem::size_of::<T>();
         let fluid = 2 * Q * n * t + 3 * n * t;
-        fluid + np.map_or(0, |np| GpuParticles::<T>::bytes_needed(n, np))
+        fluid + np.map_or(0, |np| GpuParticles::<T, L>::bytes_needed(n, np))
     }
 
-    /// `one_stream`: the particle stream is the fluid stream.
-    fn allocate(p: LbmParams, ordinal: usize, np: Option<usize>, one_stream: bool) -> Result<Self> {
+    fn allocate(l: L, p: LbmParams, np: Option<usize>, opts: CudaOptions) -> Result<Self> {
         let (nx, ny) = (p.nx as usize, p.ny as usize);
         ensure!(nx >= 3 && ny >= 1, "lattice too small: {nx} x {ny}");
+        ensure!(
+            (32..=256).contains(&opts.block) && opts.block % 32 == 0,
+            "CudaOptions::block = {}: a multiple of 32 from 32 to 256",
+            opts.block
+        );
         let n = nx * ny;
-        let ctx = context(ordinal)?;
-        let stream = ctx.new_stream().cx("creating the fluid stream")?;
-        // one stream: no overlap; the events then order nothing the stream
-        // does not already
-        let pstream = if one_stream {
-            stream.clone()
-        } else {
-            let (_, greatest) =
-                cudarc::driver::result::stream::get_priority_range().cx("stream priorities")?;
-            ctx.new_stream_with_priority(greatest)
-                .cx("creating the particle stream")?
-        };
-        let ev_mapped = ctx.new_event(None).cx("creating an event")?;
-        let ev_fluid = ctx.new_event(None).cx("creating an event")?;
-        let k = Kernels::load::<T>(&ctx)?;
-        let name = ctx.name().cx("device name")?;
-        let (ma, mi) = ctx.compute_capability().cx("compute capability")?;
-        if T::NAME == "f64" && name.contains("GeForce") {
-            tracing::warn!(
-                "numerical.precision = \"f64\" on {name}: GeForce cards run f64 at 1/32 (Pascal) to 1/64 of \
-                 the f32 rate; f32 (the default) is the one to run there"
-            );
-        }
-        let (free, total) = ctx.mem_get_info().cx("device memory")?;
-        let need = Self::bytes_needed(nx, ny, np);
-        if need as f64 > 0.97 * free as f64 {
-            bail!(
-                "the {nx} x {ny} lattice ({}{}) needs {:.2} GiB of device memory; {name} has {:.2} GiB free of {:.2} GiB",
+        l.check_memory(
+            Self::bytes_needed(nx, ny, np),
+            &format!(
+                "the {nx} x {ny} lattice ({}{})",
                 T::NAME,
-                np.map_or(String::new(), |np| format!(", {np} particles")),
-                need as f64 / GIB,
-                free as f64 / GIB,
-                total as f64 / GIB
-            );
-        }
-        let f = stream.alloc_zeros::<T>(Q * n).cx("allocating f")?;
-        let f_next = stream.alloc_zeros::<T>(Q * n).cx("allocating f_next")?;
-        let ones = vec![T::from_f64(1.0); n];
-        let rho = stream.clone_htod(&ones).cx("allocating rho")?;
-        let u = stream.alloc_zeros::<T>(2 * n).cx("allocating u")?;
-        let bad = stream.alloc_zeros::<u64>(1).cx("allocating")?;
-        let block = std::env::var("PSC_LBM_CUDA_BLOCK")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .filter(|&b: &u32| (32..=256).contains(&b) && b % 32 == 0)
-            .unwrap_or(DEFAULT_BLOCK);
+                np.map_or(String::new(), |np| format!(", {np} particles"))
+            ),
+        )?;
+        let f = l.zeros::<T>(Q * n, "allocating f")?;
+        let f_next = l.zeros::<T>(Q * n, "allocating f_next")?;
+        let rho = l.upload(Lane::Fluid, &vec![T::from_f64(1.0); n], "allocating rho")?;
+        let u = l.zeros::<T>(2 * n, "allocating u")?;
+        let bad = l.zeros::<u64>(1, "allocating")?;
         Ok(Self {
-            device: format!("{name}, sm_{ma}{mi}"),
-            ctx,
-            stream,
-            pstream,
-            ev_mapped,
-            ev_fluid,
-            k,
+            l,
             params: p,
             n,
             f,
@@ -341,12 +269,10 @@ impl<T: Real> CudaEngine<T> {
             rho,
             u,
             bad,
-            block,
+            block: opts.block,
             grid_rows: 0,
             wide: (Q * n) as u64 > u32::MAX as u64,
-            streaming: std::env::var("PSC_LBM_CUDA_STREAMING")
-                .map_or(DEFAULT_STREAMING, |v| v == "1"),
-            sync_each: std::env::var("PSC_LBM_CUDA_SYNC").is_ok_and(|v| v == "1"),
+            streaming: opts.streaming,
             parts: None,
             drag_pending: false,
             psc_unseen: false,
@@ -370,34 +296,19 @@ impl<T: Real> CudaEngine<T> {
         self.block = block;
     }
 
-    /// After a launch: with PSC_LBM_CUDA_SYNC=1, wait and report a fault here.
-    pub(crate) fn launched(&self, name: &str) -> Result<()> {
-        if self.sync_each {
-            self.synchronize()
-                .map_err(|e| anyhow!("kernel {name} failed: {e}"))?;
-        }
-        Ok(())
-    }
-
-    /// Waits for the queued work of both streams, reporting an asynchronous kernel fault.
+    /// Waits for the queued work of both lanes, reporting an asynchronous kernel fault.
     pub fn synchronize(&self) -> Result<()> {
-        self.pstream.synchronize().cx("CUDA particle stream")?;
-        self.stream.synchronize().cx("CUDA stream")
+        self.l.synchronize()
     }
 
-    /// The particle stream waits for the work queued so far on the fluid stream.
+    /// The particle lane waits for the work queued so far on the fluid lane.
     pub(crate) fn particles_wait_fluid(&mut self) -> Result<()> {
-        self.ev_fluid
-            .record(&self.stream)
-            .cx("recording an event")?;
-        self.pstream
-            .wait(&self.ev_fluid)
-            .cx("waiting for an event")?;
+        self.l.order(Lane::Particles, Lane::Fluid)?;
         self.psc_unseen = false;
         Ok(())
     }
 
-    /// The particle stream waits for the last `psc_collide`, unless it already
+    /// The particle lane waits for the last `psc_collide`, unless it already
     /// did (in the time loop the reduction waits; the DEM and the next mapping,
     /// which rewrite what psc_collide read, then need no wait of their own).
     pub(crate) fn particles_wait_psc(&mut self) -> Result<()> {
@@ -407,17 +318,13 @@ impl<T: Real> CudaEngine<T> {
         Ok(())
     }
 
-    /// The fluid stream waits for the work queued so far on the particle stream.
+    /// The fluid lane waits for the work queued so far on the particle lane.
     pub(crate) fn fluid_wait_particles(&self) -> Result<()> {
-        self.ev_mapped
-            .record(&self.pstream)
-            .cx("recording an event")?;
-        self.stream.wait(&self.ev_mapped).cx("waiting for an event")
+        self.l.order(Lane::Fluid, Lane::Particles)
     }
 
-    pub(crate) fn download(&self, buf: &CudaSlice<T>) -> Result<Vec<f64>> {
-        let v: Vec<T> = self.stream.clone_dtoh(buf).cx("copying from the device")?;
-        self.stream.synchronize().cx("copying from the device")?;
+    pub(crate) fn download(&self, buf: &L::Buf<T>) -> Result<Vec<f64>> {
+        let v: Vec<T> = self.l.read(Lane::Fluid, buf, "copying from the device")?;
         Ok(v.into_iter().map(Into::into).collect())
     }
 
@@ -436,48 +343,17 @@ impl<T: Real> CudaEngine<T> {
         std::mem::swap(&mut self.f, &mut self.f_next);
     }
 
-    /// The device (name and compute capability).
-    pub fn device(&self) -> &str {
-        &self.device
-    }
-
-    /// The driver context (benchmarks).
-    pub fn context(&self) -> &Arc<CudaContext> {
-        &self.ctx
-    }
-
-    /// The engine's fluid stream (benchmarks).
-    pub fn stream(&self) -> &Arc<CudaStream> {
-        &self.stream
-    }
-
-    /// The engine's particle stream (benchmarks).
-    pub fn particle_stream(&self) -> &Arc<CudaStream> {
-        &self.pstream
-    }
-
-    fn value_at(&self, buf: &CudaSlice<T>, k: usize) -> Result<f64> {
-        let v: Vec<T> = self
-            .stream
-            .clone_dtoh(&buf.slice(k..k + 1))
-            .cx("copying from the device")?;
-        self.stream.synchronize().cx("copying from the device")?;
-        Ok(v[0].into())
+    fn value_at(&self, buf: &L::Buf<T>, k: usize) -> Result<f64> {
+        Ok(self
+            .l
+            .read_one(Lane::Fluid, buf, k, "copying from the device")?
+            .into())
     }
 }
 
-impl<T: Real> Drop for CudaEngine<T> {
-    /// The buffers are freed on the fluid stream: let the particle stream finish
-    /// with them first (cudarc's per-buffer event tracking is off).
-    fn drop(&mut self) {
-        let _ = self.pstream.synchronize();
-        let _ = self.stream.synchronize();
-    }
-}
-
-impl<T: Real> Engine for CudaEngine<T> {
+impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
     fn describe(&self) -> String {
-        format!("cuda ({}, {})", self.device, T::NAME)
+        format!("cuda ({}, {})", self.l.describe(), T::NAME)
     }
 
     fn params(&self) -> &LbmParams {
@@ -519,35 +395,31 @@ impl<T: Real> Engine for CudaEngine<T> {
             return Ok(vec![]);
         }
         let m = cells.len() as u64;
-        let idx = self.stream.clone_htod(cells).cx("sample_macro")?;
-        let mut out = self
-            .stream
-            .alloc_zeros::<f64>(3 * cells.len())
-            .cx("sample_macro")?;
+        let idx = self.l.upload(Lane::Fluid, cells, "sample_macro")?;
+        let out = self.l.zeros::<f64>(3 * cells.len(), "sample_macro")?;
         let cfg = LaunchConfig {
             grid_dim: (m.div_ceil(256) as u32, 1, 1),
             block_dim: (256, 1, 1),
             shared_mem_bytes: 0,
         };
+        let (rho, u) = (self.l.addr(&self.rho), self.l.addr(&self.u));
+        let (idx_a, out_a) = (self.l.addr(&idx), self.l.addr(&out));
+        // SAFETY: (rho, u, m cell indices below n, m, 3 m outputs)
         unsafe {
-            self.stream
-                .launch_builder(&self.k.sample_macro)
-                .arg(&self.rho)
-                .arg(&self.u)
-                .arg(&idx)
-                .arg(&m)
-                .arg(&mut out)
-                .launch(cfg)
-        }
-        .cx("launching sample_macro")?;
-        let v: Vec<f64> = self.stream.clone_dtoh(&out).cx("sample_macro")?;
-        self.stream.synchronize().cx("sample_macro")?;
+            self.l.launch(
+                Lane::Fluid,
+                Kernel::of::<T>(KERNEL_SAMPLE_MACRO),
+                cfg,
+                &mut [arg(&rho), arg(&u), arg(&idx_a), arg(&m), arg(&out_a)],
+            )
+        }?;
+        let v: Vec<f64> = self.l.read(Lane::Fluid, &out, "sample_macro")?;
         Ok(v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
     }
 
     fn check_stability(&mut self, range: [f64; 2]) -> Result<Option<Unstable>> {
         if let Some(cp) = &self.parts {
-            cp.check(&self.pstream)?;
+            cp.check(&self.l)?;
         }
         let Some(c) = self.check_stability_cell(range)? else {
             return Ok(None);
@@ -600,26 +472,8 @@ mod tests {
                 assert_eq!(image_for(61, false).unwrap(), Image::Ptx61);
                 assert_eq!(image_for(90, true).unwrap(), Image::Ptx61);
                 assert!(ptx.contains(".target sm_61"));
-                let each = [
-                    "stream_collide",
-                    "stream_collide_wide",
-                    "stream_collide_cs",
-                    "stream_collide_wide_cs",
-                    "check_stability",
-                    "sample_macro",
-                    "fill_equilibrium",
-                    "absorb",
-                    "map_solid_fraction",
-                    "psc_finalize",
-                    "psc_collide",
-                    "stream_collide_psc",
-                    "reduce_particle_forces",
-                    "drag_force",
-                ];
-                let names = each
-                    .iter()
-                    .flat_map(|k| [format!("{k}_f32"), format!("{k}_f64")])
-                    .chain(["psc_clear", "dem_step", "dem_step_grid"].map(String::from));
+                let names = crate::cuda::launch::kernel_symbols();
+                assert_eq!(names.len(), 31, "{names:?}");
                 for name in names {
                     assert!(
                         ptx.contains(&format!(".entry {name}(")),
@@ -650,10 +504,13 @@ mod tests {
                 dem_stage: true,
                 polygon_mirror: false,
                 fused_psc: false,
+                block: 128,
+                streaming: false,
+                sync_each: false,
             }
         );
         type Set = fn(&mut CudaOptions);
-        let cases: [(&str, &str, Set); 9] = [
+        let cases: [(&str, &str, Set); 14] = [
             ("PSC_LBM_HOST_DEM", "1", |o| o.host_dem = true),
             ("PSC_LBM_HOST_DEM", "0", |_| {}),
             ("PSC_LBM_CUDA_ONE_STREAM", "1", |o| o.one_stream = true),
@@ -663,6 +520,11 @@ mod tests {
             ("PSC_LBM_DEM_STAGE", "0", |o| o.dem_stage = false),
             ("PSC_LBM_POLYGON_MIRROR", "1", |o| o.polygon_mirror = true),
             ("PSC_LBM_CUDA_FUSED_PSC", "1", |o| o.fused_psc = true),
+            ("PSC_LBM_CUDA_BLOCK", "64", |o| o.block = 64),
+            ("PSC_LBM_CUDA_BLOCK", "100", |_| {}),
+            ("PSC_LBM_CUDA_BLOCK", "512", |_| {}),
+            ("PSC_LBM_CUDA_STREAMING", "1", |o| o.streaming = true),
+            ("PSC_LBM_CUDA_SYNC", "1", |o| o.sync_each = true),
         ];
         for (k, _, _) in cases {
             std::env::remove_var(k);

@@ -1,12 +1,17 @@
 //! Fluid stage of the CUDA engine: the launches of the kernels of kernels/fluid.cu
-//! (`stream_collide`, `absorb`, `check_stability`) on the fluid stream; CPU twins
+//! (`stream_collide`, `absorb`, `check_stability`) on the fluid lane; CPU twins
 //! in cpu::fluid and cpu::first_unstable.
-use super::engine::{Ctx, CudaEngine};
+use super::engine::CudaEngine;
+use super::launch::{arg, Kernel, Lane, Launcher};
 use super::Real;
+use crate::params::{
+    KERNEL_ABSORB, KERNEL_CHECK_STABILITY, KERNEL_STREAM_COLLIDE, KERNEL_STREAM_COLLIDE_CS,
+    KERNEL_STREAM_COLLIDE_WIDE, KERNEL_STREAM_COLLIDE_WIDE_CS,
+};
 use anyhow::Result;
-use cudarc::driver::{LaunchConfig, PushKernelArg};
+use cudarc::driver::LaunchConfig;
 
-impl<T: Real> CudaEngine<T> {
+impl<T: Real, L: Launcher> CudaEngine<T, L> {
     /// The launch grid of the fluid kernels (`stream_collide`, `stream_collide_psc`):
     /// `block` threads along x, a row of blocks per lattice row or `grid_rows`
     /// rows of blocks that loop over the rows.
@@ -34,24 +39,24 @@ impl<T: Real> CudaEngine<T> {
             self.fluid_wait_particles()?;
             self.drag_pending = false;
         }
-        let func = match (self.wide, self.streaming) {
-            (false, false) => &self.k.stream_collide,
-            (true, false) => &self.k.stream_collide_wide,
-            (false, true) => &self.k.stream_collide_cs,
-            (true, true) => &self.k.stream_collide_wide_cs,
+        let id = match (self.wide, self.streaming) {
+            (false, false) => KERNEL_STREAM_COLLIDE,
+            (true, false) => KERNEL_STREAM_COLLIDE_WIDE,
+            (false, true) => KERNEL_STREAM_COLLIDE_CS,
+            (true, true) => KERNEL_STREAM_COLLIDE_WIDE_CS,
         };
+        let l = &self.l;
+        let (f, g) = (l.addr(&self.f), l.addr(&self.f_next));
+        let (rho, u) = (l.addr(&self.rho), l.addr(&self.u));
+        // SAFETY: (LbmParams, f, g of 9 n, rho of n, u of 2 n)
         unsafe {
-            self.stream
-                .launch_builder(func)
-                .arg(&p)
-                .arg(&self.f)
-                .arg(&mut self.f_next)
-                .arg(&mut self.rho)
-                .arg(&mut self.u)
-                .launch(cfg)
+            l.launch(
+                Lane::Fluid,
+                Kernel::of::<T>(id),
+                cfg,
+                &mut [arg(&p), arg(&f), arg(&g), arg(&rho), arg(&u)],
+            )
         }
-        .cx("launching stream_collide")?;
-        self.launched("stream_collide")
     }
 
     /// The absorbing layer on `f_next` (kernels/fluid.cu `absorb`), if the case has one.
@@ -65,42 +70,47 @@ impl<T: Real> CudaEngine<T> {
             block_dim: (128, 1, 1),
             shared_mem_bytes: 0,
         };
+        let g = self.l.addr(&self.f_next);
+        // SAFETY: (LbmParams, f of 9 n)
         unsafe {
-            self.stream
-                .launch_builder(&self.k.absorb)
-                .arg(&self.params)
-                .arg(&mut self.f_next)
-                .launch(cfg)
+            self.l.launch(
+                Lane::Fluid,
+                Kernel::of::<T>(KERNEL_ABSORB),
+                cfg,
+                &mut [arg(&self.params), arg(&g)],
+            )
         }
-        .cx("launching absorb")?;
-        self.launched("absorb")
     }
 
     /// `check_stability` kernel: the first bad cell, or None.
     pub fn check_stability_cell(&mut self, range: [f64; 2]) -> Result<Option<usize>> {
-        self.stream
-            .memcpy_htod(&[u64::MAX], &mut self.bad)
-            .cx("check_stability")?;
+        self.l
+            .write(Lane::Fluid, &[u64::MAX], &mut self.bad, "check_stability")?;
         let n = self.n as u64;
         let cfg = LaunchConfig {
             grid_dim: (n.div_ceil(256).min(1 << 16) as u32, 1, 1),
             block_dim: (256, 1, 1),
             shared_mem_bytes: 0,
         };
+        let l = &self.l;
+        let (rho, u, bad) = (l.addr(&self.rho), l.addr(&self.u), l.addr(&self.bad));
+        // SAFETY: (rho of n, u of 2 n, n, lo, hi, one u64)
         unsafe {
-            self.stream
-                .launch_builder(&self.k.check_stability)
-                .arg(&self.rho)
-                .arg(&self.u)
-                .arg(&n)
-                .arg(&range[0])
-                .arg(&range[1])
-                .arg(&mut self.bad)
-                .launch(cfg)
-        }
-        .cx("launching check_stability")?;
-        let r: Vec<u64> = self.stream.clone_dtoh(&self.bad).cx("check_stability")?;
-        self.stream.synchronize().cx("check_stability")?;
+            l.launch(
+                Lane::Fluid,
+                Kernel::of::<T>(KERNEL_CHECK_STABILITY),
+                cfg,
+                &mut [
+                    arg(&rho),
+                    arg(&u),
+                    arg(&n),
+                    arg(&range[0]),
+                    arg(&range[1]),
+                    arg(&bad),
+                ],
+            )
+        }?;
+        let r: Vec<u64> = l.read(Lane::Fluid, &self.bad, "check_stability")?;
         Ok((r[0] != u64::MAX).then_some(r[0] as usize))
     }
 }

@@ -8,7 +8,9 @@
 //! has a host wrapper `CudaEngine::name` and a CPU twin `cpu::name`
 //! (docs/DESIGN.md). The launches of each stage sit in the file named as its
 //! kernels' (`fluid`, `psc`, `dem`, `drag`; docs/DESIGN.md, "Source layout"),
-//! the engine that strings them together in `engine`. Precision: f32 (default)
+//! the engine that strings them together in `engine`, and run through one of
+//! the two launchers of `launch`: a card ([`Gpu`]) or the host-compiled kernels
+//! ([`Host`], serially, for checks without a GPU). Precision: f32 (default)
 //! or f64 (verification), chosen by the case's `numerical.precision`. Design:
 //! docs/DESIGN.md ("CUDA engine"); measured figures: docs/PERFORMANCE.md and
 //! docs/VALIDATION.md.
@@ -18,10 +20,12 @@ mod dem;
 mod drag;
 mod engine;
 mod fluid;
-pub mod host;
+pub mod launch;
 mod psc;
 
 pub use engine::{CudaEngine, CudaOptions};
+pub use launch::{Gpu, Host, Launcher};
+pub use psc::PscSlots;
 
 use crate::engine::{Engine, EngineInit};
 use crate::lattice::{Q, W};
@@ -135,9 +139,7 @@ pub fn built_with_kernels() -> bool {
 }
 
 /// Working precision of the CUDA engine's lattice.
-pub trait Real:
-    DeviceRepr + ValidAsZeroBits + Copy + Default + Send + Sync + Unpin + 'static + Into<f64>
-{
+pub trait Real: launch::Elem + Sync + Into<f64> {
     /// Kernel name suffix and description ("f32" or "f64").
     const NAME: &'static str;
     /// The kernels store f - w, not f (kernels/common.cuh `centred`).
@@ -188,12 +190,9 @@ pub fn unstore<T: Real>(mut stored: Vec<f64>) -> Vec<f64> {
 }
 
 // SAFETY: plain `#[repr(C)]` structs of fixed-width fields (bindgen mirrors of
-// kernels/params.h, layout asserted by tests/bindings.rs), passed by value or
-// copied as the kernels declare them.
-unsafe impl DeviceRepr for crate::params::LbmParams {}
+// kernels/params.h, layout asserted by tests/bindings.rs), copied as the
+// kernels declare them.
 unsafe impl DeviceRepr for crate::params::ParticleState {}
-unsafe impl DeviceRepr for crate::params::PscArgs {}
-unsafe impl DeviceRepr for crate::params::DragArgs {}
 unsafe impl ValidAsZeroBits for crate::params::ParticleState {}
 
 /// Runs a driver call that may panic when no driver library is present
@@ -233,7 +232,7 @@ pub(crate) fn context(ordinal: usize) -> Result<Arc<CudaContext>> {
         }
         let ctx = CudaContext::new(ordinal).map_err(|e| anyhow!("{e:?}"))?;
         // SAFETY: the engine orders its fluid and particle streams with explicit
-        // events and synchronises both before freeing (CudaEngine's Drop).
+        // events and synchronises both before freeing (launch::Gpu's Drop).
         unsafe { ctx.disable_event_tracking() };
         Ok(ctx)
     })
@@ -274,9 +273,18 @@ pub fn open(init: EngineInit, ordinal: usize, precision: &str) -> Result<Box<dyn
     if !built_with_kernels() {
         bail!(NOT_BUILT);
     }
+    open_on::<Gpu>(init, ordinal, precision)
+}
+
+/// [`open`] on launcher `L` (e.g. [`Host`], the host-compiled kernels).
+pub fn open_on<L: Launcher>(
+    init: EngineInit,
+    ordinal: usize,
+    precision: &str,
+) -> Result<Box<dyn Engine>> {
     Ok(match precision {
-        "f32" => Box::new(CudaEngine::<f32>::new(init, ordinal)?),
-        "f64" => Box::new(CudaEngine::<f64>::new(init, ordinal)?),
+        "f32" => Box::new(CudaEngine::<f32, L>::new(init, ordinal)?),
+        "f64" => Box::new(CudaEngine::<f64, L>::new(init, ordinal)?),
         other => bail!("precision {other:?}: the CUDA engine runs \"f32\" or \"f64\""),
     })
 }

@@ -1,32 +1,31 @@
 //! PSC stage of the CUDA engine and its particle side (`GpuParticles`): the PSC
-//! mapping, collision and force reduction on the device (kernels/psc.cu; CPU twin
-//! cpu::psc). The DEM (cuda::dem) and the one-way drag (cuda::drag) run on the
-//! device too (default: the state stays there and the host copy is refreshed only
-//! when asked for) or, with `CudaOptions::host_dem`, on the host with the CPU
-//! reference code (`particles::dem::Dem`, `particles::drag`): then the device
-//! reads the host particles as `ParticleState` before each mapping and the
-//! reduced forces come back every step.
+//! mapping, collision and force reduction (kernels/psc.cu; CPU twin cpu::psc).
+//! The DEM (cuda::dem) and the one-way drag (cuda::drag) run through the
+//! launcher too (default: the state stays there and the host copy is refreshed
+//! only when asked for) or, with `CudaOptions::host_dem`, on the host with the
+//! CPU reference code (`particles::dem::Dem`, `particles::drag`): then the
+//! kernels read the host particles as `ParticleState` before each mapping and
+//! the reduced forces come back every step.
 //!
-//! The PSC kernels' arguments, `PscArgs` (kernels/params.h), are filled here for
-//! both engines ([`PscBuffers::args`]): with device addresses for the engine, and
-//! with host ones for the host-compiled kernels (cuda::host::HostPsc).
+//! The PSC kernels' arguments, `PscArgs` (kernels/params.h), are filled here
+//! ([`PscBuffers::args`]) with the launcher's addresses.
 use super::dem::GpuDem;
-use super::engine::{Ctx, CudaEngine, CudaOptions};
+use super::engine::{CudaEngine, CudaOptions};
+use super::launch::{arg, Kernel, Lane, Launcher};
 use super::Real;
 use crate::cpu::particle_states;
 use crate::engine::ParticleInit;
 use crate::params::{
     LbmParams, ParticleState, PscArgs, BOUNDARY_X_PERIODIC, FRACTION_EXACT, FRACTION_POLYGON,
-    FRACTION_POLYGON_SECTORS, FRACTION_SUPERSAMPLE, PSC_SLOTS,
+    FRACTION_POLYGON_SECTORS, FRACTION_SUPERSAMPLE, KERNEL_MAP_SOLID_FRACTION, KERNEL_PSC_CLEAR,
+    KERNEL_PSC_COLLIDE, KERNEL_PSC_FINALIZE, KERNEL_REDUCE_PARTICLE_FORCES,
+    KERNEL_STREAM_COLLIDE_PSC, PSC_SLOTS,
 };
 use crate::particles::dem::{Dem, Domain, Particles};
 use crate::particles::geometry::SolidFractionMethod;
 use crate::particles::ParticleModel;
 use anyhow::{bail, Result};
-use cudarc::driver::{
-    CudaSlice, CudaStream, DevicePtrMut, DeviceRepr, LaunchConfig, PushKernelArg, ValidAsZeroBits,
-};
-use std::sync::Arc;
+use cudarc::driver::LaunchConfig;
 
 const SLOTS: usize = PSC_SLOTS as usize;
 /// Capacity of the list of third and further particles reaching a cell.
@@ -75,64 +74,34 @@ pub(crate) fn kernel_method(
     })
 }
 
-/// Where the PSC kernels' buffers live: on the device (the engine's stream, cudarc
-/// slices) or in host memory (cuda::host::Host, vectors for the host-compiled
-/// kernels).
-pub trait Store {
-    type Buf<E>;
-    /// `len` zeros.
-    fn zeros<E: DeviceRepr + ValidAsZeroBits + Clone + Default>(
-        &self,
-        len: usize,
-        what: &str,
-    ) -> Result<Self::Buf<E>>;
-    /// The address the kernels get.
-    fn addr<E>(&self, b: &mut Self::Buf<E>) -> u64;
-}
-
-impl Store for Arc<CudaStream> {
-    type Buf<E> = CudaSlice<E>;
-    fn zeros<E: DeviceRepr + ValidAsZeroBits + Clone + Default>(
-        &self,
-        len: usize,
-        what: &str,
-    ) -> Result<CudaSlice<E>> {
-        self.alloc_zeros::<E>(len).cx(what)
-    }
-    fn addr<E>(&self, b: &mut CudaSlice<E>) -> u64 {
-        let (p, _sync) = b.device_ptr_mut(self);
-        p
-    }
-}
-
-/// The buffers of the PSC kernels (kernels/params.h `PscArgs`) in store `S`, with
-/// T the lattice precision.
-pub struct PscBuffers<S: Store, T> {
+/// The buffers of the PSC kernels (kernels/params.h `PscArgs`) of launcher `L`,
+/// with T the lattice precision.
+pub struct PscBuffers<L: Launcher, T: Real> {
     /// Particle states the mapping and the collision read (np).
-    pub state: S::Buf<ParticleState>,
+    pub state: L::Buf<ParticleState>,
     /// Each particle's box (x0, y0, width, height), written by the mapping.
-    pub bbox: S::Buf<[i32; 4]>,
-    pub raw_count: S::Buf<u32>,
-    pub raw_pid: S::Buf<u32>,
-    pub raw_eps: S::Buf<T>,
+    pub bbox: L::Buf<[i32; 4]>,
+    pub raw_count: L::Buf<u32>,
+    pub raw_pid: L::Buf<u32>,
+    pub raw_eps: L::Buf<T>,
     /// [0]: entries of the mapping being built; [1]: of the last finished one.
-    pub ovf_n: S::Buf<u32>,
-    pub ovf_cell: S::Buf<u32>,
-    pub ovf_pid: S::Buf<u32>,
-    pub ovf_eps: S::Buf<T>,
+    pub ovf_n: L::Buf<u32>,
+    pub ovf_cell: L::Buf<u32>,
+    pub ovf_pid: L::Buf<u32>,
+    pub ovf_eps: L::Buf<T>,
     /// Final slots (the CPU's `PscMap::count`, `pid`, `eps`).
-    pub count: S::Buf<u8>,
-    pub pid: S::Buf<u32>,
-    pub eps: S::Buf<T>,
-    pub slot_force: S::Buf<T>,
+    pub count: L::Buf<u8>,
+    pub pid: L::Buf<u32>,
+    pub eps: L::Buf<T>,
+    pub slot_force: L::Buf<T>,
     /// Per-particle force (2 np) and torque (np) after `reduce_particle_forces`.
-    pub force: S::Buf<f64>,
-    pub torque: S::Buf<f64>,
+    pub force: L::Buf<f64>,
+    pub torque: L::Buf<f64>,
 }
 
-impl<S: Store, T: Real> PscBuffers<S, T> {
+impl<L: Launcher, T: Real> PscBuffers<L, T> {
     /// Zeros for `np` particles on a lattice of `n` cells.
-    pub fn new(s: &S, n: usize, np: usize) -> Result<Self> {
+    pub fn new(s: &L, n: usize, np: usize) -> Result<Self> {
         let m = "PSC map";
         Ok(Self {
             state: s.zeros(np, "particles")?,
@@ -153,36 +122,35 @@ impl<S: Store, T: Real> PscBuffers<S, T> {
         })
     }
 
-    /// The PSC kernels' arguments: the addresses of these buffers in `s`, `np`
+    /// The PSC kernels' arguments: the addresses of these buffers, `np`
     /// particles on the lattice of `p`, the kernels' solid-fraction `method`
     /// ([`kernel_method`]) and whether the particles' x wraps. The per-particle
     /// sums go to `sums` (force, torque addresses: the device DEM's held
     /// hydrodynamic force) where given, else to `force` and `torque`.
     pub fn args(
-        &mut self,
-        s: &S,
+        &self,
+        s: &L,
         p: &LbmParams,
         np: usize,
         method: (i32, u32),
         periodic: bool,
         sums: Option<(u64, u64)>,
     ) -> PscArgs {
-        let (force, torque) =
-            sums.unwrap_or_else(|| (s.addr(&mut self.force), s.addr(&mut self.torque)));
+        let (force, torque) = sums.unwrap_or_else(|| (s.addr(&self.force), s.addr(&self.torque)));
         PscArgs {
-            state: s.addr(&mut self.state),
-            bbox: s.addr(&mut self.bbox),
-            raw_count: s.addr(&mut self.raw_count),
-            raw_pid: s.addr(&mut self.raw_pid),
-            raw_eps: s.addr(&mut self.raw_eps),
-            ovf_n: s.addr(&mut self.ovf_n),
-            ovf_cell: s.addr(&mut self.ovf_cell),
-            ovf_pid: s.addr(&mut self.ovf_pid),
-            ovf_eps: s.addr(&mut self.ovf_eps),
-            count: s.addr(&mut self.count),
-            pid: s.addr(&mut self.pid),
-            eps: s.addr(&mut self.eps),
-            slot_force: s.addr(&mut self.slot_force),
+            state: s.addr(&self.state),
+            bbox: s.addr(&self.bbox),
+            raw_count: s.addr(&self.raw_count),
+            raw_pid: s.addr(&self.raw_pid),
+            raw_eps: s.addr(&self.raw_eps),
+            ovf_n: s.addr(&self.ovf_n),
+            ovf_cell: s.addr(&self.ovf_cell),
+            ovf_pid: s.addr(&self.ovf_pid),
+            ovf_eps: s.addr(&self.ovf_eps),
+            count: s.addr(&self.count),
+            pid: s.addr(&self.pid),
+            eps: s.addr(&self.eps),
+            slot_force: s.addr(&self.slot_force),
             force,
             torque,
             np: np as i32,
@@ -196,16 +164,27 @@ impl<S: Store, T: Real> PscBuffers<S, T> {
     }
 }
 
-pub(crate) struct GpuParticles<T: Real> {
+/// The slots of a mapping (`CudaEngine::psc_slots`): per cell the number of
+/// particles (at most PSC_SLOTS), their indices and solid fractions, and the
+/// entries of third and further particles (the overflow list).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PscSlots {
+    pub count: Vec<u8>,
+    pub pid: Vec<u32>,
+    pub eps: Vec<f64>,
+    pub overflow_entries: usize,
+}
+
+pub(crate) struct GpuParticles<T: Real, L: Launcher> {
     pub particles: Particles,
     pub model: ParticleModel,
     pub dem: Dem,
     pub frozen_u: Option<Vec<f64>>,
     pub frozen_rho: Option<Vec<f64>>,
     states: Vec<ParticleState>,
-    /// The PSC buffers on the device.
-    pub(super) b: PscBuffers<Arc<CudaStream>, T>,
-    /// The PSC kernels' arguments (device addresses of `b`, or of the GPU DEM's
+    /// The PSC buffers.
+    pub(super) b: PscBuffers<L, T>,
+    /// The PSC kernels' arguments (the addresses of `b`, or of the kernel DEM's
     /// hydrodynamic force for the sums).
     args: PscArgs,
     /// Threads per block of the per-particle kernels (`part_threads`).
@@ -214,15 +193,15 @@ pub(crate) struct GpuParticles<T: Real> {
     /// The raw slots are all clear (reduce_particle_forces cleared them after the
     /// last mapping, or none was done): the next mapping needs no psc_clear.
     raw_clean: bool,
-    /// The DEM on the device (None: on the host).
-    pub(super) gpu: Option<GpuDem>,
+    /// The DEM of the kernels (None: the CPU's, `CudaOptions::host_dem`).
+    pub(super) gpu: Option<GpuDem<L>>,
     /// The host copy of the particles is older than the device state.
     pub(super) host_stale: bool,
     /// CudaOptions::fused_psc.
     fused: bool,
 }
 
-impl<T: Real> GpuParticles<T> {
+impl<T: Real, L: Launcher> GpuParticles<T, L> {
     pub fn bytes_needed(n: usize, np: usize) -> usize {
         let t = std::mem::size_of::<T>();
         n * (4 + 4 * SLOTS + t * SLOTS + 1 + 4 * SLOTS + t * SLOTS + 3 * t * SLOTS)
@@ -230,13 +209,7 @@ impl<T: Real> GpuParticles<T> {
             + np.max(1) * (48 + 16 + 24)
     }
 
-    pub fn new(
-        stream: &Arc<CudaStream>,
-        pi: ParticleInit,
-        n: usize,
-        p: LbmParams,
-        opts: CudaOptions,
-    ) -> Result<Self> {
+    pub fn new(l: &L, pi: ParticleInit, n: usize, p: LbmParams, opts: CudaOptions) -> Result<Self> {
         let method = kernel_method(pi.model.method, opts.polygon_mirror)?;
         let np = pi.particles.len().max(1);
         let threads = part_threads(&pi.particles);
@@ -244,7 +217,7 @@ impl<T: Real> GpuParticles<T> {
         if !pi.dem_history.is_empty() {
             dem.set_history(&pi.dem_history);
         }
-        let mut gpu = if opts.host_dem {
+        let gpu = if opts.host_dem {
             None
         } else {
             let d = Domain {
@@ -253,19 +226,19 @@ impl<T: Real> GpuParticles<T> {
                 periodic_x: pi.model.wrap_x,
             };
             let frozen = pi.frozen_u.as_deref().zip(pi.frozen_rho.as_deref());
-            Some(GpuDem::new(stream, &pi, &d, frozen, opts)?)
+            Some(GpuDem::new(l, &pi, &d, frozen, opts)?)
         };
         let mut states = Vec::with_capacity(np);
         particle_states(&pi.particles, &mut states);
         states.resize(np, ParticleState::default());
-        let mut b = PscBuffers::new(stream, n, np)?;
-        stream.memcpy_htod(&states, &mut b.state).cx("particles")?;
-        // the DEM on the device holds the hydrodynamic force the reduction writes
+        let mut b = PscBuffers::new(l, n, np)?;
+        l.write(Lane::Fluid, &states, &mut b.state, "particles")?;
+        // the kernels' DEM holds the hydrodynamic force the reduction writes
         let sums = gpu
-            .as_mut()
-            .map(|g| (stream.addr(&mut g.b.hforce), stream.addr(&mut g.b.htorque)));
+            .as_ref()
+            .map(|g| (l.addr(&g.b.hforce), l.addr(&g.b.htorque)));
         let periodic = p.boundary_x == BOUNDARY_X_PERIODIC;
-        let args = b.args(stream, &p, pi.particles.len(), method, periodic, sums);
+        let args = b.args(l, &p, pi.particles.len(), method, periodic, sums);
         Ok(Self {
             states,
             b,
@@ -284,10 +257,10 @@ impl<T: Real> GpuParticles<T> {
         })
     }
 
-    /// Reports a GPU DEM failure (pair-list overflow) noticed on the device.
-    pub fn check(&self, stream: &Arc<CudaStream>) -> Result<()> {
+    /// Reports a kernel DEM failure (pair-list overflow).
+    pub fn check(&self, l: &L) -> Result<()> {
         match &self.gpu {
-            Some(g) => g.check(stream),
+            Some(g) => g.check(l),
             None => Ok(()),
         }
     }
@@ -301,13 +274,13 @@ fn per_particle(np: usize, threads: u32) -> LaunchConfig {
     }
 }
 
-impl<T: Real> CudaEngine<T> {
+impl<T: Real, L: Launcher> CudaEngine<T, L> {
     /// `psc_clear`, `map_solid_fraction`, `psc_finalize` kernels.
     pub(crate) fn map_solid_fraction_impl(&mut self) -> Result<()> {
         if self.parts.is_none() {
             return Ok(());
         }
-        // psc_collide (fluid stream) reads the mapping and the states this rewrites
+        // psc_collide (fluid lane) reads the mapping and the states this rewrites
         self.particles_wait_psc()?;
         let cp = self.parts.as_mut().expect("particles");
         let np = cp.particles.len();
@@ -315,41 +288,31 @@ impl<T: Real> CudaEngine<T> {
             cp.mapped = true;
             return Ok(());
         }
+        let l = &self.l;
         if cp.gpu.is_none() {
             particle_states(&cp.particles, &mut cp.states);
-            self.pstream
-                .memcpy_htod(&cp.states, &mut cp.b.state)
-                .cx("uploading particle states")?;
+            l.write(
+                Lane::Particles,
+                &cp.states,
+                &mut cp.b.state,
+                "uploading particle states",
+            )?;
         }
         let cfg = per_particle(np, cp.threads);
-        let a = &cp.args;
+        let a = cp.args;
+        let run = |id| {
+            // SAFETY: (PscArgs), the addresses of cp.b (and of the DEM's forces)
+            unsafe { l.launch(Lane::Particles, Kernel::of::<T>(id), cfg, &mut [arg(&a)]) }
+        };
         if !cp.raw_clean {
             // no reduce_particle_forces since the last mapping cleared the raw slots
-            unsafe {
-                self.pstream
-                    .launch_builder(&self.k.psc_clear)
-                    .arg(a)
-                    .launch(cfg)
-            }
-            .cx("launching psc_clear")?;
+            run(KERNEL_PSC_CLEAR)?;
         }
         cp.raw_clean = false;
-        unsafe {
-            self.pstream
-                .launch_builder(&self.k.map_solid_fraction)
-                .arg(a)
-                .launch(cfg)
-        }
-        .cx("launching map_solid_fraction")?;
-        unsafe {
-            self.pstream
-                .launch_builder(&self.k.psc_finalize)
-                .arg(a)
-                .launch(cfg)
-        }
-        .cx("launching psc_finalize")?;
+        run(KERNEL_MAP_SOLID_FRACTION)?;
+        run(KERNEL_PSC_FINALIZE)?;
         cp.mapped = true;
-        self.launched("map_solid_fraction")
+        Ok(())
     }
 
     /// `psc_collide` kernel (after `stream_collide`, before the swap).
@@ -363,23 +326,22 @@ impl<T: Real> CudaEngine<T> {
         {
             return Ok(());
         }
-        // the mapping of this step (particle stream)
+        // the mapping of this step (particle lane)
         self.fluid_wait_particles()?;
         self.psc_unseen = true;
         let cp = self.parts.as_ref().expect("particles");
+        let (f, g) = (self.l.addr(&self.f), self.l.addr(&self.f_next));
+        // SAFETY: (LbmParams, f, g of 9 n, PscArgs)
         unsafe {
-            self.stream
-                .launch_builder(&self.k.psc_collide)
-                .arg(&p)
-                .arg(&self.f)
-                .arg(&mut self.f_next)
-                .arg(&cp.args)
-                .launch(per_particle(cp.particles.len(), cp.threads))
+            self.l.launch(
+                Lane::Fluid,
+                Kernel::of::<T>(KERNEL_PSC_COLLIDE),
+                per_particle(cp.particles.len(), cp.threads),
+                &mut [arg(&p), arg(&f), arg(&g), arg(&cp.args)],
+            )
         }
-        .cx("launching psc_collide")?;
         // rho and u of the covered cells: stream_collide wrote them from the same
         // pull, as the CPU engine rewrites them.
-        self.launched("psc_collide")
     }
 
     /// `stream_collide_psc` kernel (CudaOptions::fused_psc): the fluid step with
@@ -398,24 +360,23 @@ impl<T: Real> CudaEngine<T> {
         let mut p = self.params;
         p.write_macro = write_macro as i32;
         let cfg = self.fluid_grid();
-        // the mapping of this step (particle stream)
+        // the mapping of this step (particle lane)
         self.fluid_wait_particles()?;
         self.drag_pending = false;
         self.psc_unseen = true;
         let cp = self.parts.as_ref().expect("particles");
+        let l = &self.l;
+        let (f, g) = (l.addr(&self.f), l.addr(&self.f_next));
+        let (rho, u) = (l.addr(&self.rho), l.addr(&self.u));
+        // SAFETY: (LbmParams, f, g, rho, u as stream_collide, PscArgs)
         unsafe {
-            self.stream
-                .launch_builder(&self.k.stream_collide_psc)
-                .arg(&p)
-                .arg(&self.f)
-                .arg(&mut self.f_next)
-                .arg(&mut self.rho)
-                .arg(&mut self.u)
-                .arg(&cp.args)
-                .launch(cfg)
-        }
-        .cx("launching stream_collide_psc")?;
-        self.launched("stream_collide_psc")?;
+            l.launch(
+                Lane::Fluid,
+                Kernel::of::<T>(KERNEL_STREAM_COLLIDE_PSC),
+                cfg,
+                &mut [arg(&p), arg(&f), arg(&g), arg(&rho), arg(&u), arg(&cp.args)],
+            )
+        }?;
         Ok(true)
     }
 
@@ -432,25 +393,24 @@ impl<T: Real> CudaEngine<T> {
         self.particles_wait_psc()?;
         let cp = self.parts.as_mut().expect("particles");
         let np = cp.particles.len();
-        // into the GPU DEM's hydrodynamic force where there is one (PscArgs::force)
+        let l = &self.l;
+        // into the kernel DEM's hydrodynamic force where there is one (PscArgs::force)
+        // SAFETY: (PscArgs)
         unsafe {
-            self.pstream
-                .launch_builder(&self.k.reduce_particle_forces)
-                .arg(&cp.args)
-                .launch(per_particle(np, cp.threads))
-        }
-        .cx("launching reduce_particle_forces")?;
+            l.launch(
+                Lane::Particles,
+                Kernel::of::<T>(KERNEL_REDUCE_PARTICLE_FORCES),
+                per_particle(np, cp.threads),
+                &mut [arg(&cp.args)],
+            )
+        }?;
         cp.raw_clean = true;
         if cp.gpu.is_some() {
             cp.host_stale = true;
-            return self.launched("reduce_particle_forces");
+            return Ok(());
         }
-        let f: Vec<f64> = self.pstream.clone_dtoh(&cp.b.force).cx("particle forces")?;
-        let t: Vec<f64> = self
-            .pstream
-            .clone_dtoh(&cp.b.torque)
-            .cx("particle forces")?;
-        self.pstream.synchronize().cx("reduce_particle_forces")?;
+        let f: Vec<f64> = l.read(Lane::Particles, &cp.b.force, "particle forces")?;
+        let t: Vec<f64> = l.read(Lane::Particles, &cp.b.torque, "particle forces")?;
         for k in 0..np {
             cp.particles.force[k] = [f[2 * k], f[2 * k + 1]];
             cp.particles.torque[k] = t[k];
@@ -458,20 +418,51 @@ impl<T: Real> CudaEngine<T> {
         Ok(())
     }
 
+    /// The slots of the last mapping as the kernels left them (the CPU's
+    /// `cpu::psc::PscMap` count, pid and eps), None before a mapping.
+    pub fn psc_slots(&self) -> Result<Option<PscSlots>> {
+        let Some(cp) = self.parts.as_ref().filter(|cp| cp.mapped) else {
+            return Ok(None);
+        };
+        let (l, what) = (&self.l, "PSC slots");
+        let eps: Vec<T> = l.read(Lane::Particles, &cp.b.eps, what)?;
+        let ovf: Vec<u32> = l.read(Lane::Particles, &cp.b.ovf_n, what)?;
+        Ok(Some(PscSlots {
+            count: l.read(Lane::Particles, &cp.b.count, what)?,
+            pid: l.read(Lane::Particles, &cp.b.pid, what)?,
+            eps: eps.into_iter().map(Into::into).collect(),
+            // ovf_n[1]: the entries of the last mapping, published by psc_finalize
+            overflow_entries: ovf[1] as usize,
+        }))
+    }
+
+    /// The particle states the next mapping reads (written by the kernels' DEM,
+    /// or uploaded from the host particles at the mapping).
+    pub fn psc_states(&self) -> Result<Option<Vec<ParticleState>>> {
+        let Some(cp) = self.parts.as_ref() else {
+            return Ok(None);
+        };
+        let mut s = self
+            .l
+            .read(Lane::Particles, &cp.b.state, "particle states")?;
+        s.truncate(cp.particles.len());
+        Ok(Some(s))
+    }
+
     pub(crate) fn solid_fraction_impl(&mut self) -> Result<Vec<f64>> {
         let n = self.n;
-        let Some(cp) = self.parts.as_ref() else {
-            return Ok(vec![0.0; n]);
+        let slots = match self.psc_slots()? {
+            Some(s)
+                if !self
+                    .parts
+                    .as_ref()
+                    .is_some_and(|cp| cp.particles.is_empty()) =>
+            {
+                s
+            }
+            _ => return Ok(vec![0.0; n]),
         };
-        if !cp.mapped || cp.particles.is_empty() {
-            return Ok(vec![0.0; n]);
-        }
-        let count: Vec<u8> = self.pstream.clone_dtoh(&cp.b.count).cx("solid fraction")?;
-        let eps: Vec<T> = self.pstream.clone_dtoh(&cp.b.eps).cx("solid fraction")?;
-        let ovf: Vec<u32> = self.pstream.clone_dtoh(&cp.b.ovf_n).cx("solid fraction")?;
-        self.pstream.synchronize().cx("solid fraction")?;
-        // ovf_n[1]: the entries of the last mapping, published by psc_finalize
-        let entries = ovf[1] as usize;
+        let entries = slots.overflow_entries;
         if entries > OVERFLOW_CAP {
             bail!(
                 "{entries} cells were reached by a third particle, more than the CUDA engine's list holds ({OVERFLOW_CAP}): \
@@ -480,8 +471,8 @@ impl<T: Real> CudaEngine<T> {
         }
         Ok((0..n)
             .map(|c| {
-                (0..count[c] as usize)
-                    .map(|s| eps[c * SLOTS + s].into())
+                (0..slots.count[c] as usize)
+                    .map(|s| slots.eps[c * SLOTS + s])
                     .sum::<f64>()
                     .min(1.0)
             })
@@ -494,7 +485,7 @@ impl<T: Real> CudaEngine<T> {
         };
         if cp.host_stale {
             if let Some(g) = &cp.gpu {
-                g.download(&self.pstream, &mut cp.particles)?;
+                g.download(&self.l, &mut cp.particles)?;
             }
             cp.host_stale = false;
         }

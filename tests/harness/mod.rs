@@ -60,6 +60,7 @@ pub fn run(
 }
 
 /// `tests![req => [a, b, c], ...]`: the `Test` list of functions `a`, `b`, `c`.
+#[allow(unused_macros)]
 macro_rules! tests {
     ($($req:literal => [$($f:ident),* $(,)?]),* $(,)?) => {
         vec![$($((stringify!($f), $req, $f as fn())),*),*]

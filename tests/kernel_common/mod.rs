@@ -1,5 +1,5 @@
 //! Helpers shared by the kernel-against-CPU tests (tests/cuda_parity.rs on the
-//! card, tests/host_kernels.rs with the kernels compiled for the CPU): lattice
+//! card, tests/host_parity.rs with the kernels compiled for the CPU): lattice
 //! parameters of every boundary kind, random near-equilibrium populations, the
 //! particle set with every mapping situation, the error measures.
 #![allow(dead_code)]
@@ -216,17 +216,6 @@ pub fn slip_params() -> Vec<LbmParams> {
         }
     }
     v
-}
-
-/// One stream_collide of the host kernel in precision T: (f, rho, u) as f64.
-pub fn kernel_step<T: psc_lbm::cuda::host::HostReal>(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
-    let n = (p.nx * p.ny) as usize;
-    let fs: Vec<T> = psc_lbm::cuda::store(f);
-    let mut g = vec![T::default(); Q * n];
-    let (mut rho, mut u) = (vec![T::default(); n], vec![T::default(); 2 * n]);
-    psc_lbm::cuda::host::stream_collide(p, &fs, &mut g, &mut rho, &mut u).unwrap();
-    let wide = |v: Vec<T>| -> Vec<f64> { v.into_iter().map(Into::into).collect() };
-    [psc_lbm::cuda::unstore::<T>(wide(g)), wide(rho), wide(u)]
 }
 
 /// One stream_collide of the CPU reference: (f, rho, u).

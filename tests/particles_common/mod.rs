@@ -1,6 +1,6 @@
 //! Shared driver of the particle validation tests (tests/particles_*.rs): a case
 //! from TOML text, an engine (the CPU reference, or the CUDA engine for
-//! tests/cuda_parity.rs), and one step exactly as `sim::run` strings the engine
+//! tests/parity, on a card or its host launcher), and one step exactly as `sim::run` strings the engine
 //! methods together (map_solid_fraction -> stream_collide (with psc_collide) ->
 //! reduce_particle_forces or drag_force -> dem_step), without the output.
 //! Particles are inserted at step 0 (`insert_after` is not used here).
@@ -28,6 +28,8 @@ pub enum Backend {
     Cpu,
     /// The CUDA engine on device 0 in this precision ("f32" or "f64").
     Cuda(&'static str),
+    /// The CUDA engine on its host launcher (the host-compiled kernels).
+    Host(&'static str),
 }
 
 pub struct Sim {
@@ -63,6 +65,10 @@ impl Sim {
             Backend::Cpu => Box::new(CpuEngine::new(init).expect("engine")),
             Backend::Cuda(precision) => {
                 psc_lbm::cuda::open(init, 0, precision).expect("CUDA engine")
+            }
+            Backend::Host(precision) => {
+                psc_lbm::cuda::open_on::<psc_lbm::cuda::Host>(init, 0, precision)
+                    .expect("CUDA engine on the host launcher")
             }
         };
         Self {

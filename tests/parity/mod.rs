@@ -1,0 +1,1469 @@
+//! The parity tests of the CUDA engine against the CPU reference (docs/DESIGN.md),
+//! one body for both launchers (src/cuda/launch.rs): tests/cuda_parity.rs runs
+//! them on a card, tests/host_parity.rs with the host-compiled kernels on any
+//! machine. On random valid input: each kernel alone (f32 vs the f64 CPU:
+//! relative L2 < 1e-5; f64 vs CPU: < 1e-12), every boundary kind and both
+//! collision operators; whole runs; determinism; Poiseuille; restart bit for
+//! bit; PSC mapping slot for slot, collision and force reduction; the DEM and
+//! the drag; two- and four-way particle runs; the particle validation checks.
+//!
+//! Where the two launchers differ, the bound is the card's, and the host's is
+//! tighter where it has a reason: the host compiles without FMA contraction
+//! (build.rs), so in f64 it repeats the CPU's operations exactly and differs
+//! from it by round-off of a few operations, not of contracted ones ([`tol`]).
+//!
+//! The including binary defines `L` (the launcher), `HOST` (whether it is the
+//! host one) and `backend` (the particles_common backend of a precision).
+#![allow(dead_code)]
+use super::{backend, HOST, L};
+use crate::kernel_common::*;
+use crate::particles_common::{collision, cylinder, momentum};
+use psc_lbm::case::{Coupling, DragLaw};
+use psc_lbm::cpu::{self, CpuEngine};
+use psc_lbm::cuda::{self, CudaEngine, CudaOptions, Real};
+use psc_lbm::engine::{Engine, EngineInit, ParticleInit};
+use psc_lbm::lattice::{feq, Q};
+use psc_lbm::params::*;
+use psc_lbm::particles::geometry::SolidFractionMethod;
+use psc_lbm::sim::{self, Ending, Prepared, RunOptions};
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+
+/// One test at a time (they share the device and print tables).
+static LOCK: Mutex<()> = Mutex::new(());
+
+fn gpu() -> std::sync::MutexGuard<'static, ()> {
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The bound of a check: the card's, or on the host launcher the host's.
+pub fn tol(card: f64, host: f64) -> f64 {
+    if HOST {
+        host
+    } else {
+        card
+    }
+}
+
+fn init(p: LbmParams, f: Vec<f64>, particles: Option<ParticleInit>) -> EngineInit {
+    EngineInit {
+        params: p,
+        f,
+        particles,
+    }
+}
+
+/// One stream_collide step with macro output on GPU (precision T) and CPU.
+fn one_step<T: Real>(p: LbmParams, f: &[f64]) -> [f64; 3] {
+    let n = (p.nx * p.ny) as usize;
+    let mut cpu = CpuEngine::new(init(p, f.to_vec(), None)).unwrap();
+    let mut gpu = CudaEngine::<T, L>::new(init(p, f.to_vec(), None), 0).unwrap();
+    cpu.stream_collide(true).unwrap();
+    gpu.stream_collide(true).unwrap();
+    let (rc, uc) = cpu.macro_fields().unwrap();
+    let (rg, ug) = gpu.macro_fields().unwrap();
+    assert_eq!(rg.len(), n);
+    // the probe gather reads exactly the values of the fields, on both engines
+    let cells: Vec<u64> = [0, 1, p.nx as usize, n / 2, n - 2, n - 1]
+        .iter()
+        .map(|&c| c as u64)
+        .collect();
+    for (e, (r, u)) in [
+        (&mut gpu as &mut dyn Engine, (&rg, &ug)),
+        (&mut cpu as &mut dyn Engine, (&rc, &uc)),
+    ] {
+        let s = e.sample(&cells).unwrap();
+        for (k, &c) in cells.iter().enumerate() {
+            let c = c as usize;
+            assert_eq!(s[k], [r[c], u[2 * c], u[2 * c + 1]], "sample of cell {c}");
+        }
+    }
+    [
+        rel_l2(&gpu.f().unwrap(), &cpu.f().unwrap()),
+        rel_l2(&rg, &rc),
+        rel_l2(&ug, &uc),
+    ]
+}
+
+/// Every boundary kind, both operators, with and without the body force, both
+/// inlet profiles, on a lattice of odd sizes: one step of f, rho and u.
+pub fn stream_collide_matches_cpu_every_boundary_and_operator() {
+    let _g = gpu();
+    // 37 x 23: not a multiple of any block size; corners, walls, inlet, outlet.
+    let (nx, ny) = (37, 23);
+    let f = random_f((nx * ny) as usize, 7);
+    let (mut w32, mut w64) = (0.0f64, 0.0f64);
+    let (t32, t64) = (tol(1e-5, 2e-6), tol(1e-12, 1e-14));
+    for collision in [COLLISION_BGK, COLLISION_TRT] {
+        for bx in [BOUNDARY_X_PERIODIC, BOUNDARY_X_INLET_OUTLET] {
+            for by in [BOUNDARY_Y_PERIODIC, BOUNDARY_Y_WALLS] {
+                for force in [false, true] {
+                    for profile in [INLET_UNIFORM, INLET_PARABOLIC] {
+                        let mut p = params(nx, ny, collision, bx, by, force);
+                        p.inlet_profile = profile;
+                        let e32 = one_step::<f32>(p, &f);
+                        let e64 = one_step::<f64>(p, &f);
+                        eprintln!(
+                            "collision {collision} bx {bx} by {by} force {force} inlet {profile}: f32 (f, rho, u) {}, f64 {}",
+                            sci(&e32),
+                            sci(&e64)
+                        );
+                        for e in e32 {
+                            assert!(e < t32, "f32: {e32:?}");
+                            w32 = w32.max(e);
+                        }
+                        for e in e64 {
+                            assert!(e < t64, "f64: {e64:?}");
+                            w64 = w64.max(e);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("stream_collide one step: worst relative L2 f32 {w32:.2e}, f64 {w64:.2e}");
+}
+
+/// A channel (Zou-He inlet and outlet, walls) run for 3000 steps from rest,
+/// against the CPU reference: f64 stays at round-off; the f32 drift is printed
+/// with its size and bounded; no cell is flagged unstable.
+pub fn a_channel_run_from_rest_follows_cpu() {
+    let _g = gpu();
+    let mut p = params(
+        120,
+        30,
+        COLLISION_BGK,
+        BOUNDARY_X_INLET_OUTLET,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    p.u_wall_bottom = 0.0;
+    p.u_wall_top = 0.0;
+    p.u_inlet = 0.05;
+    let n = (p.nx * p.ny) as usize;
+    let mut f0 = vec![0.0; Q * n];
+    for c in 0..n {
+        for i in 0..Q {
+            f0[i * n + c] = feq(i, 1.0, 0.0, 0.0);
+        }
+    }
+    let steps = 3000;
+    let mut cpu = CpuEngine::new(init(p, f0.clone(), None)).unwrap();
+    let mut k64 = CudaEngine::<f64, L>::new(init(p, f0.clone(), None), 0).unwrap();
+    let mut k32 = CudaEngine::<f32, L>::new(init(p, f0, None), 0).unwrap();
+    for e in [&mut cpu as &mut dyn Engine, &mut k64, &mut k32] {
+        run_steps(e, steps);
+    }
+    assert!(k32.check_stability([0.5, 2.0]).unwrap().is_none());
+    let fc = cpu.f().unwrap();
+    let e64 = rel_l2(&k64.f().unwrap(), &fc);
+    let f32w = k32.f().unwrap();
+    let e32 = rel_l2(&f32w, &fc);
+    // velocity at the centre of the outlet half, as the probes read it
+    let c = (p.ny as usize / 2) * p.nx as usize + 3 * p.nx as usize / 4;
+    let (_, uc, _) = cpu::fluid::macroscopic(&p, &std::array::from_fn(|i| fc[i * n + c]));
+    let (_, uk, _) = cpu::fluid::macroscopic(&p, &std::array::from_fn(|i| f32w[i * n + c]));
+    eprintln!(
+        "channel 120 x 30, {steps} steps: relative L2 of f, f64 {e64:.1e}, f32 {e32:.1e}; \
+         centre u {uc:.7} (CPU) vs {uk:.7} (f32, {:+.1e} relative)",
+        uk / uc - 1.0
+    );
+    // f64: 3000 steps of round-off at 1e-16 a step, accumulated at worst linearly
+    assert!(e64 < 1e-12, "f64 drifts from the CPU: {e64:e}");
+    // f32: a few ulp (6e-8) a step, damped by the viscous decay of errors
+    assert!(e32 < 1e-5, "f32 drifts from the CPU: {e32:e}");
+}
+
+/// The absorbing layer (kernels/fluid.cu `absorb`): its increment to the
+/// populations of the last columns equals the CPU's, for both inlet profiles
+/// and a reference density gradient. The increment is one step with the layer
+/// minus the same step without (the rest of the step cancels exactly: the same
+/// operations on the same input). It is sigma times deviations of order 0.01,
+/// so in f32 it carries the rounding of the stored populations, ~1e-9,
+/// relative to ~1e-4: < 1e-3; f64 < 1e-13 (1e-10 on a card, FMA in the step
+/// it is taken from).
+pub fn absorb_matches_cpu() {
+    let _g = gpu();
+    let (nx, ny) = (41, 13);
+    let f = random_f((nx * ny) as usize, 11);
+    let n = (nx * ny) as usize;
+    for profile in [INLET_UNIFORM, INLET_PARABOLIC] {
+        let mut p = params(
+            nx,
+            ny,
+            COLLISION_BGK,
+            BOUNDARY_X_INLET_OUTLET,
+            BOUNDARY_Y_WALLS,
+            false,
+        );
+        p.inlet_profile = profile;
+        let mut layer = p;
+        layer.absorb_cells = 9;
+        layer.absorb_strength = 0.3;
+        layer.absorb_drho_dx = -2e-4;
+        let stepped = |mut e: Box<dyn Engine>| -> Vec<f64> {
+            e.stream_collide(false).unwrap();
+            e.f().unwrap()
+        };
+        let diff = |mk: &dyn Fn(LbmParams) -> Box<dyn Engine>| -> Vec<f64> {
+            let (a, b) = (stepped(mk(layer)), stepped(mk(p)));
+            a.iter().zip(&b).map(|(x, y)| x - y).collect()
+        };
+        let dc = diff(&|q| Box::new(CpuEngine::new(init(q, f.clone(), None)).unwrap()));
+        for (k, d) in dc.iter().enumerate() {
+            let x = (k % n) % nx as usize;
+            assert!(
+                x >= (nx - 9) as usize || *d == 0.0,
+                "cell {k} outside the layer moved"
+            );
+        }
+        assert!(dc.iter().any(|&d| d != 0.0), "the layer must act");
+        let d64 =
+            diff(&|q| Box::new(CudaEngine::<f64, L>::new(init(q, f.clone(), None), 0).unwrap()));
+        let d32 =
+            diff(&|q| Box::new(CudaEngine::<f32, L>::new(init(q, f.clone(), None), 0).unwrap()));
+        let (e64, e32) = (rel_l2(&d64, &dc), rel_l2(&d32, &dc));
+        eprintln!("absorb, inlet profile {profile}: relative L2 of the increment f64 {e64:.1e}, f32 {e32:.1e}");
+        assert!(e64 < tol(1e-10, 1e-13), "f64 {e64}");
+        assert!(e32 < 1e-3, "f32 {e32}");
+    }
+}
+
+/// `fill_equilibrium` writes feq(1, u_inlet(y), 0) (f64 to the last bit, f32
+/// to the rounding of values near 0.1); `check_stability` finds the first bad
+/// cell, whichever kind of bad it is (a density out of range, a NaN velocity).
+pub fn fill_equilibrium_and_check_stability() {
+    let _g = gpu();
+    let p = params(
+        29,
+        17,
+        COLLISION_BGK,
+        BOUNDARY_X_INLET_OUTLET,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    let n = (p.nx * p.ny) as usize;
+    let want: Vec<f64> = (0..Q * n)
+        .map(|k| {
+            let c = k % n;
+            feq(
+                k / n,
+                1.0,
+                cpu::fluid::inlet_velocity(&p, c / p.nx as usize),
+                0.0,
+            )
+        })
+        .collect();
+    let f64s = CudaEngine::<f64, L>::new_filled(p, 0).unwrap().f().unwrap();
+    let e64 = max_abs(&f64s, &want);
+    assert!(
+        e64 < 1e-16,
+        "fill_equilibrium f64: largest difference {e64:e}"
+    );
+    let f32s = CudaEngine::<f32, L>::new_filled(p, 0).unwrap().f().unwrap();
+    let e32 = max_abs(&f32s, &want);
+    assert!(
+        e32 < 1e-8,
+        "fill_equilibrium f32: largest difference {e32:e}"
+    );
+    // rest populations changed at cells 200 (density 2.5) and 300 (NaN): the
+    // rest population does not stream, so after one step rho there is
+    // 1 + the change (collision keeps the mass of a cell)
+    let mut q = params(
+        29,
+        17,
+        COLLISION_BGK,
+        BOUNDARY_X_PERIODIC,
+        BOUNDARY_Y_PERIODIC,
+        false,
+    );
+    q.u_wall_bottom = 0.0;
+    q.u_wall_top = 0.0;
+    let rest: Vec<f64> = (0..Q * n).map(|k| feq(k / n, 1.0, 0.01, 0.0)).collect();
+    let first_bad = |bad: &[(usize, f64)]| -> Vec<Option<usize>> {
+        let mut f = rest.clone();
+        for &(c, v) in bad {
+            f[c] += v;
+        }
+        let mut es: Vec<Box<dyn Engine>> = vec![
+            Box::new(CpuEngine::new(init(q, f.clone(), None)).unwrap()),
+            Box::new(CudaEngine::<f64, L>::new(init(q, f.clone(), None), 0).unwrap()),
+            Box::new(CudaEngine::<f32, L>::new(init(q, f, None), 0).unwrap()),
+        ];
+        es.iter_mut()
+            .map(|e| {
+                e.stream_collide(true).unwrap();
+                e.check_stability([0.5, 2.0]).unwrap().map(|u| u.cell)
+            })
+            .collect()
+    };
+    assert_eq!(first_bad(&[]), vec![None; 3]);
+    assert_eq!(
+        first_bad(&[(200, 1.5), (300, f64::NAN)]),
+        vec![Some(200); 3]
+    );
+    assert_eq!(first_bad(&[(300, f64::NAN)]), vec![Some(300); 3]);
+    eprintln!(
+        "fill_equilibrium: f64 {e64:.1e}, f32 {e32:.1e}; check_stability finds cells 200 and 300"
+    );
+}
+
+/// The same on a lattice wider than a block and with the uniform inlet.
+pub fn stream_collide_matches_cpu_on_a_larger_lattice() {
+    let _g = gpu();
+    let (nx, ny) = (301, 77);
+    let f = random_f((nx * ny) as usize, 11);
+    let mut p = params(
+        nx,
+        ny,
+        COLLISION_BGK,
+        BOUNDARY_X_INLET_OUTLET,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    p.inlet_profile = INLET_UNIFORM;
+    for streaming in [false, true] {
+        for block in [32, 64, 128, 256] {
+            let run = |prec: &str| -> [f64; 3] {
+                let i = init(p, f.clone(), None);
+                let mut cpu = CpuEngine::new(i.clone()).unwrap();
+                let mut g: Box<dyn Engine> = if prec == "f64" {
+                    let mut e = CudaEngine::<f64, L>::new(i, 0).unwrap();
+                    e.set_block(block);
+                    e.set_streaming(streaming);
+                    Box::new(e)
+                } else {
+                    let mut e = CudaEngine::<f32, L>::new(i, 0).unwrap();
+                    e.set_block(block);
+                    e.set_streaming(streaming);
+                    Box::new(e)
+                };
+                cpu.stream_collide(true).unwrap();
+                g.stream_collide(true).unwrap();
+                let (rc, uc) = cpu.macro_fields().unwrap();
+                let (rg, ug) = g.macro_fields().unwrap();
+                [
+                    rel_l2(&g.f().unwrap(), &cpu.f().unwrap()),
+                    rel_l2(&rg, &rc),
+                    rel_l2(&ug, &uc),
+                ]
+            };
+            let (e32, e64) = (run("f32"), run("f64"));
+            eprintln!(
+                "301 x 77 uniform inlet, block {block}, streaming stores {streaming}: f32 {}, f64 {}",
+                sci(&e32),
+                sci(&e64)
+            );
+            assert!(e32.iter().all(|&e| e < 1e-5) && e64.iter().all(|&e| e < 1e-12));
+        }
+    }
+}
+
+fn case_text(extra_numerical: &str, steps: u64, precision: &str) -> String {
+    format!(
+        r#"
+title = "cuda parity channel"
+[physical]
+width = 1.0e-3
+length = 4.0e-3
+velocity = 1.377
+velocity_kind = "mean"
+reynolds = 91.1
+density = 1.205
+[numerical]
+cells_across = 50
+collision = "bgk"
+lattice_velocity = 0.05
+boundary_x = "inlet-outlet"
+boundary_y = "walls"
+inlet_profile = "parabolic"
+initial = "poiseuille"
+steps = {steps}
+precision = "{precision}"
+{extra_numerical}
+[output]
+every = 0
+"#
+    )
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("psc-lbm-cuda-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn prepared(text: &str, out: &str) -> Prepared {
+    let case = psc_lbm::case::Case::parse(text).unwrap();
+    Prepared::new(
+        case,
+        text.to_string(),
+        std::path::Path::new("cuda.toml"),
+        Some(tmp(out)),
+    )
+    .unwrap()
+}
+
+fn run_steps(e: &mut dyn Engine, steps: u64) {
+    for s in 0..steps {
+        e.stream_collide(s + 1 == steps).unwrap();
+    }
+}
+
+pub fn thousand_steps_of_the_channel_match_cpu() {
+    let _g = gpu();
+    // the third run with the absorbing layer (kernels/fluid.cu absorb)
+    for (collision, extra) in [("bgk", ""), ("trt", ""), ("bgk", "absorbing_layer = 40")] {
+        let tol32 = 1e-4;
+        let text = case_text(extra, 1000, "f32").replace(
+            "collision = \"bgk\"",
+            &format!("collision = \"{collision}\""),
+        );
+        let prep = prepared(&text, "thousand");
+        let (ini, _) = sim::start(&prep, None).unwrap();
+        let mut cpu = CpuEngine::new(ini.clone()).unwrap();
+        let mut g32 = CudaEngine::<f32, L>::new(ini.clone(), 0).unwrap();
+        let mut g64 = CudaEngine::<f64, L>::new(ini, 0).unwrap();
+        run_steps(&mut cpu, 1000);
+        run_steps(&mut g32, 1000);
+        run_steps(&mut g64, 1000);
+        let (rc, uc) = cpu.macro_fields().unwrap();
+        let fc = cpu.f().unwrap();
+        for (name, e, tol) in [
+            ("f32", &mut g32 as &mut dyn Engine, tol32),
+            ("f64", &mut g64, 1e-11),
+        ] {
+            let (r, u) = e.macro_fields().unwrap();
+            let errs = [
+                rel_l2(&e.f().unwrap(), &fc),
+                rel_l2(&r, &rc),
+                rel_l2(&u, &uc),
+            ];
+            eprintln!(
+                "{collision} {extra} 1000 steps 200x50 {name}: relative L2 (f, rho, u) {}",
+                sci(&errs)
+            );
+            assert!(errs.iter().all(|&x| x < tol), "{name}: {errs:?}");
+        }
+    }
+}
+
+pub fn two_gpu_runs_are_bit_identical() {
+    let _g = gpu();
+    let prep = prepared(&case_text("", 1000, "f32"), "determinism");
+    let (ini, _) = sim::start(&prep, None).unwrap();
+    let runs: Vec<Vec<f64>> = (0..2)
+        .map(|_| {
+            let mut g = CudaEngine::<f32, L>::new(ini.clone(), 0).unwrap();
+            run_steps(&mut g, 1000);
+            g.f().unwrap()
+        })
+        .collect();
+    assert!(runs[0]
+        .iter()
+        .zip(&runs[1])
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    eprintln!("determinism: two f32 runs of 1000 steps bit-identical");
+}
+
+/// Body-force Poiseuille flow between walls from rest, TRT (Lambda = 3/16 puts
+/// the half-way walls exactly): the steady GPU profile against the parabola.
+pub fn poiseuille_profile_on_the_gpu() {
+    let _g = gpu();
+    let text = r#"
+title = "poiseuille body force"
+[physical]
+width = 1.0e-3
+length = 2.5e-4
+velocity = 1.0
+velocity_kind = "mean"
+reynolds = 10.0
+[numerical]
+cells_across = 32
+collision = "trt"
+lattice_velocity = 0.05
+boundary_x = "periodic"
+boundary_y = "walls"
+drive = "body-force"
+initial = "rest"
+steps = 20000
+precision = "f32"
+[output]
+every = 0
+"#;
+    let prep = prepared(text, "poiseuille");
+    let (ini, _) = sim::start(&prep, None).unwrap();
+    let (nx, ny) = (prep.units.nx, prep.units.ny);
+    let umax = prep.units.u_max_lb;
+    for prec in ["f32", "f64"] {
+        let mut e = cuda::open_on::<L>(ini.clone(), 0, prec).unwrap();
+        run_steps(e.as_mut(), prep.units.steps);
+        let (_, u) = e.macro_fields().unwrap();
+        let h = ny as f64;
+        let x = nx / 2;
+        let got: Vec<f64> = (0..ny).map(|y| u[2 * (y * nx + x)]).collect();
+        let want: Vec<f64> = (0..ny)
+            .map(|y| {
+                let yc = y as f64 + 0.5;
+                umax * 4.0 * yc * (h - yc) / (h * h)
+            })
+            .collect();
+        let err = rel_l2(&got, &want);
+        eprintln!(
+            "poiseuille {nx}x{ny} TRT {prec}: relative L2 error of u(y) {err:.2e} (u_max {umax})"
+        );
+        assert!(err < 1e-3, "{prec}: {err}");
+    }
+}
+
+/// A run stopped at a step limit and restarted from its checkpoint ends with the
+/// same f as an uninterrupted run, bit for bit (f32 and f64).
+pub fn restart_on_the_gpu_is_bit_identical() {
+    let _g = gpu();
+    for prec in ["f32", "f64"] {
+        let stop = Arc::new(AtomicBool::new(false));
+        let text = case_text("check_every = 50", 1000, prec);
+        // uninterrupted
+        let prep = prepared(&text, &format!("restart-full-{prec}"));
+        let (ini, s0) = sim::start(&prep, None).unwrap();
+        let mut a = cuda::open_on::<L>(ini, 0, prec).unwrap();
+        let opts = RunOptions::default();
+        let rep = sim::run(&prep, a.as_mut(), s0, &opts, None, stop.clone()).unwrap();
+        assert_eq!(rep.ending, Ending::Done);
+        // stopped at 600, restarted
+        let prep2 = prepared(&text, &format!("restart-part-{prec}"));
+        let (ini, s0) = sim::start(&prep2, None).unwrap();
+        let mut b = cuda::open_on::<L>(ini, 0, prec).unwrap();
+        let opts = RunOptions {
+            steps: Some(600),
+            ..Default::default()
+        };
+        let rep = sim::run(&prep2, b.as_mut(), s0, &opts, None, stop.clone()).unwrap();
+        let Ending::StepLimit(ck) = rep.ending else {
+            panic!("expected a step limit, got {:?}", rep.ending)
+        };
+        drop(b);
+        let (ini, s1) = sim::start(&prep2, Some(&ck)).unwrap();
+        assert_eq!(s1, 600);
+        let mut c = cuda::open_on::<L>(ini, 0, prec).unwrap();
+        let opts = RunOptions {
+            restart: Some(ck),
+            ..Default::default()
+        };
+        let rep = sim::run(&prep2, c.as_mut(), s1, &opts, None, stop).unwrap();
+        assert_eq!(rep.ending, Ending::Done);
+        let (fa, fc) = (a.f().unwrap(), c.f().unwrap());
+        assert!(
+            fa.iter().zip(&fc).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{prec}: restart differs, relative L2 {:e}",
+            rel_l2(&fc, &fa)
+        );
+        eprintln!("restart {prec}: 0..600 + 600..1000 == 0..1000 bit for bit");
+    }
+}
+
+// ---- particles ----
+
+fn methods() -> [SolidFractionMethod; 3] {
+    [
+        SolidFractionMethod::Exact,
+        SolidFractionMethod::Polygon { sides: 32 },
+        SolidFractionMethod::Supersample { n: 8 },
+    ]
+}
+
+pub fn map_solid_fraction_matches_cpu() {
+    let _g = gpu();
+    let (nx, ny) = (90, 40);
+    let f = random_f(nx * ny, 3);
+    for bx in [BOUNDARY_X_PERIODIC, BOUNDARY_X_INLET_OUTLET] {
+        let p = params(
+            nx as i32,
+            ny as i32,
+            COLLISION_BGK,
+            bx,
+            BOUNDARY_Y_WALLS,
+            false,
+        );
+        let mut placed = disks();
+        if bx != BOUNDARY_X_PERIODIC {
+            placed[0].0[0] = 6.0;
+        }
+        // random disks too (overlaps allowed: cells with three candidates)
+        let mut r = Rng(17 + bx as u64);
+        for _ in 0..30 {
+            let rad = 0.7 + 7.0 * r.next();
+            let cx = if bx == BOUNDARY_X_PERIODIC {
+                nx as f64 * r.next()
+            } else {
+                rad + (nx as f64 - 2.0 * rad) * r.next()
+            };
+            placed.push(([cx, ny as f64 * r.next()], [0.0; 2], 0.0, rad));
+        }
+        let mut list: Vec<(SolidFractionMethod, bool)> =
+            methods().iter().map(|&m| (m, false)).collect();
+        for sides in [6, 32, 128] {
+            list.push((SolidFractionMethod::Polygon { sides }, true));
+            list.push((SolidFractionMethod::Polygon { sides }, false));
+        }
+        for (m, mirror) in list {
+            let opts = CudaOptions {
+                polygon_mirror: mirror,
+                ..CudaOptions::from_env()
+            };
+            let pi = particle_init(p, m, Coupling::TwoWay, &placed);
+            let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
+            let mut g64 =
+                CudaEngine::<f64, L>::new_with(init(p, f.clone(), Some(pi.clone())), 0, opts)
+                    .unwrap();
+            let mut g32 =
+                CudaEngine::<f32, L>::new_with(init(p, f.clone(), Some(pi)), 0, opts).unwrap();
+            // twice: the second mapping clears the first
+            for _ in 0..2 {
+                cpu.map_solid_fraction().unwrap();
+                g64.map_solid_fraction().unwrap();
+                g32.map_solid_fraction().unwrap();
+            }
+            let sc = cpu.solid_fraction().unwrap();
+            let (e64, e32) = (
+                max_abs(&g64.solid_fraction().unwrap(), &sc),
+                max_abs(&g32.solid_fraction().unwrap(), &sc),
+            );
+            eprintln!("map_solid_fraction {m:?} (CPU's polygon algorithm: {mirror}) bx {bx}: max |eps GPU - CPU| f64 {e64:.2e}, f32 {e32:.2e}; covered {}", sc.iter().filter(|&&e| e > 0.0).count());
+            assert!(e64 < 1e-12 && e32 < 1e-6, "{e64} {e32}");
+        }
+    }
+}
+
+/// The slots of each cell (count, particle, solid fraction) of the kernels'
+/// mapping (map_solid_fraction, psc_finalize) against cpu::psc's, for every
+/// method, with a disk across the periodic seam and cells that three disks
+/// reach (the overflow rule), mapped twice (the second clears the first), the
+/// second time after the disks moved.
+pub fn mapping_slots_match_cpu() {
+    let _g = gpu();
+    let (nx, ny) = (90, 40);
+    let p = params(
+        nx,
+        ny,
+        COLLISION_BGK,
+        BOUNDARY_X_PERIODIC,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    let n = (nx * ny) as usize;
+    // and three overlapping disks: many cells with three candidates
+    let mut placed = disks();
+    for x in [[40.0, 12.0], [42.0, 12.0], [41.0, 13.5]] {
+        placed.push((x, [0.37, -0.21], 0.0, 3.0));
+    }
+    for method in methods() {
+        for mirror in [false, true] {
+            let mut pi = particle_init(p, method, Coupling::TwoWay, &placed);
+            pi.dem.gravity = [0.0, 0.0];
+            let opts = CudaOptions {
+                polygon_mirror: mirror,
+                host_dem: true,
+                ..CudaOptions::from_env()
+            };
+            let f = random_f(n, 3);
+            let mut k = CudaEngine::<f64, L>::new_with(init(p, f, Some(pi)), 0, opts).unwrap();
+            for pass in 0..2 {
+                if pass == 1 {
+                    // moves the disks (the host DEM, no contacts)
+                    k.dem_step(false).unwrap();
+                }
+                k.map_solid_fraction().unwrap();
+                let mut states = Vec::new();
+                cpu::particle_states(&k.particles().unwrap().unwrap(), &mut states);
+                let mut cpu_map = cpu::psc::PscMap::new(n);
+                cpu::psc::map_solid_fraction(
+                    &mut cpu_map,
+                    &states,
+                    method,
+                    nx as usize,
+                    ny as usize,
+                    true,
+                );
+                let slots = k.psc_slots().unwrap().expect("mapped");
+                assert_eq!(slots.count, cpu_map.count, "{method:?}: slot counts differ");
+                let mut worst = 0.0f64;
+                for c in 0..n {
+                    for s in 0..cpu_map.count[c] as usize {
+                        let j = c * PSC_SLOTS as usize + s;
+                        assert_eq!(
+                            slots.pid[j], cpu_map.pid[j],
+                            "{method:?}: particle of cell {c} slot {s}"
+                        );
+                        worst = worst.max((slots.eps[j] - cpu_map.eps[j]).abs());
+                    }
+                }
+                // the sector-clipping polygon is the CPU's clipping to round-off
+                assert!(
+                    worst < tol(1e-12, 1e-13),
+                    "{method:?} mirror {mirror}: solid fractions differ by {worst:e}"
+                );
+                assert!(
+                    slots.overflow_entries > 0,
+                    "the test set must reach the overflow rule"
+                );
+                eprintln!(
+                    "{method:?} mirror {mirror} pass {pass}: slots equal, eps to {worst:.1e}; {} overflow entries, CPU {}",
+                    slots.overflow_entries, cpu_map.overflows
+                );
+            }
+        }
+    }
+}
+
+/// The polygon fraction of the kernels (Green's theorem over the edges of the
+/// sectors a cell spans, kernels/psc.cu polygon_cell_area) against the CPU's
+/// Sutherland-Hodgman clipping, over random disks: radii from 0.3 to 12 cells,
+/// 3 to 128 sides (6 and 10 have edges parallel to the cell sides), centres
+/// random, on cell corners and on cell centres. Tolerance 1e-13: the two
+/// algorithms sum different products of coordinates of order r, each exact to
+/// 2^-53 relative, so they agree to a few 1e-16 times r^2 (1e-12 on a card:
+/// FMA).
+pub fn polygon_fraction_matches_cpu_clipping_over_random_disks() {
+    let _g = gpu();
+    let (nx, ny) = (96, 64);
+    let p = params(
+        nx,
+        ny,
+        COLLISION_BGK,
+        BOUNDARY_X_PERIODIC,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    let n = (nx * ny) as usize;
+    let f = random_f(n, 5);
+    let mut rng = psc_lbm::particles::seed::SplitMix64(7);
+    let mut worst = 0.0f64;
+    let mut cells = 0usize;
+    let opts = CudaOptions {
+        host_dem: true,
+        ..CudaOptions::from_env()
+    };
+    for sides in [3u32, 4, 5, 6, 7, 8, 10, 12, 16, 31, 32, 64, 128] {
+        let method = SolidFractionMethod::Polygon { sides };
+        for trial in 0..6 {
+            let placed: Vec<([f64; 2], [f64; 2], f64, f64)> = (0..12)
+                .map(|_| {
+                    let r = 0.3 + 11.7 * rng.uniform().powi(2);
+                    let (mut x, mut y) = (
+                        nx as f64 * rng.uniform(),
+                        r + (ny as f64 - 2.0 * r) * rng.uniform(),
+                    );
+                    match trial % 3 {
+                        1 => (x, y) = (x.round(), y.round()),
+                        2 => (x, y) = (x.floor() + 0.5, y.floor() + 0.5),
+                        _ => {}
+                    }
+                    ([x, y], [0.0; 2], 0.0, r)
+                })
+                .collect();
+            let pi = particle_init(p, method, Coupling::TwoWay, &placed);
+            let mut states = Vec::new();
+            cpu::particle_states(&pi.particles, &mut states);
+            let mut k =
+                CudaEngine::<f64, L>::new_with(init(p, f.clone(), Some(pi)), 0, opts).unwrap();
+            k.map_solid_fraction().unwrap();
+            let slots = k.psc_slots().unwrap().expect("mapped");
+            let mut cpu_map = cpu::psc::PscMap::new(n);
+            cpu::psc::map_solid_fraction(
+                &mut cpu_map,
+                &states,
+                method,
+                nx as usize,
+                ny as usize,
+                true,
+            );
+            assert_eq!(
+                slots.count, cpu_map.count,
+                "{sides} sides: slot counts differ"
+            );
+            for c in 0..n {
+                for s in 0..cpu_map.count[c] as usize {
+                    let j = c * PSC_SLOTS as usize + s;
+                    assert_eq!(
+                        slots.pid[j], cpu_map.pid[j],
+                        "{sides} sides: cell {c} slot {s}"
+                    );
+                    worst = worst.max((slots.eps[j] - cpu_map.eps[j]).abs());
+                    cells += 1;
+                }
+            }
+        }
+    }
+    eprintln!("polygons: {cells} cell slots, largest difference {worst:e}");
+    assert!(cells > 50_000, "the test must reach many cells");
+    assert!(
+        worst < tol(1e-12, 1e-13),
+        "solid fractions differ by {worst:e}"
+    );
+}
+
+/// One step with particles: stream_collide + psc_collide, then the reduced force
+/// and torque on each particle.
+pub fn psc_collide_and_reduce_match_cpu() {
+    let _g = gpu();
+    let (nx, ny) = (90, 40);
+    let f = random_f(nx * ny, 5);
+    let mut worst = [0.0f64; 4];
+    for collision in [COLLISION_BGK, COLLISION_TRT] {
+        for (bx, force, weight, op) in [
+            (
+                BOUNDARY_X_PERIODIC,
+                true,
+                PSC_WEIGHT_NOBLE,
+                PSC_OPERATOR_NOBLE,
+            ),
+            (
+                BOUNDARY_X_INLET_OUTLET,
+                false,
+                PSC_WEIGHT_EPS,
+                PSC_OPERATOR_NOBLE,
+            ),
+            (
+                BOUNDARY_X_PERIODIC,
+                false,
+                PSC_WEIGHT_NOBLE,
+                PSC_OPERATOR_PRINTED,
+            ),
+        ] {
+            let mut p = params(nx as i32, ny as i32, collision, bx, BOUNDARY_Y_WALLS, force);
+            p.psc_weight = weight;
+            p.psc_operator = op;
+            let mut placed = disks();
+            if bx != BOUNDARY_X_PERIODIC {
+                placed[0].0[0] = 6.0;
+            }
+            let pi = particle_init(
+                p,
+                SolidFractionMethod::Polygon { sides: 32 },
+                Coupling::TwoWay,
+                &placed,
+            );
+            let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
+            // the two kernels (stream_collide, psc_collide) and the fused one
+            // (stream_collide_psc), each precision
+            let mut gs: Vec<(&str, Box<dyn Engine>)> = Vec::new();
+            for fused in [false, true] {
+                let opts = CudaOptions {
+                    fused_psc: fused,
+                    ..CudaOptions::from_env()
+                };
+                let i = || init(p, f.clone(), Some(pi.clone()));
+                gs.push((
+                    if fused { "f64 fused" } else { "f64" },
+                    Box::new(CudaEngine::<f64, L>::new_with(i(), 0, opts).unwrap()),
+                ));
+                gs.push((
+                    if fused { "f32 fused" } else { "f32" },
+                    Box::new(CudaEngine::<f32, L>::new_with(i(), 0, opts).unwrap()),
+                ));
+            }
+            let step = |e: &mut dyn Engine| {
+                e.map_solid_fraction().unwrap();
+                e.stream_collide(true).unwrap();
+                e.reduce_particle_forces().unwrap();
+            };
+            step(&mut cpu);
+            let pc = cpu.particles().unwrap().unwrap();
+            let fcpu: Vec<f64> = pc.force.iter().flatten().copied().collect();
+            let tcpu = pc.torque.clone();
+            let fc = cpu.f().unwrap();
+            for (name, g) in gs.iter_mut() {
+                step(g.as_mut());
+                let pg = g.particles().unwrap().unwrap();
+                let fg: Vec<f64> = pg.force.iter().flatten().copied().collect();
+                let ef = rel_l2(&g.f().unwrap(), &fc);
+                let eforce = rel_l2(&fg, &fcpu);
+                let etorque = rel_l2(&pg.torque, &tcpu);
+                eprintln!("psc step collision {collision} bx {bx} op {op} {name}: relative L2 f {ef:.2e}, force {eforce:.2e}, torque {etorque:.2e}");
+                if name.starts_with("f64") {
+                    let (tf, tforce) = (tol(1e-12, 1e-14), tol(1e-10, 1e-11));
+                    assert!(ef < tf && eforce < tforce && etorque < tforce, "{name}");
+                    worst[0] = worst[0].max(ef);
+                    worst[1] = worst[1].max(eforce.max(etorque));
+                } else {
+                    let tf = tol(1e-5, 2e-6);
+                    assert!(ef < tf && eforce < 1e-3 && etorque < 1e-3, "{name}");
+                    worst[2] = worst[2].max(ef);
+                    worst[3] = worst[3].max(eforce.max(etorque));
+                }
+            }
+        }
+    }
+    eprintln!(
+        "psc one step worst: f64 (f {:.1e}, forces {:.1e}), f32 (f {:.1e}, forces {:.1e})",
+        worst[0], worst[1], worst[2], worst[3]
+    );
+}
+
+/// The DEM on the host; the rest of the schedule as the environment says (so
+/// every test can be rerun with one stream and the one-block DEM:
+/// PSC_LBM_CUDA_ONE_STREAM=1 PSC_LBM_DEM_GRID=0).
+fn host_dem() -> CudaOptions {
+    CudaOptions {
+        host_dem: true,
+        ..CudaOptions::from_env()
+    }
+}
+
+/// The DEM on the device; the rest as [`host_dem`].
+fn gpu_dem() -> CudaOptions {
+    CudaOptions {
+        host_dem: false,
+        ..CudaOptions::from_env()
+    }
+}
+
+fn coupled_step(e: &mut dyn Engine, s: u64, steps: u64, coupling: Coupling) {
+    if coupling != Coupling::OneWay {
+        e.map_solid_fraction().unwrap();
+        e.stream_collide(s + 1 == steps).unwrap();
+        e.reduce_particle_forces().unwrap();
+    } else {
+        e.drag_force().unwrap();
+    }
+    e.dem_step(coupling == Coupling::FourWay).unwrap();
+}
+
+/// Short coupled runs: one-way (frozen flow, drag), two-way (walls only) and
+/// four-way (contacts), trajectories of the GPU engine (GPU DEM and host DEM)
+/// against the CPU's.
+pub fn coupled_runs_follow_the_cpu() {
+    let _g = gpu();
+    let (nx, ny) = (90, 40);
+    let mut p = params(
+        nx as i32,
+        ny as i32,
+        COLLISION_BGK,
+        BOUNDARY_X_PERIODIC,
+        BOUNDARY_Y_WALLS,
+        true,
+    );
+    p.u_wall_bottom = 0.0;
+    p.u_wall_top = 0.0;
+    let n = nx * ny;
+    let mut f = vec![0.0; Q * n];
+    let mut rho0 = vec![1.0; n];
+    let mut u0 = vec![0.0; 2 * n];
+    for c in 0..n {
+        let y = (c / nx) as f64 + 0.5;
+        let ux = 0.03 * 4.0 * y * (ny as f64 - y) / (ny * ny) as f64;
+        u0[2 * c] = ux;
+        rho0[c] = 1.0 + 1e-3 * ((c % nx) as f64 / nx as f64);
+        for i in 0..Q {
+            f[i * n + c] = feq(i, rho0[c], ux, 0.0);
+        }
+    }
+    for coupling in [Coupling::OneWay, Coupling::TwoWay, Coupling::FourWay] {
+        let mut pi = particle_init(
+            p,
+            SolidFractionMethod::Polygon { sides: 32 },
+            coupling,
+            &disks(),
+        );
+        if coupling == Coupling::OneWay {
+            pi.model.drag = DragLaw::SchillerNaumann;
+            pi.frozen_u = Some(u0.clone());
+            pi.frozen_rho = Some(rho0.clone());
+        }
+        let mk = |prec: &str, opts: CudaOptions| -> Box<dyn Engine> {
+            let i = init(p, f.clone(), Some(pi.clone()));
+            match prec {
+                "f64" => Box::new(CudaEngine::<f64, L>::new_with(i, 0, opts).unwrap()),
+                _ => Box::new(CudaEngine::<f32, L>::new_with(i, 0, opts).unwrap()),
+            }
+        };
+        let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
+        let fused = CudaOptions {
+            fused_psc: true,
+            ..gpu_dem()
+        };
+        let mut engines = [
+            ("f64 gpu-dem", mk("f64", gpu_dem()), 1e-8),
+            ("f64 host-dem", mk("f64", host_dem()), 1e-8),
+            ("f64 gpu-dem fused-psc", mk("f64", fused), 1e-8),
+            ("f32 gpu-dem", mk("f32", gpu_dem()), 1e-3),
+            ("f32 host-dem", mk("f32", host_dem()), 1e-3),
+            ("f32 gpu-dem fused-psc", mk("f32", fused), 1e-3),
+        ];
+        let steps = 300;
+        for s in 0..steps {
+            coupled_step(&mut cpu, s, steps, coupling);
+        }
+        let pc = cpu.particles().unwrap().unwrap();
+        for (name, e, tol) in engines.iter_mut() {
+            for s in 0..steps {
+                coupled_step(e.as_mut(), s, steps, coupling);
+            }
+            let pg = e.particles().unwrap().unwrap();
+            let d = max_dist(&pg.x, &pc.x);
+            let dv = max_dist(&pg.v, &pc.v);
+            let extra = if coupling == Coupling::OneWay {
+                String::new()
+            } else {
+                let (r, u) = e.macro_fields().unwrap();
+                let (rc, uc) = cpu.macro_fields().unwrap();
+                format!("; rho {:.1e}, u {:.1e}", rel_l2(&r, &rc), rel_l2(&u, &uc))
+            };
+            eprintln!("{coupling:?} {steps} steps {name}: max position difference {d:.2e} cells, velocity {dv:.2e}{extra}");
+            assert!(d < *tol, "{name}: {d}");
+        }
+        if coupling == Coupling::FourWay {
+            // the run did have contacts
+            let h = cpu.dem_history().unwrap();
+            eprintln!(
+                "four-way: {} pairs with tangential history at the end",
+                h[0]
+            );
+        }
+    }
+}
+
+/// The kernels' DEM alone against particles::dem::Dem (through the CPU
+/// engine): settling disks under gravity in a box with walls (and a periodic
+/// one), with the dashpot, tangential springs and held forces, over 200 steps
+/// with pair-list rebuilds: one block (staged in shared memory, or not) and the
+/// cooperative grid; the states the kernels write for the PSC; the tangential
+/// history (on the host launcher: equal to the CPU's to 1e-9); then a restart
+/// from the CPU's state and history, 100 steps more. Positions agree to 1e-9
+/// cells on the host launcher (the CPU's operations), 1e-6 on a card (FMA, and
+/// the chaotic growth of such differences over 200 steps).
+pub fn gpu_dem_matches_cpu_dem() {
+    let _g = gpu();
+    let (nx, ny) = (64, 48);
+    let t = tol(1e-6, 1e-9);
+    for periodic in [true, false] {
+        let p = params(
+            nx,
+            ny,
+            COLLISION_BGK,
+            if periodic {
+                BOUNDARY_X_PERIODIC
+            } else {
+                BOUNDARY_X_INLET_OUTLET
+            },
+            BOUNDARY_Y_WALLS,
+            false,
+        );
+        let pi = settling_disks(p);
+        let f = vec![0.0; Q * (nx * ny) as usize];
+        for (grid, stage) in [(false, true), (false, false), (true, false)] {
+            // per-particle arrays staged in shared memory (n <= 240) or not
+            let opts = CudaOptions {
+                dem_stage: stage,
+                dem_grid: Some(grid),
+                ..gpu_dem()
+            };
+            let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
+            let mut g =
+                CudaEngine::<f64, L>::new_with(init(p, f.clone(), Some(pi.clone())), 0, opts)
+                    .unwrap();
+            let steps = 200;
+            let mut worst: f64 = 0.0;
+            for s in 0..steps {
+                cpu.dem_step(true).unwrap();
+                g.dem_step(true).unwrap();
+                if s % 50 == 49 || s + 1 == steps {
+                    let (a, b) = (
+                        cpu.particles().unwrap().unwrap(),
+                        g.particles().unwrap().unwrap(),
+                    );
+                    worst = worst.max(max_dist(&a.x, &b.x));
+                }
+            }
+            let pc = cpu.particles().unwrap().unwrap();
+            // the kernel's states for the PSC are the positions it stepped
+            let st = g.psc_states().unwrap().expect("particles");
+            let ds = (0..pc.len())
+                .map(|i| ((st[i].x - pc.x[i][0]).abs()).max((st[i].y - pc.x[i][1]).abs()))
+                .fold(0.0, f64::max);
+            let (hc, hg) = (cpu.dem_history().unwrap(), g.dem_history().unwrap());
+            eprintln!(
+                "kernel dem periodic {periodic} grid {grid} staged {stage}: {steps} steps, max position difference {worst:.2e} cells, states {ds:.1e}; tangential histories {} (cpu) {} (kernels)",
+                hc[0], hg[0]
+            );
+            assert!(hc[0] > 0.0, "the test must reach tangential contacts");
+            assert!(worst < t && ds < t, "{worst:e} {ds:e}");
+            if HOST {
+                assert_eq!(
+                    hc.len(),
+                    hg.len(),
+                    "tangential histories of different length"
+                );
+                let dh = max_abs(&hg, &hc);
+                assert!(dh < 1e-9, "tangential histories differ by {dh:e}");
+            }
+            // restart from the CPU's state and history: 100 more steps on both
+            let mut rp = pi.clone();
+            rp.particles = pc;
+            rp.dem_history = hc;
+            let mut gr =
+                CudaEngine::<f64, L>::new_with(init(p, f.clone(), Some(rp)), 0, opts).unwrap();
+            for _ in 0..100 {
+                cpu.dem_step(true).unwrap();
+                gr.dem_step(true).unwrap();
+            }
+            let wr = max_dist(
+                &gr.particles().unwrap().unwrap().x,
+                &cpu.particles().unwrap().unwrap().x,
+            );
+            assert!(wr < t, "after a restart from the history: {wr:e}");
+        }
+    }
+}
+
+/// The one-way drag kernel (kernels/drag.cu) against drag::drag_forces for the
+/// three laws on frozen random fields, periodic and walled: the held force to
+/// 1e-14 relative (1e-12 on a card), no torque.
+pub fn drag_matches_cpu() {
+    let _g = gpu();
+    let (nx, ny) = (40, 30);
+    let n = nx * ny;
+    let mut r = Rng(17);
+    let u: Vec<f64> = (0..2 * n).map(|_| 0.05 * (r.next() - 0.3)).collect();
+    let rho: Vec<f64> = (0..n).map(|_| 1.0 + 0.01 * (r.next() - 0.5)).collect();
+    let placed: Vec<([f64; 2], [f64; 2], f64, f64)> = (0..25)
+        .map(|_| {
+            (
+                [nx as f64 * r.next(), ny as f64 * r.next()],
+                [0.02 * (r.next() - 0.5), 0.01 * (r.next() - 0.5)],
+                0.0,
+                1.0 + 2.0 * r.next(),
+            )
+        })
+        .collect();
+    for bx in [BOUNDARY_X_PERIODIC, BOUNDARY_X_INLET_OUTLET] {
+        for law in [DragLaw::Constant, DragLaw::Stokes, DragLaw::SchillerNaumann] {
+            let p = params(
+                nx as i32,
+                ny as i32,
+                COLLISION_BGK,
+                bx,
+                BOUNDARY_Y_WALLS,
+                false,
+            );
+            let mut pi = particle_init(p, SolidFractionMethod::Exact, Coupling::OneWay, &placed);
+            pi.model.drag = law;
+            pi.frozen_u = Some(u.clone());
+            pi.frozen_rho = Some(rho.clone());
+            let periodic = bx == BOUNDARY_X_PERIODIC;
+            let mut want = pi.particles.clone();
+            psc_lbm::particles::drag::drag_forces(&pi.model, &mut want, &u, &rho, nx, ny, periodic);
+            let f = vec![0.0; Q * n];
+            for prec in ["f64", "f32"] {
+                let mut e =
+                    cuda::open_on::<L>(init(p, f.clone(), Some(pi.clone())), 0, prec).unwrap();
+                e.drag_force().unwrap();
+                let got = e.particles().unwrap().unwrap();
+                let fc: Vec<f64> = want.force.iter().flatten().copied().collect();
+                let fk: Vec<f64> = got.force.iter().flatten().copied().collect();
+                let err = rel_l2(&fk, &fc);
+                assert!(
+                    err < tol(1e-12, 1e-14),
+                    "drag {law:?} periodic {periodic} {prec}: relative L2 {err:e}"
+                );
+                assert!(got.torque.iter().all(|&t| t == 0.0));
+            }
+        }
+    }
+    eprintln!("drag: three laws, periodic and walled, on the frozen f64 fields");
+}
+
+/// The cooperative-grid DEM (`dem_step_grid`, several blocks and a grid
+/// barrier) against the one-block DEM (the same operations in the same order)
+/// and against particles::dem::Dem, on 720 settling disks
+/// (3 blocks of 256 threads) with rebuilds of the pair list.
+pub fn gpu_dem_grid_matches_block_and_cpu() {
+    let _g = gpu();
+    let (nx, ny) = (300, 160);
+    let p = params(
+        nx,
+        ny,
+        COLLISION_BGK,
+        BOUNDARY_X_PERIODIC,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    let placed = disk_rows(7, 720, 40, [7.4, 8.4], 0.05);
+    let mut pi = particle_init(p, SolidFractionMethod::Exact, Coupling::FourWay, &placed);
+    pi.dem.gravity = [0.0, -5e-4];
+    pi.dem.stiffness = 0.2;
+    pi.dem.skin = 1.0;
+    let f = vec![0.0; Q * (nx * ny) as usize];
+    let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
+    let mk = |grid: bool| {
+        let opts = CudaOptions {
+            dem_grid: Some(grid),
+            ..gpu_dem()
+        };
+        CudaEngine::<f64, L>::new_with(init(p, f.clone(), Some(pi.clone())), 0, opts).unwrap()
+    };
+    let (mut block, mut grid) = (mk(false), mk(true));
+    let steps = 300;
+    let (mut worst, mut team, mut identical): (f64, f64, bool) = (0.0, 0.0, true);
+    for s in 0..steps {
+        cpu.dem_step(true).unwrap();
+        block.dem_step(true).unwrap();
+        grid.dem_step(true).unwrap();
+        if s % 50 == 49 || s + 1 == steps {
+            let a = cpu.particles().unwrap().unwrap();
+            let b = block.particles().unwrap().unwrap();
+            let c = grid.particles().unwrap().unwrap();
+            identical &= b.x == c.x && b.v == c.v && b.omega == c.omega;
+            team = team.max(max_dist(&b.x, &c.x));
+            worst = worst.max(max_dist(&a.x, &c.x));
+        }
+    }
+    let (hc, hb, hg) = (
+        cpu.dem_history().unwrap(),
+        block.dem_history().unwrap(),
+        grid.dem_history().unwrap(),
+    );
+    let hist_identical = hb == hg;
+    let moved = {
+        let a = cpu.particles().unwrap().unwrap();
+        max_dist(&a.x, &pi.particles.x)
+    };
+    eprintln!(
+        "gpu dem grid: 720 disks, {steps} steps: grid vs block max position difference {team:.2e} cells (bit-identical: states {identical}, histories {hist_identical}); to the CPU {worst:.2e} cells (largest move {moved:.2} cells); tangential histories {} (cpu) {} (gpu)",
+        hc[0], hg[0]
+    );
+    // The two teams run the same expressions in the same order, so they should
+    // agree bit for bit; nvcc may contract a multiply-add into an FMA
+    // differently in the two instantiations, which moves a position by an ulp
+    // and lets it grow over 300 steps, hence 1e-12 cells rather than equality.
+    // A barrier that lets a phase read stale data is off by far more (a whole
+    // sub-step of motion, ~1e-3 cells and up).
+    assert!(team < 1e-12, "grid and block DEM differ by {team:e} cells");
+    // f64 against f64 with the same operation order; 1e-6 cells leaves room for
+    // the chaotic growth of round-off differences (sqrt, division) over 300 steps
+    assert!(worst < 1e-6, "{worst}");
+    assert!(
+        moved > 1.0,
+        "the disks should settle by more than a cell: {moved}"
+    );
+}
+
+/// Four-way run on the GPU stopped, restarted from (f, particles, DEM history)
+/// and continued equals the uninterrupted run bit for bit.
+pub fn particle_restart_on_the_gpu_is_bit_identical() {
+    let _g = gpu();
+    let (nx, ny) = (90, 40);
+    let p = params(
+        nx as i32,
+        ny as i32,
+        COLLISION_BGK,
+        BOUNDARY_X_PERIODIC,
+        BOUNDARY_Y_WALLS,
+        true,
+    );
+    let f0 = random_f(nx * ny, 21);
+    let pi = particle_init(
+        p,
+        SolidFractionMethod::Polygon { sides: 32 },
+        Coupling::FourWay,
+        &disks(),
+    );
+    for opts in [gpu_dem(), host_dem()] {
+        let mut a =
+            CudaEngine::<f32, L>::new_with(init(p, f0.clone(), Some(pi.clone())), 0, opts).unwrap();
+        for s in 0..200 {
+            coupled_step(&mut a, s, 200, Coupling::FourWay);
+        }
+        let mut b =
+            CudaEngine::<f32, L>::new_with(init(p, f0.clone(), Some(pi.clone())), 0, opts).unwrap();
+        for s in 0..120 {
+            coupled_step(&mut b, s, 120, Coupling::FourWay);
+        }
+        let mut pi2 = pi.clone();
+        pi2.particles = b.particles().unwrap().unwrap();
+        pi2.dem_history = b.dem_history().unwrap();
+        let mut c =
+            CudaEngine::<f32, L>::new_with(init(p, b.f().unwrap(), Some(pi2)), 0, opts).unwrap();
+        for s in 0..80 {
+            coupled_step(&mut c, s, 80, Coupling::FourWay);
+        }
+        let (pa, pc) = (
+            a.particles().unwrap().unwrap(),
+            c.particles().unwrap().unwrap(),
+        );
+        let same_f = a
+            .f()
+            .unwrap()
+            .iter()
+            .zip(&c.f().unwrap())
+            .all(|(x, y)| x.to_bits() == y.to_bits());
+        let same_x =
+            pa.x.iter()
+                .flatten()
+                .zip(pc.x.iter().flatten())
+                .all(|(x, y)| x.to_bits() == y.to_bits());
+        eprintln!("particle restart {opts:?}: f identical {same_f}, positions identical {same_x} (max difference {:.1e})", max_dist(&pa.x, &pc.x));
+        assert!(same_f && same_x);
+    }
+}
+
+// ---- the CPU validation tests of the particle issue, on the GPU ----
+// (tests/particles_common/{momentum,cylinder,collision}.rs: same checks, same
+// tolerances; momentum in f64, where round-off is what the 1e-12 bound is about,
+// the cylinder drag and the collision in f32, the production precision)
+
+pub fn gpu_fluid_plus_particle_momentum_is_conserved_to_round_off() {
+    let _g = gpu();
+    momentum::fluid_plus_particle_momentum_is_conserved_to_round_off(backend("f64"));
+}
+
+pub fn gpu_bidisperse_momentum_is_conserved_to_round_off() {
+    let _g = gpu();
+    momentum::bidisperse_momentum_is_conserved_to_round_off(backend("f64"));
+}
+
+pub fn gpu_body_force_adds_exactly_f_per_cell_to_fluid_plus_particles() {
+    let _g = gpu();
+    momentum::body_force_adds_exactly_f_per_cell_to_fluid_plus_particles(backend("f64"));
+}
+
+pub fn gpu_fixed_cylinder_drag_at_10_cells_per_diameter() {
+    let _g = gpu();
+    cylinder::fixed_cylinder_drag_at_10_cells_per_diameter(backend("f32"));
+}
+
+pub fn gpu_four_way_collision_matches_the_spring_dashpot() {
+    let _g = gpu();
+    collision::four_way_collision_through_the_engine_matches_the_spring_dashpot(backend("f32"));
+}
+
+pub fn gpu_bidisperse_collision_matches_the_spring_dashpot() {
+    let _g = gpu();
+    collision::bidisperse_collision_through_the_engine_matches_the_spring_dashpot(backend("f32"));
+}
+
+pub fn gpu_two_way_coupling_has_no_particle_contacts() {
+    let _g = gpu();
+    collision::two_way_coupling_has_no_particle_contacts(backend("f32"));
+}
+
+/// Free-slip walls (specular reflection) against the CPU, one step on random
+/// populations, to the tolerances of every other boundary kind above.
+pub fn gpu_free_slip_matches_cpu() {
+    let _g = gpu();
+    let (mut w32, mut w64) = (0.0f64, 0.0f64);
+    for p in slip_params() {
+        let f = random_f((p.nx * p.ny) as usize, 7);
+        for e in one_step::<f32>(p, &f) {
+            assert!(
+                e < tol(1e-5, 2e-6),
+                "f32 slip {}/{}: {e:e}",
+                p.slip_bottom,
+                p.slip_top
+            );
+            w32 = w32.max(e);
+        }
+        for e in one_step::<f64>(p, &f) {
+            assert!(
+                e < tol(1e-12, 1e-14),
+                "f64 slip {}/{}: {e:e}",
+                p.slip_bottom,
+                p.slip_top
+            );
+            w64 = w64.max(e);
+        }
+    }
+    eprintln!(
+        "free-slip, {} configurations: worst relative L2 f32 {w32:.2e}, f64 {w64:.2e}",
+        slip_params().len()
+    );
+}
+
+/// Moving walls in the DEM (bottom +0.01, top -0.005, lattice units): the
+/// tangential contact velocity is taken relative to each wall, as the CPU's
+/// particles::dem::Dem does; one block and the cooperative grid, to 1e-9 cells
+/// on the host launcher, 1e-6 on a card (FMA). The moving walls move the disks
+/// (the test would pass trivially if they did not).
+pub fn gpu_dem_with_moving_walls_matches_cpu_dem() {
+    let _g = gpu();
+    let p = params(
+        64,
+        48,
+        COLLISION_BGK,
+        BOUNDARY_X_PERIODIC,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    let mut pi = settling_disks(p);
+    let f = vec![0.0; Q * (p.nx * p.ny) as usize];
+    let at_rest = {
+        let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
+        for _ in 0..200 {
+            cpu.dem_step(true).unwrap();
+        }
+        cpu.particles().unwrap().unwrap()
+    };
+    pi.dem.wall_velocity = [0.01, -0.005];
+    for grid in [false, true] {
+        let opts = CudaOptions {
+            dem_grid: Some(grid),
+            ..gpu_dem()
+        };
+        let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
+        let mut g =
+            CudaEngine::<f64, L>::new_with(init(p, f.clone(), Some(pi.clone())), 0, opts).unwrap();
+        for _ in 0..200 {
+            cpu.dem_step(true).unwrap();
+            g.dem_step(true).unwrap();
+        }
+        let (a, b) = (
+            cpu.particles().unwrap().unwrap(),
+            g.particles().unwrap().unwrap(),
+        );
+        let worst = max_dist(&a.x, &b.x);
+        let moved = max_dist(&a.x, &at_rest.x);
+        eprintln!("kernel dem, moving walls, grid {grid}: 200 steps, max position difference {worst:.2e} cells; the walls moved the disks by up to {moved:.2e} cells");
+        assert!(worst < tol(1e-6, 1e-9), "{worst:e}");
+        assert!(moved > 1e-3, "the wall velocity changed nothing: {moved:e}");
+    }
+}
+
+/// Every parity test, needing requirement `req` (tests/harness).
+pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
+    macro_rules! list {
+        ($($f:ident),* $(,)?) => {
+            vec![$((stringify!($f), req, $f as fn())),*]
+        };
+    }
+    list![
+        stream_collide_matches_cpu_every_boundary_and_operator,
+        stream_collide_matches_cpu_on_a_larger_lattice,
+        a_channel_run_from_rest_follows_cpu,
+        absorb_matches_cpu,
+        fill_equilibrium_and_check_stability,
+        thousand_steps_of_the_channel_match_cpu,
+        two_gpu_runs_are_bit_identical,
+        poiseuille_profile_on_the_gpu,
+        restart_on_the_gpu_is_bit_identical,
+        map_solid_fraction_matches_cpu,
+        mapping_slots_match_cpu,
+        polygon_fraction_matches_cpu_clipping_over_random_disks,
+        psc_collide_and_reduce_match_cpu,
+        coupled_runs_follow_the_cpu,
+        gpu_dem_matches_cpu_dem,
+        gpu_dem_grid_matches_block_and_cpu,
+        drag_matches_cpu,
+        particle_restart_on_the_gpu_is_bit_identical,
+        gpu_fluid_plus_particle_momentum_is_conserved_to_round_off,
+        gpu_body_force_adds_exactly_f_per_cell_to_fluid_plus_particles,
+        gpu_fixed_cylinder_drag_at_10_cells_per_diameter,
+        gpu_four_way_collision_matches_the_spring_dashpot,
+        gpu_bidisperse_collision_matches_the_spring_dashpot,
+        gpu_bidisperse_momentum_is_conserved_to_round_off,
+        gpu_two_way_coupling_has_no_particle_contacts,
+        gpu_free_slip_matches_cpu,
+        gpu_dem_with_moving_walls_matches_cpu_dem,
+    ]
+}
