@@ -1,6 +1,7 @@
 /* The one translation unit build.rs hands to nvcc: every kernel file, so that the
  * crate embeds a single fatbin (src/cuda/mod.rs; src/cuda/engine.rs loads it). */
 #include "fluid.cu"
+#include "fluid3.cu"
 #include "psc.cu"
 #include "dem.cu"
 #include "drag.cu"

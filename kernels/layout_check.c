@@ -21,6 +21,8 @@ size_t psc_layout_lbm_params(size_t *out, size_t cap) {
   PUT(offsetof(LbmParams, slip_top));
   PUT(offsetof(LbmParams, psc_operator));
   PUT(offsetof(LbmParams, absorb_cells));
+  PUT(offsetof(LbmParams, nz));
+  PUT(offsetof(LbmParams, boundary_z));
   PUT(offsetof(LbmParams, omega_plus));
   PUT(offsetof(LbmParams, omega_minus));
   PUT(offsetof(LbmParams, tau));
@@ -32,6 +34,7 @@ size_t psc_layout_lbm_params(size_t *out, size_t cap) {
   PUT(offsetof(LbmParams, u_wall_top));
   PUT(offsetof(LbmParams, absorb_strength));
   PUT(offsetof(LbmParams, absorb_drho_dx));
+  PUT(offsetof(LbmParams, force_z));
   return k;
 }
 

@@ -32,6 +32,8 @@ typedef unsigned long long uint64_t;
 #define BOUNDARY_X_INLET_OUTLET 1
 #define BOUNDARY_Y_PERIODIC 0
 #define BOUNDARY_Y_WALLS 1
+#define BOUNDARY_Z_PERIODIC 0 /* 3D: the span z */
+#define BOUNDARY_Z_WALLS 1
 #define INLET_UNIFORM 0
 #define INLET_PARABOLIC 1
 #define FLAG_FLUID 0
@@ -85,7 +87,8 @@ typedef unsigned long long uint64_t;
 #define KERNEL_DEM_STEP 14              /* one form */
 #define KERNEL_DEM_STEP_GRID 15         /* one form */
 #define KERNEL_DRAG_FORCE 16
-#define KERNEL_COUNT 17
+#define KERNEL_STREAM_COLLIDE3 17       /* the 3D lattice (D3Q19, fluid3.cu) */
+#define KERNEL_COUNT 18
 
 /* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {
@@ -101,6 +104,8 @@ typedef struct LbmParams {
   int32_t slip_top;    /* 1: the wall y = ny is free-slip, 0: no-slip */
   int32_t psc_operator; /* PSC_OPERATOR_* */
   int32_t absorb_cells; /* width of the absorbing layer before the outlet (cells; 0: none) */
+  int32_t nz;          /* cells along the span z of the 3D lattice (D3Q19); 0 or 1: the 2D lattice (D2Q9) */
+  int32_t boundary_z;  /* BOUNDARY_Z_* (3D; walls at rest) */
   double omega_plus;   /* 1/tau */
   double omega_minus;  /* TRT antisymmetric rate (= omega_plus for BGK) */
   double tau;          /* relaxation time, for the PSC weighting B(eps, tau) */
@@ -112,6 +117,7 @@ typedef struct LbmParams {
   double u_wall_top;    /* x-velocity of the wall at y = ny */
   double absorb_strength; /* the layer's largest damping rate per step, at the outlet */
   double absorb_drho_dx;  /* d rho / dx of the layer's reference state (the developed channel's) */
+  double force_z;      /* body force density along z (3D) */
 } LbmParams;
 
 /* Rigid-body state of one particle as the PSC kernels see it. */

@@ -11,6 +11,7 @@ pub mod engine;
 pub mod folder;
 pub mod identity;
 pub mod lattice;
+pub mod lattice3;
 pub mod model;
 pub mod output;
 #[rustfmt::skip]

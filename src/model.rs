@@ -64,6 +64,9 @@ pub fn lbm_params(case: &Case, u: &Units) -> LbmParams {
         u_wall_top: u.velocity_lb(case.physical.wall_velocity[1]),
         absorb_strength: nm.absorbing_strength,
         absorb_drho_dx: 0.0,
+        nz: 1,
+        boundary_z: crate::params::BOUNDARY_Z_PERIODIC,
+        force_z: 0.0,
     };
     if p.boundary_x == BOUNDARY_X_INLET_OUTLET && nm.absorbing_layer > 0 {
         p.absorb_cells = nm.absorbing_layer as i32;

@@ -9,6 +9,8 @@ pub const BOUNDARY_X_PERIODIC: i32 = 0;
 pub const BOUNDARY_X_INLET_OUTLET: i32 = 1;
 pub const BOUNDARY_Y_PERIODIC: i32 = 0;
 pub const BOUNDARY_Y_WALLS: i32 = 1;
+pub const BOUNDARY_Z_PERIODIC: i32 = 0;
+pub const BOUNDARY_Z_WALLS: i32 = 1;
 pub const INLET_UNIFORM: i32 = 0;
 pub const INLET_PARABOLIC: i32 = 1;
 pub const FLAG_FLUID: i32 = 0;
@@ -46,7 +48,8 @@ pub const KERNEL_REDUCE_PARTICLE_FORCES: i32 = 13;
 pub const KERNEL_DEM_STEP: i32 = 14;
 pub const KERNEL_DEM_STEP_GRID: i32 = 15;
 pub const KERNEL_DRAG_FORCE: i32 = 16;
-pub const KERNEL_COUNT: i32 = 17;
+pub const KERNEL_STREAM_COLLIDE3: i32 = 17;
+pub const KERNEL_COUNT: i32 = 18;
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct LbmParams {
@@ -62,6 +65,8 @@ pub struct LbmParams {
     pub slip_top: i32,
     pub psc_operator: i32,
     pub absorb_cells: i32,
+    pub nz: i32,
+    pub boundary_z: i32,
     pub omega_plus: f64,
     pub omega_minus: f64,
     pub tau: f64,
@@ -73,10 +78,11 @@ pub struct LbmParams {
     pub u_wall_top: f64,
     pub absorb_strength: f64,
     pub absorb_drho_dx: f64,
+    pub force_z: f64,
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of LbmParams"][::std::mem::size_of::<LbmParams>() - 136usize];
+    ["Size of LbmParams"][::std::mem::size_of::<LbmParams>() - 152usize];
     ["Alignment of LbmParams"][::std::mem::align_of::<LbmParams>() - 8usize];
     ["Offset of field: LbmParams::nx"][::std::mem::offset_of!(LbmParams, nx) - 0usize];
     ["Offset of field: LbmParams::ny"][::std::mem::offset_of!(LbmParams, ny) - 4usize];
@@ -99,24 +105,28 @@ const _: () = {
         [::std::mem::offset_of!(LbmParams, psc_operator) - 40usize];
     ["Offset of field: LbmParams::absorb_cells"]
         [::std::mem::offset_of!(LbmParams, absorb_cells) - 44usize];
+    ["Offset of field: LbmParams::nz"][::std::mem::offset_of!(LbmParams, nz) - 48usize];
+    ["Offset of field: LbmParams::boundary_z"]
+        [::std::mem::offset_of!(LbmParams, boundary_z) - 52usize];
     ["Offset of field: LbmParams::omega_plus"]
-        [::std::mem::offset_of!(LbmParams, omega_plus) - 48usize];
+        [::std::mem::offset_of!(LbmParams, omega_plus) - 56usize];
     ["Offset of field: LbmParams::omega_minus"]
-        [::std::mem::offset_of!(LbmParams, omega_minus) - 56usize];
-    ["Offset of field: LbmParams::tau"][::std::mem::offset_of!(LbmParams, tau) - 64usize];
-    ["Offset of field: LbmParams::force_x"][::std::mem::offset_of!(LbmParams, force_x) - 72usize];
-    ["Offset of field: LbmParams::force_y"][::std::mem::offset_of!(LbmParams, force_y) - 80usize];
-    ["Offset of field: LbmParams::u_inlet"][::std::mem::offset_of!(LbmParams, u_inlet) - 88usize];
+        [::std::mem::offset_of!(LbmParams, omega_minus) - 64usize];
+    ["Offset of field: LbmParams::tau"][::std::mem::offset_of!(LbmParams, tau) - 72usize];
+    ["Offset of field: LbmParams::force_x"][::std::mem::offset_of!(LbmParams, force_x) - 80usize];
+    ["Offset of field: LbmParams::force_y"][::std::mem::offset_of!(LbmParams, force_y) - 88usize];
+    ["Offset of field: LbmParams::u_inlet"][::std::mem::offset_of!(LbmParams, u_inlet) - 96usize];
     ["Offset of field: LbmParams::rho_outlet"]
-        [::std::mem::offset_of!(LbmParams, rho_outlet) - 96usize];
+        [::std::mem::offset_of!(LbmParams, rho_outlet) - 104usize];
     ["Offset of field: LbmParams::u_wall_bottom"]
-        [::std::mem::offset_of!(LbmParams, u_wall_bottom) - 104usize];
+        [::std::mem::offset_of!(LbmParams, u_wall_bottom) - 112usize];
     ["Offset of field: LbmParams::u_wall_top"]
-        [::std::mem::offset_of!(LbmParams, u_wall_top) - 112usize];
+        [::std::mem::offset_of!(LbmParams, u_wall_top) - 120usize];
     ["Offset of field: LbmParams::absorb_strength"]
-        [::std::mem::offset_of!(LbmParams, absorb_strength) - 120usize];
+        [::std::mem::offset_of!(LbmParams, absorb_strength) - 128usize];
     ["Offset of field: LbmParams::absorb_drho_dx"]
-        [::std::mem::offset_of!(LbmParams, absorb_drho_dx) - 128usize];
+        [::std::mem::offset_of!(LbmParams, absorb_drho_dx) - 136usize];
+    ["Offset of field: LbmParams::force_z"][::std::mem::offset_of!(LbmParams, force_z) - 144usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

@@ -95,6 +95,8 @@ fn layout_matches_c_compiler() {
         offset_of!(LbmParams, slip_top),
         offset_of!(LbmParams, psc_operator),
         offset_of!(LbmParams, absorb_cells),
+        offset_of!(LbmParams, nz),
+        offset_of!(LbmParams, boundary_z),
         offset_of!(LbmParams, omega_plus),
         offset_of!(LbmParams, omega_minus),
         offset_of!(LbmParams, tau),
@@ -106,6 +108,7 @@ fn layout_matches_c_compiler() {
         offset_of!(LbmParams, u_wall_top),
         offset_of!(LbmParams, absorb_strength),
         offset_of!(LbmParams, absorb_drho_dx),
+        offset_of!(LbmParams, force_z),
     ];
     assert_eq!(rust, c_layout(psc_layout_lbm_params));
     let rust = vec![

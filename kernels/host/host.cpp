@@ -11,6 +11,7 @@
 #include "shim.h"
 
 #include "../fluid.cu"
+#include "../fluid3.cu"
 #include "../psc.cu"
 #include "../dem.cu"
 #include "../drag.cu"
@@ -54,6 +55,8 @@
          A(5, PscArgs));
 #define RUN_REDUCE_PARTICLE_FORCES(S) launch(g, one, reduce_particle_forces_##S, A(0, PscArgs));
 #define RUN_DRAG_FORCE(S) launch(g, b, drag_force_##S, A(0, DragArgs));
+#define RUN_STREAM_COLLIDE3(S) \
+  launch(g, b, stream_collide3_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *));
 
 extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned *block, void **params) {
   const uint3 g = dim(grid[0], grid[1], grid[2]);
@@ -78,6 +81,7 @@ extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned
     case KERNEL_DEM_STEP: launch(one, one, dem_step, A(0, DemArgs), 0); break;
     case KERNEL_DEM_STEP_GRID: launch(one, one, dem_step_grid, A(0, DemArgs)); break;
     case KERNEL_DRAG_FORCE: TYPED(RUN_DRAG_FORCE) break;
+    case KERNEL_STREAM_COLLIDE3: TYPED(RUN_STREAM_COLLIDE3) break;
     default: return -1;
   }
   return 0;

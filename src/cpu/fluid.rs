@@ -763,6 +763,9 @@ mod tests {
             u_wall_top: -0.02,
             absorb_strength: 0.0,
             absorb_drho_dx: 0.0,
+            nz: 1,
+            boundary_z: crate::params::BOUNDARY_Z_PERIODIC,
+            force_z: 0.0,
         }
     }
 

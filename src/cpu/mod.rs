@@ -4,6 +4,7 @@
 //! `particles::dem` and `particles::drag`); `CpuEngine` strings them together
 //! behind the `Engine` trait exactly as `cuda::CudaEngine` does.
 pub mod fluid;
+pub mod fluid3;
 pub mod psc;
 
 use crate::engine::{Engine, EngineInit, Unstable};

@@ -52,6 +52,7 @@ pub const KERNEL_NAMES: [(&str, bool); KERNEL_COUNT as usize] = [
     ("dem_step", false),
     ("dem_step_grid", false),
     ("drag_force", true),
+    ("stream_collide3", true),
 ];
 
 /// Every kernel symbol of the fatbin (and of the compute_61 PTX).
@@ -252,7 +253,7 @@ pub struct Gpu {
 impl Gpu {
     /// Device `ordinal` with its kernels loaded; `one_stream`: the particle work
     /// on the fluid stream; `sync_each`: wait after every launch.
-    pub fn open(ordinal: usize, one_stream: bool, sync_each: bool) -> Result<Self> {
+    pub fn device(ordinal: usize, one_stream: bool, sync_each: bool) -> Result<Self> {
         let ctx = super::context(ordinal)?;
         let stream = ctx.new_stream().cx("creating the fluid stream")?;
         // one stream: no overlap; the events then order nothing the stream
@@ -376,7 +377,7 @@ impl Launcher for Gpu {
     type Buf<E: Elem> = CudaSlice<E>;
 
     fn open(ordinal: usize, opts: &CudaOptions) -> Result<Self> {
-        Gpu::open(ordinal, opts.one_stream, opts.sync_each)
+        Gpu::device(ordinal, opts.one_stream, opts.sync_each)
     }
 
     fn describe(&self) -> String {
@@ -678,6 +679,7 @@ mod tests {
             (KERNEL_DEM_STEP, "dem_step"),
             (KERNEL_DEM_STEP_GRID, "dem_step_grid"),
             (KERNEL_DRAG_FORCE, "drag_force_f32"),
+            (KERNEL_STREAM_COLLIDE3, "stream_collide3_f32"),
         ];
         assert_eq!(by_number.len(), KERNEL_COUNT as usize);
         for (id, name) in by_number {

@@ -28,7 +28,7 @@ pub use launch::{Gpu, Host, Launcher};
 pub use psc::PscSlots;
 
 use crate::engine::{Engine, EngineInit};
-use crate::lattice::{Q, W};
+use crate::lattice::W;
 use anyhow::{anyhow, bail, Context, Result};
 use cudarc::driver::{CudaContext, DeviceRepr, ValidAsZeroBits};
 use std::sync::Arc;
@@ -168,21 +168,41 @@ impl Real for f64 {
 /// deviation from rest keeps the digits that f itself would round away), f in
 /// f64 (exact round trips, as the CPU reference). [`unstore`] is the inverse.
 pub fn store<T: Real>(f: &[f64]) -> Vec<T> {
-    if !T::CENTRED {
-        return f.iter().map(|&v| T::from_f64(v)).collect();
-    }
-    let n = f.len() / Q;
-    f.iter()
-        .enumerate()
-        .map(|(k, &v)| T::from_f64(v - W[k / n]))
-        .collect()
+    store_with::<T>(f, &W)
 }
 
 /// f from the kernels' stored form of precision T (already widened to f64).
-pub fn unstore<T: Real>(mut stored: Vec<f64>) -> Vec<f64> {
+pub fn unstore<T: Real>(stored: Vec<f64>) -> Vec<f64> {
+    unstore_with::<T>(stored, &W)
+}
+
+/// [`store`] for the 3D lattice (D3Q19 weights).
+pub fn store3<T: Real>(f: &[f64]) -> Vec<T> {
+    store_with::<T>(f, &crate::lattice3::W3)
+}
+
+/// [`unstore`] for the 3D lattice.
+pub fn unstore3<T: Real>(stored: Vec<f64>) -> Vec<f64> {
+    unstore_with::<T>(stored, &crate::lattice3::W3)
+}
+
+/// The stored form of f in precision T for a lattice of weights `w` (f holds
+/// one plane per velocity).
+fn store_with<T: Real>(f: &[f64], w: &[f64]) -> Vec<T> {
+    if !T::CENTRED {
+        return f.iter().map(|&v| T::from_f64(v)).collect();
+    }
+    let n = f.len() / w.len();
+    f.iter()
+        .enumerate()
+        .map(|(k, &v)| T::from_f64(v - w[k / n]))
+        .collect()
+}
+
+fn unstore_with<T: Real>(mut stored: Vec<f64>, w: &[f64]) -> Vec<f64> {
     if T::CENTRED {
-        let n = (stored.len() / Q).max(1);
-        for (plane, w) in stored.chunks_mut(n).zip(W) {
+        let n = (stored.len() / w.len()).max(1);
+        for (plane, w) in stored.chunks_mut(n).zip(w) {
             plane.iter_mut().for_each(|v| *v += w);
         }
     }

@@ -72,6 +72,9 @@ pub fn params(nx: i32, ny: i32, collision: i32, bx: i32, by: i32, force: bool) -
         u_wall_top: -0.02,
         absorb_strength: 0.0,
         absorb_drho_dx: 0.0,
+        nz: 1,
+        boundary_z: psc_lbm::params::BOUNDARY_Z_PERIODIC,
+        force_z: 0.0,
     }
 }
 

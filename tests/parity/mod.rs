@@ -23,6 +23,7 @@ use psc_lbm::cpu::{self, CpuEngine};
 use psc_lbm::cuda::{self, CudaEngine, CudaOptions, Real};
 use psc_lbm::engine::{Engine, EngineInit, ParticleInit};
 use psc_lbm::lattice::{feq, Q};
+use psc_lbm::lattice3::Q3;
 use psc_lbm::params::*;
 use psc_lbm::particles::geometry::SolidFractionMethod;
 use psc_lbm::sim::{self, Ending, Prepared, RunOptions};
@@ -1430,6 +1431,129 @@ pub fn gpu_dem_with_moving_walls_matches_cpu_dem() {
     }
 }
 
+// ---- the 3D lattice ----
+
+/// One `stream_collide3` of precision T through launcher L: (f, rho, u).
+fn kernel_step3<T: Real>(p: &LbmParams, f: &[f64]) -> [Vec<f64>; 3] {
+    use psc_lbm::cuda::launch::{arg, Kernel, Lane, Launcher};
+    let l = L::open(0, &CudaOptions::default()).unwrap();
+    let n = cpu::fluid3::cells3(p);
+    let fa = l.upload(Lane::Fluid, &cuda::store3::<T>(f), "f").unwrap();
+    let ga = l.zeros::<T>(Q3 * n, "g").unwrap();
+    let ra = l.zeros::<T>(n, "rho").unwrap();
+    let ua = l.zeros::<T>(3 * n, "u").unwrap();
+    let (fp, gp, rp, up) = (l.addr(&fa), l.addr(&ga), l.addr(&ra), l.addr(&ua));
+    let mut q = *p;
+    q.write_macro = 1;
+    let cfg = cudarc::driver::LaunchConfig {
+        grid_dim: ((p.nx as u32).div_ceil(128), p.ny as u32, p.nz as u32),
+        block_dim: (128, 1, 1),
+        shared_mem_bytes: 0,
+    };
+    // SAFETY: (LbmParams, f, g of 19 n, rho of n, u of 3 n) of this launcher
+    unsafe {
+        l.launch(
+            Lane::Fluid,
+            Kernel::of::<T>(KERNEL_STREAM_COLLIDE3),
+            cfg,
+            &mut [arg(&q), arg(&fp), arg(&gp), arg(&rp), arg(&up)],
+        )
+    }
+    .unwrap();
+    let wide = |v: Vec<T>| -> Vec<f64> { v.into_iter().map(Into::into).collect() };
+    let g = l.read(Lane::Fluid, &ga, "g").unwrap();
+    let rho = l.read(Lane::Fluid, &ra, "rho").unwrap();
+    let u = l.read(Lane::Fluid, &ua, "u").unwrap();
+    [cuda::unstore3::<T>(wide(g)), wide(rho), wide(u)]
+}
+
+/// The D3Q19 kernel `stream_collide3` (kernels/fluid3.cu) against
+/// cpu::fluid3::stream_collide3, one step on random populations of a
+/// 13 x 11 x 7 lattice (no size a multiple of the block): every combination of
+/// periodic and walled y and z, moving y walls, BGK and TRT, with and without a
+/// body force; (f, rho, u) to the 2D bounds (f64 1e-14 on the host launcher,
+/// 1e-12 on a card; f32 2e-6 and 1e-5).
+pub fn stream_collide3_matches_cpu() {
+    let _g = gpu();
+    let (nx, ny, nz) = (13, 11, 7);
+    let n = nx * ny * nz;
+    let mut r = Rng(31);
+    let f: Vec<f64> = (0..Q3 * n)
+        .map(|k| {
+            psc_lbm::lattice3::feq3(k / n, 1.0, [0.03, -0.01, 0.02])
+                * (1.0 + 0.2 * (r.next() - 0.5))
+        })
+        .collect();
+    let (mut w32, mut w64) = (0.0f64, 0.0f64);
+    for (wy, wz) in [(false, false), (true, false), (false, true), (true, true)] {
+        for trt in [false, true] {
+            for force in [false, true] {
+                let tau = 0.9;
+                let p = LbmParams {
+                    nx: nx as i32,
+                    ny: ny as i32,
+                    nz: nz as i32,
+                    collision: if trt { COLLISION_TRT } else { COLLISION_BGK },
+                    boundary_x: BOUNDARY_X_PERIODIC,
+                    boundary_y: if wy {
+                        BOUNDARY_Y_WALLS
+                    } else {
+                        BOUNDARY_Y_PERIODIC
+                    },
+                    boundary_z: if wz {
+                        BOUNDARY_Z_WALLS
+                    } else {
+                        BOUNDARY_Z_PERIODIC
+                    },
+                    omega_plus: 1.0 / tau,
+                    omega_minus: if trt {
+                        psc_lbm::lattice::trt_omega_minus(tau, 3.0 / 16.0)
+                    } else {
+                        1.0 / tau
+                    },
+                    tau,
+                    force_x: if force { 1e-5 } else { 0.0 },
+                    force_y: if force { -2e-6 } else { 0.0 },
+                    force_z: if force { 3e-6 } else { 0.0 },
+                    u_wall_bottom: if wy { 0.01 } else { 0.0 },
+                    u_wall_top: if wy { -0.02 } else { 0.0 },
+                    rho_outlet: 1.0,
+                    write_macro: 1,
+                    ..Default::default()
+                };
+                let mut g = vec![0.0; Q3 * n];
+                let (mut rho, mut u) = (vec![0.0; n], vec![0.0; 3 * n]);
+                cpu::fluid3::stream_collide3(
+                    &p,
+                    &f,
+                    &mut g,
+                    Some(cpu::fluid3::Macro3 {
+                        rho: &mut rho,
+                        u: &mut u,
+                    }),
+                );
+                let want = [g, rho, u];
+                let k64 = kernel_step3::<f64>(&p, &f);
+                let k32 = kernel_step3::<f32>(&p, &f);
+                let e64: Vec<f64> = (0..3).map(|k| rel_l2(&k64[k], &want[k])).collect();
+                let e32: Vec<f64> = (0..3).map(|k| rel_l2(&k32[k], &want[k])).collect();
+                eprintln!(
+                    "stream_collide3 walls y {wy} z {wz} trt {trt} force {force}: (f, rho, u) f64 {}, f32 {}",
+                    sci(&e64),
+                    sci(&e32)
+                );
+                for k in 0..3 {
+                    assert!(e64[k] < tol(1e-12, 1e-14), "f64: {e64:?}");
+                    assert!(e32[k] < tol(1e-5, 2e-6), "f32: {e32:?}");
+                    w64 = w64.max(e64[k]);
+                    w32 = w32.max(e32[k]);
+                }
+            }
+        }
+    }
+    eprintln!("stream_collide3, 16 combinations: worst relative L2 f64 {w64:.2e}, f32 {w32:.2e}");
+}
+
 /// Every parity test, needing requirement `req` (tests/harness).
 pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
     macro_rules! list {
@@ -1465,5 +1589,6 @@ pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
         gpu_two_way_coupling_has_no_particle_contacts,
         gpu_free_slip_matches_cpu,
         gpu_dem_with_moving_walls_matches_cpu_dem,
+        stream_collide3_matches_cpu,
     ]
 }

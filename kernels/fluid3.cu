@@ -1,0 +1,127 @@
+/* The 3D lattice: the fused pull stream-collide step of D3Q19, `stream_collide3`
+ * (CPU twin: cpu::fluid3::stream_collide3, whose operations and their order it
+ * repeats, so that f64 follows the CPU to round-off).
+ * Layout: f[i * n + cell], cell = (z * ny + y) * nx + x, n = nx ny nz, f holds
+ * post-collision values in the stored form of common.cuh (f* - w in f32, f* in
+ * f64). Numbering of the 19 velocities: crate::lattice3 (rest, then the faces
+ * and the edges in pairs of opposite velocities, OPP3(i) = i + 1 for odd i).
+ *
+ * Boundaries: x periodic; y periodic or half-way bounce-back walls moving in x
+ * (u_wall_bottom, u_wall_top); z periodic or walls at rest. A population whose
+ * source lies beyond a wall (in y, z or both) is the node's own opposite one,
+ * plus 6 w_i c_ix u_w when the wall it crosses in y moves. BGK or TRT with the
+ * Guo source. One thread per cell: threads along x, the grid's y and z the
+ * lattice's rows (each below 65536). */
+#include "common.cuh"
+
+#define Q3 19
+
+__host__ __device__ constexpr int CX3(int i) {
+  return (i == 1 || i == 7 || i == 9 || i == 11 || i == 13) ? 1
+         : (i == 2 || i == 8 || i == 10 || i == 12 || i == 14) ? -1
+                                                                : 0;
+}
+__host__ __device__ constexpr int CY3(int i) {
+  return (i == 3 || i == 7 || i == 10 || i == 15 || i == 17) ? 1
+         : (i == 4 || i == 8 || i == 9 || i == 16 || i == 18) ? -1
+                                                               : 0;
+}
+__host__ __device__ constexpr int CZ3(int i) {
+  return (i == 5 || i == 11 || i == 14 || i == 15 || i == 18) ? 1
+         : (i == 6 || i == 12 || i == 13 || i == 16 || i == 17) ? -1
+                                                                 : 0;
+}
+__host__ __device__ constexpr int OPP3(int i) { return i == 0 ? 0 : (i % 2 == 1 ? i + 1 : i - 1); }
+template <typename T>
+__host__ __device__ constexpr T W3(int i) {
+  return i == 0 ? T(1.0 / 3.0) : (i <= 6 ? T(1.0 / 18.0) : T(1.0 / 36.0));
+}
+
+template <typename T>
+__device__ __forceinline__ void stream_collide3_impl(const LbmParams &p, const T *__restrict__ f, T *__restrict__ g,
+                                                     T *__restrict__ rho_out, T *__restrict__ u_out) {
+  const int nx = p.nx, ny = p.ny, nz = p.nz > 1 ? p.nz : 1;
+  const int x = blockIdx.x * blockDim.x + threadIdx.x;
+  const int y = blockIdx.y, z = blockIdx.z;
+  if (x >= nx || y >= ny || z >= nz) return;
+  const size_t n = size_t(nx) * size_t(ny) * size_t(nz);
+  const size_t cell = (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x);
+  const bool walls_y = p.boundary_y == BOUNDARY_Y_WALLS, walls_z = p.boundary_z == BOUNDARY_Z_WALLS;
+  const T ub = T(p.u_wall_bottom), ut = T(p.u_wall_top);
+  /* pull */
+  T fi[Q3];
+#pragma unroll
+  for (int i = 0; i < Q3; i++) {
+    const int ys = y - CY3(i), zs = z - CZ3(i);
+    const bool out_y = ys < 0 || ys >= ny, out_z = zs < 0 || zs >= nz;
+    if ((out_y && walls_y) || (out_z && walls_z)) {
+      const T uw = !(out_y && walls_y) ? T(0) : (ys < 0 ? ub : ut);
+      fi[i] = f[size_t(OPP3(i)) * n + cell] + T(6) * W3<T>(i) * T(CX3(i)) * uw;
+    } else {
+      int xs = x - CX3(i);
+      xs = xs < 0 ? xs + nx : (xs >= nx ? xs - nx : xs);
+      const int yw = ys < 0 ? ys + ny : (ys >= ny ? ys - ny : ys);
+      const int zw = zs < 0 ? zs + nz : (zs >= nz ? zs - nz : zs);
+      fi[i] = f[size_t(i) * n + (size_t(zw) * size_t(ny) + size_t(yw)) * size_t(nx) + size_t(xs)];
+    }
+  }
+  /* moments (cpu::fluid3::macroscopic3's order); centred: the sum is drho */
+  T sum = T(0);
+#pragma unroll
+  for (int i = 0; i < Q3; i++) sum += fi[i];
+  const T drho = centred<T>() ? sum : sum - T(1);
+  const T rho = centred<T>() ? T(1) + sum : sum;
+  const T fx = T(p.force_x), fy = T(p.force_y), fz = T(p.force_z);
+  T jx = T(0.5) * fx, jy = T(0.5) * fy, jz = T(0.5) * fz;
+#pragma unroll
+  for (int i = 1; i < Q3; i++) {
+    jx += T(CX3(i)) * fi[i];
+    jy += T(CY3(i)) * fi[i];
+    jz += T(CZ3(i)) * fi[i];
+  }
+  const T inv = T(1) / rho;
+  const T ux = jx * inv, uy = jy * inv, uz = jz * inv;
+  /* collision (cpu::fluid3::collide3) */
+  const T wp = T(p.omega_plus), wm = T(p.omega_minus);
+  const T sp = T(1) - T(0.5) * wp, sm = T(1) - T(0.5) * wm;
+  const T usq = T(1.5) * (ux * ux + uy * uy + uz * uz);
+  const T uf = T(3) * (ux * fx + uy * fy + uz * fz);
+  const T feq0 = centred<T>() ? W3<T>(0) * (drho - rho * usq) : W3<T>(0) * rho * (T(1) - usq);
+  T post[Q3];
+  post[0] = fi[0] - wp * (fi[0] - feq0) + sp * W3<T>(0) * (-uf);
+#pragma unroll
+  for (int i = 1; i < Q3; i += 2) {
+    const int j = i + 1;
+    const T cu = T(CX3(i)) * ux + T(CY3(i)) * uy + T(CZ3(i)) * uz;
+    const T cf = T(CX3(i)) * fx + T(CY3(i)) * fy + T(CZ3(i)) * fz;
+    const T w = W3<T>(i);
+    const T wr = w * rho;
+    const T eqp = centred<T>() ? w * (drho + rho * (T(4.5) * cu * cu - usq)) : wr * (T(1) + T(4.5) * cu * cu - usq);
+    const T eqm = wr * T(3) * cu;
+    const T fp = T(0.5) * (fi[i] + fi[j]);
+    const T fm = T(0.5) * (fi[i] - fi[j]);
+    const T sym = -wp * (fp - eqp) + sp * w * (T(9) * cu * cf - uf);
+    const T asym = -wm * (fm - eqm) + sm * w * T(3) * cf;
+    post[i] = fi[i] + sym + asym;
+    post[j] = fi[j] + sym - asym;
+  }
+#pragma unroll
+  for (int i = 0; i < Q3; i++) g[size_t(i) * n + cell] = post[i];
+  if (p.write_macro) {
+    rho_out[cell] = rho;
+    u_out[3 * cell] = ux;
+    u_out[3 * cell + 1] = uy;
+    u_out[3 * cell + 2] = uz;
+  }
+}
+
+extern "C" __global__ void __launch_bounds__(256)
+    stream_collide3_f32(const LbmParams p, const float *__restrict__ f, float *__restrict__ g,
+                        float *__restrict__ rho_out, float *__restrict__ u_out) {
+  stream_collide3_impl<float>(p, f, g, rho_out, u_out);
+}
+extern "C" __global__ void __launch_bounds__(256)
+    stream_collide3_f64(const LbmParams p, const double *__restrict__ f, double *__restrict__ g,
+                        double *__restrict__ rho_out, double *__restrict__ u_out) {
+  stream_collide3_impl<double>(p, f, g, rho_out, u_out);
+}

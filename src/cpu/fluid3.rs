@@ -1,0 +1,216 @@
+//! CPU reference of the D3Q19 fused pull stream-collide step (`stream_collide3`,
+//! the twin of kernels/fluid3.cu): the 3D lattice of docs/DESIGN.md ("3D").
+//!
+//! Layout: `f[i n + c]`, c = (z ny + y) nx + x, n = nx ny nz; `f` holds
+//! post-collision values, one call pulls `f_i(x) = f*_i(x - c_i)`, applies the
+//! boundaries, collides and writes `f_next`. Boundaries per axis: x periodic;
+//! y periodic or half-way bounce-back walls (moving in x at `u_wall_bottom`,
+//! `u_wall_top`, as in 2D); z periodic or walls at rest. A population whose
+//! source lies beyond a wall, in y or in z or both (the edges of a duct), is
+//! the node's own opposite one, plus 6 w_i c_i.u_w when the wall it crosses in
+//! y moves. Collision: BGK or TRT with the Guo source (the 2D operator of
+//! cpu::fluid with a third component). Rows (y, z) run in parallel (rayon).
+use crate::lattice3::{CX3, CY3, CZ3, OPP3, Q3, W3};
+use crate::params::{LbmParams, BOUNDARY_Y_WALLS, BOUNDARY_Z_WALLS};
+use rayon::prelude::*;
+
+/// Cells along z (1 for a 2D lattice).
+pub fn nz(p: &LbmParams) -> usize {
+    p.nz.max(1) as usize
+}
+
+/// Cells of the lattice.
+pub fn cells3(p: &LbmParams) -> usize {
+    p.nx as usize * p.ny as usize * nz(p)
+}
+
+/// Macroscopic output of one step, written when `LbmParams::write_macro` is 1.
+pub struct Macro3<'a> {
+    /// Density per cell.
+    pub rho: &'a mut [f64],
+    /// Velocity per cell, interleaved (ux, uy, uz), with the Guo half-force shift.
+    pub u: &'a mut [f64],
+}
+
+/// Density and Guo-shifted velocity u = (sum c f + F/2) / rho.
+#[inline(always)]
+pub fn macroscopic3(p: &LbmParams, f: &[f64; Q3]) -> (f64, [f64; 3]) {
+    let rho: f64 = f.iter().sum();
+    let mut j = [0.5 * p.force_x, 0.5 * p.force_y, 0.5 * p.force_z];
+    for i in 1..Q3 {
+        j[0] += CX3[i] as f64 * f[i];
+        j[1] += CY3[i] as f64 * f[i];
+        j[2] += CZ3[i] as f64 * f[i];
+    }
+    let inv = 1.0 / rho;
+    (rho, j.map(|v| v * inv))
+}
+
+/// Post-collision populations of one node: the symmetric and antisymmetric
+/// parts of f - f_eq relax with omega+ and omega- (TRT; BGK when they are
+/// equal), the Guo source split likewise and scaled by (1 - omega/2)
+/// (Guo, Zheng & Shi 2002; Ginzburg, Verhaeghe & d'Humieres 2008).
+#[inline(always)]
+pub fn collide3(p: &LbmParams, f: &[f64; Q3], rho: f64, u: [f64; 3]) -> [f64; Q3] {
+    let force = [p.force_x, p.force_y, p.force_z];
+    let (wp, wm) = (p.omega_plus, p.omega_minus);
+    let (sp, sm) = (1.0 - 0.5 * wp, 1.0 - 0.5 * wm);
+    let usq = 1.5 * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    let uf = 3.0 * (u[0] * force[0] + u[1] * force[1] + u[2] * force[2]);
+    let mut out = [0.0; Q3];
+    let feq0 = W3[0] * rho * (1.0 - usq);
+    out[0] = f[0] - wp * (f[0] - feq0) + sp * W3[0] * (-uf);
+    for i in (1..Q3).step_by(2) {
+        let j = OPP3[i];
+        let c = [CX3[i] as f64, CY3[i] as f64, CZ3[i] as f64];
+        let cu = c[0] * u[0] + c[1] * u[1] + c[2] * u[2];
+        let cf = c[0] * force[0] + c[1] * force[1] + c[2] * force[2];
+        let w = W3[i];
+        let wr = w * rho;
+        let eqp = wr * (1.0 + 4.5 * cu * cu - usq);
+        let eqm = wr * 3.0 * cu;
+        let fp = 0.5 * (f[i] + f[j]);
+        let fm = 0.5 * (f[i] - f[j]);
+        let sym = -wp * (fp - eqp) + sp * w * (9.0 * cu * cf - uf);
+        let asym = -wm * (fm - eqm) + sm * w * 3.0 * cf;
+        out[i] = f[i] + sym + asym;
+        out[j] = f[j] + sym - asym;
+    }
+    out
+}
+
+/// Where population i of row (y, z) comes from: the source row (y, z), or a
+/// bounce-back at a wall (the node's own opposite population), and the
+/// momentum a moving wall adds.
+#[derive(Clone, Copy)]
+struct Source {
+    plane: usize,
+    /// First cell of the source row.
+    row: usize,
+    bounce: bool,
+    add: f64,
+}
+
+fn row_sources(p: &LbmParams, y: usize, z: usize) -> [Source; Q3] {
+    let (nx, ny, nz) = (p.nx as usize, p.ny as usize, nz(p));
+    let (walls_y, walls_z) = (
+        p.boundary_y == BOUNDARY_Y_WALLS,
+        p.boundary_z == BOUNDARY_Z_WALLS,
+    );
+    let own = (z * ny + y) * nx;
+    std::array::from_fn(|i| {
+        let ys = y as i64 - CY3[i] as i64;
+        let zs = z as i64 - CZ3[i] as i64;
+        let out_y = ys < 0 || ys >= ny as i64;
+        let out_z = zs < 0 || zs >= nz as i64;
+        if (out_y && walls_y) || (out_z && walls_z) {
+            let uw = if !(out_y && walls_y) {
+                0.0
+            } else if ys < 0 {
+                p.u_wall_bottom
+            } else {
+                p.u_wall_top
+            };
+            return Source {
+                plane: OPP3[i],
+                row: own,
+                bounce: true,
+                add: 6.0 * W3[i] * CX3[i] as f64 * uw,
+            };
+        }
+        let ys = ys.rem_euclid(ny as i64) as usize;
+        let zs = zs.rem_euclid(nz as i64) as usize;
+        Source {
+            plane: i,
+            row: (zs * ny + ys) * nx,
+            bounce: false,
+            add: 0.0,
+        }
+    })
+}
+
+/// Pulls the 19 populations of node (x, y, z) with the boundaries applied.
+pub fn pull3(p: &LbmParams, f: &[f64], x: usize, y: usize, z: usize) -> [f64; Q3] {
+    pull_with(p, f, &row_sources(p, y, z), x)
+}
+
+#[inline(always)]
+fn pull_with(p: &LbmParams, f: &[f64], src: &[Source; Q3], x: usize) -> [f64; Q3] {
+    let nx = p.nx as usize;
+    let n = cells3(p);
+    std::array::from_fn(|i| {
+        let s = src[i];
+        let xs = if s.bounce {
+            x
+        } else {
+            (x as i64 - CX3[i] as i64).rem_euclid(nx as i64) as usize
+        };
+        f[s.plane * n + s.row + xs] + s.add
+    })
+}
+
+/// One step of the 3D lattice: f (post-collision) -> f_next, and the macroscopic
+/// fields into `out` when given.
+pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option<Macro3>) {
+    let (nx, ny) = (p.nx as usize, p.ny as usize);
+    let n = cells3(p);
+    assert!(f.len() == Q3 * n && f_next.len() == Q3 * n);
+    // rows of f_next: plane i of row r is f_next[i n + r nx ..][..nx]; each row's
+    // 19 pieces are written by one task
+    let rows = n / nx;
+    let next = SharedMut(f_next.as_mut_ptr());
+    let macro_out = out.map(|m| (SharedMut(m.rho.as_mut_ptr()), SharedMut(m.u.as_mut_ptr())));
+    (0..rows).into_par_iter().for_each(|r| {
+        let (y, z) = (r % ny, r / ny);
+        let src = row_sources(p, y, z);
+        for x in 0..nx {
+            let fi = pull_with(p, f, &src, x);
+            let (rho, u) = macroscopic3(p, &fi);
+            let post = collide3(p, &fi, rho, u);
+            let c = r * nx + x;
+            // SAFETY: cell c belongs to row r alone; the buffers hold Q3 n and n, 3 n values
+            unsafe {
+                for (i, v) in post.iter().enumerate() {
+                    *next.at(i * n + c) = *v;
+                }
+                if let Some((rp, up)) = macro_out {
+                    *rp.at(c) = rho;
+                    for (a, v) in u.iter().enumerate() {
+                        *up.at(3 * c + a) = *v;
+                    }
+                }
+            }
+        }
+    });
+}
+
+/// A pointer the row tasks write through, each to its own cells.
+#[derive(Clone, Copy)]
+struct SharedMut(*mut f64);
+
+impl SharedMut {
+    /// Element k (the caller keeps it in bounds and owned by its task).
+    unsafe fn at(self, k: usize) -> *mut f64 {
+        // SAFETY: the caller's
+        unsafe { self.0.add(k) }
+    }
+}
+// SAFETY: the tasks write disjoint cells (stream_collide3)
+unsafe impl Send for SharedMut {}
+unsafe impl Sync for SharedMut {}
+
+/// Total mass and momentum of the populations f (post-collision, before the
+/// next pull): the conserved sums of the periodic and walled lattice.
+pub fn totals3(f: &[f64]) -> (f64, [f64; 3]) {
+    let n = f.len() / Q3;
+    let mut m = 0.0;
+    let mut j = [0.0; 3];
+    for i in 0..Q3 {
+        let s: f64 = f[i * n..(i + 1) * n].iter().sum();
+        m += s;
+        j[0] += CX3[i] as f64 * s;
+        j[1] += CY3[i] as f64 * s;
+        j[2] += CZ3[i] as f64 * s;
+    }
+    (m, j)
+}

@@ -1,0 +1,289 @@
+//! The D3Q19 lattice of the CPU reference (cpu::fluid3) against analytic
+//! solutions: plane Poiseuille flow (exact with TRT, Lambda = 3/16), the
+//! square duct against its series solution on three resolutions (second
+//! order), the decay of a 3D Taylor-Green vortex, and the conservation of mass
+//! and momentum to round-off with walls and periodic axes.
+use psc_lbm::cpu::fluid3::{cells3, macroscopic3, stream_collide3, totals3, Macro3};
+use psc_lbm::lattice::trt_omega_minus;
+use psc_lbm::lattice3::{feq3, Q3};
+use psc_lbm::params::*;
+use std::f64::consts::PI;
+
+/// A 3D lattice, x periodic, relaxation time tau, TRT with `magic` (None: BGK).
+fn params3(n: [i32; 3], walls: [bool; 2], tau: f64, magic: Option<f64>) -> LbmParams {
+    LbmParams {
+        nx: n[0],
+        ny: n[1],
+        nz: n[2],
+        collision: if magic.is_some() {
+            COLLISION_TRT
+        } else {
+            COLLISION_BGK
+        },
+        boundary_x: BOUNDARY_X_PERIODIC,
+        boundary_y: if walls[0] {
+            BOUNDARY_Y_WALLS
+        } else {
+            BOUNDARY_Y_PERIODIC
+        },
+        boundary_z: if walls[1] {
+            BOUNDARY_Z_WALLS
+        } else {
+            BOUNDARY_Z_PERIODIC
+        },
+        omega_plus: 1.0 / tau,
+        omega_minus: magic.map_or(1.0 / tau, |m| trt_omega_minus(tau, m)),
+        tau,
+        rho_outlet: 1.0,
+        ..Default::default()
+    }
+}
+
+/// The equilibrium of the velocity field `u(x, y, z)` at density 1.
+fn equilibrium(p: &LbmParams, u: impl Fn(usize, usize, usize) -> [f64; 3]) -> Vec<f64> {
+    let (nx, ny) = (p.nx as usize, p.ny as usize);
+    let n = cells3(p);
+    let mut f = vec![0.0; Q3 * n];
+    for c in 0..n {
+        let (x, y, z) = (c % nx, (c / nx) % ny, c / (nx * ny));
+        let v = u(x, y, z);
+        for i in 0..Q3 {
+            f[i * n + c] = feq3(i, 1.0, v);
+        }
+    }
+    f
+}
+
+/// `steps` steps from `f`; the velocity field (interleaved, 3 per cell) of the last.
+fn run(p: &LbmParams, mut f: Vec<f64>, steps: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = cells3(p);
+    let mut g = vec![0.0; Q3 * n];
+    let (mut rho, mut u) = (vec![0.0; n], vec![0.0; 3 * n]);
+    for s in 0..steps {
+        let out = (s + 1 == steps).then(|| Macro3 {
+            rho: &mut rho,
+            u: &mut u,
+        });
+        stream_collide3(p, &f, &mut g, out);
+        std::mem::swap(&mut f, &mut g);
+    }
+    (f, u)
+}
+
+/// Plane Poiseuille flow between walls y = 0 and y = H, periodic in x and z,
+/// driven by a body force: TRT with Lambda = 3/16 puts the half-way walls
+/// exactly, so the steady profile is the parabola F y (H - y) / (2 nu) to the
+/// decay of the start (1e-9 of u_max after 3 viscous times H^2 / nu); no
+/// velocity across or along the span.
+#[test]
+fn plane_poiseuille_in_3d_is_exact_with_trt() {
+    let h = 16;
+    let mut p = params3([4, h, 4], [true, false], 1.0, Some(3.0 / 16.0));
+    let nu = (p.tau - 0.5) / 3.0;
+    p.force_x = 1e-5;
+    let (hf, nz) = (h as f64, 4);
+    let exact = |y: usize| {
+        let yc = y as f64 + 0.5;
+        p.force_x * yc * (hf - yc) / (2.0 * nu)
+    };
+    let steps = (3.0 * hf * hf / nu) as usize;
+    let f0 = equilibrium(&p, |_, _, _| [0.0; 3]);
+    let (_, u) = run(&p, f0, steps);
+    let umax = p.force_x * hf * hf / (8.0 * nu);
+    let mut worst = 0.0f64;
+    for z in 0..nz {
+        for y in 0..h as usize {
+            for x in 0..4 {
+                let c = (z * h as usize + y) * 4 + x;
+                worst = worst
+                    .max((u[3 * c] - exact(y)).abs())
+                    .max(u[3 * c + 1].abs())
+                    .max(u[3 * c + 2].abs());
+            }
+        }
+    }
+    eprintln!(
+        "plane Poiseuille 4 x {h} x {nz}, TRT 3/16, {steps} steps: worst error {:.2e} of u_max ({umax:.3e})",
+        worst / umax
+    );
+    assert!(worst / umax < 1e-9, "{}", worst / umax);
+}
+
+/// Centre velocity and flow rate of the square duct of side H (walls in y and
+/// z, cell centres at (y + 1/2, z + 1/2)) driven by the body force F, from the
+/// series solution (e.g. White, Viscous Fluid Flow, eq. 3-48): with a = H / 2,
+/// u(y, z) = 16 a^2 F / (nu pi^3) sum_{i odd} (-1)^((i-1)/2)
+///   [1 - cosh(i pi z / 2a) / cosh(i pi / 2)] cos(i pi y / 2a) / i^3.
+fn duct_series(h: f64, force: f64, nu: f64, y: f64, z: f64) -> f64 {
+    let a = 0.5 * h;
+    let mut s = 0.0;
+    for k in 0..200 {
+        let i = (2 * k + 1) as f64;
+        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+        s += sign
+            * (1.0 - (i * PI * z / (2.0 * a)).cosh() / (i * PI / 2.0).cosh())
+            * (i * PI * y / (2.0 * a)).cos()
+            / (i * i * i);
+    }
+    16.0 * a * a * force / (nu * PI.powi(3)) * s
+}
+
+/// Poiseuille flow in a square duct (walls in y and z, periodic x) against the
+/// series solution on H = 8, 16 and 32 cells: the centre velocity and the flow
+/// rate converge at second order (the observed order between each pair of
+/// resolutions within 1.5 and 2.6: half-way bounce-back is second order, the
+/// duct's corners included; TRT 3/16 is exact for the plane channel, not for
+/// the duct), and on 32 cells both are within 0.5 % (measured 2e-3 and below).
+/// Started from the series solution's equilibrium, 1.5 viscous times H^2 / nu
+/// make the lattice's own steady state to 1e-6.
+#[test]
+fn square_duct_poiseuille_converges_at_second_order() {
+    let mut errs = Vec::new();
+    for h in [8usize, 16, 32] {
+        let mut p = params3([4, h as i32, h as i32], [true, true], 1.0, Some(3.0 / 16.0));
+        let nu = (p.tau - 0.5) / 3.0;
+        let hf = h as f64;
+        // u_max about 0.02
+        p.force_x = 0.02 * nu / (0.0737 * hf * hf);
+        let at = |y: usize, z: usize| {
+            duct_series(
+                hf,
+                p.force_x,
+                nu,
+                y as f64 + 0.5 - 0.5 * hf,
+                z as f64 + 0.5 - 0.5 * hf,
+            )
+        };
+        let f0 = equilibrium(&p, |_, y, z| [at(y, z), 0.0, 0.0]);
+        let steps = (1.5 * hf * hf / nu) as usize;
+        let (_, u) = run(&p, f0, steps);
+        // centre: the mean of the four cells around it; flow rate: the sum over a section
+        let c = |y: usize, z: usize| u[3 * ((z * h + y) * 4)];
+        let m = h / 2;
+        let centre = 0.25 * (c(m - 1, m - 1) + c(m, m - 1) + c(m - 1, m) + c(m, m));
+        let centre_exact = duct_series(hf, p.force_x, nu, 0.0, 0.0);
+        let q: f64 = (0..h)
+            .flat_map(|z| (0..h).map(move |y| (y, z)))
+            .map(|(y, z)| c(y, z))
+            .sum();
+        let a = 0.5 * hf;
+        let tail: f64 = (0..200)
+            .map(|k| {
+                let i = (2 * k + 1) as f64;
+                (i * PI / 2.0).tanh() / i.powi(5)
+            })
+            .sum();
+        let q_exact = 4.0 * a.powi(4) * p.force_x / (3.0 * nu) * (1.0 - 192.0 / PI.powi(5) * tail);
+        // the centre of four cells is not the cell-centre value at 0: compare the
+        // four-cell mean with the series at those four centres
+        let centre_lattice_exact =
+            0.25 * (at(m - 1, m - 1) + at(m, m - 1) + at(m - 1, m) + at(m, m));
+        let (ec, eq) = (centre / centre_lattice_exact - 1.0, q / q_exact - 1.0);
+        eprintln!(
+            "duct H = {h}: {steps} steps, centre {centre:.6e} (series {centre_exact:.6e} at the centre, {centre_lattice_exact:.6e} at the four cells) error {ec:+.2e}; flow rate error {eq:+.2e}"
+        );
+        errs.push((ec.abs(), eq.abs()));
+    }
+    for k in 0..2 {
+        let oc = (errs[k].0 / errs[k + 1].0).log2();
+        let oq = (errs[k].1 / errs[k + 1].1).log2();
+        eprintln!(
+            "observed order {}->{}: centre {oc:.2}, flow rate {oq:.2}",
+            8 << k,
+            16 << k
+        );
+        assert!(
+            (1.5..2.6).contains(&oc) && (1.5..2.6).contains(&oq),
+            "{oc} {oq}"
+        );
+    }
+    assert!(errs[2].0 < 5e-3 && errs[2].1 < 5e-3, "{:?}", errs[2]);
+}
+
+/// The 3D Taylor-Green vortex u = U sin kx cos ky cos kz, v = -U cos kx sin ky
+/// cos kz, w = 0 in a periodic cube of N cells, k = 2 pi / N: at U = 1e-4
+/// (Re = U N / nu below 0.02, the nonlinear terms negligible) the kinetic
+/// energy decays as exp(-6 nu k^2 t). The measured rate over two decay times
+/// against 6 nu k^2: within 1 % at N = 32 and closer on the finer cube than on
+/// the coarser (the lattice error of a Fourier mode falls as k^2).
+#[test]
+fn taylor_green_vortex_decays_at_the_viscous_rate() {
+    let mut errs = Vec::new();
+    for n in [16usize, 32] {
+        let p = params3([n as i32; 3], [false, false], 0.8, None);
+        let nu = (p.tau - 0.5) / 3.0;
+        let k = 2.0 * PI / n as f64;
+        let u0 = 1e-4;
+        let f0 = equilibrium(&p, |x, y, z| {
+            let (x, y, z) = (k * x as f64, k * y as f64, k * z as f64);
+            [
+                u0 * x.sin() * y.cos() * z.cos(),
+                -u0 * x.cos() * y.sin() * z.cos(),
+                0.0,
+            ]
+        });
+        let energy = |u: &[f64]| u.iter().map(|v| v * v).sum::<f64>();
+        let t = (2.0 / (6.0 * nu * k * k)) as usize;
+        // after a short start (the equilibrium start's non-equilibrium part)
+        let t0 = 20;
+        let (f1, u1) = run(&p, f0, t0);
+        let (_, u2) = run(&p, f1, t);
+        let rate = (energy(&u1) / energy(&u2)).ln() / t as f64;
+        let err = rate / (6.0 * nu * k * k) - 1.0;
+        eprintln!(
+            "Taylor-Green N = {n}: decay rate {rate:.6e} against 6 nu k^2 = {:.6e}: {err:+.2e}",
+            6.0 * nu * k * k
+        );
+        errs.push(err.abs());
+    }
+    assert!(errs[1] < 1e-2, "{errs:?}");
+    assert!(errs[1] < errs[0], "{errs:?}");
+}
+
+/// Mass is conserved to round-off with walls in y and z and x periodic, from
+/// random populations (bounce-back returns what reaches a wall); with every
+/// axis periodic, momentum too, and a body force adds exactly F per cell and
+/// step to it.
+#[test]
+fn mass_and_momentum_are_conserved_to_round_off() {
+    let mut r = 0x9E37_79B9_7F4A_7C15u64;
+    let mut rnd = || {
+        r ^= r << 13;
+        r ^= r >> 7;
+        r ^= r << 17;
+        (r >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for walls in [[true, true], [false, false]] {
+        for force in [0.0, 1e-5] {
+            let mut p = params3([7, 6, 5], walls, 0.9, Some(0.25));
+            p.force_x = force;
+            p.force_z = -0.5 * force;
+            let n = cells3(&p);
+            let f: Vec<f64> = (0..Q3 * n)
+                .map(|k| feq3(k / n, 1.0, [0.02, -0.01, 0.01]) * (1.0 + 0.1 * (rnd() - 0.5)))
+                .collect();
+            let (m0, j0) = totals3(&f);
+            let steps = 100;
+            let (f1, _) = run(&p, f, steps);
+            let (m1, j1) = totals3(&f1);
+            let dm = (m1 - m0).abs() / m0;
+            eprintln!("walls {walls:?} force {force}: |dM|/M {dm:.1e}, momentum {j0:?} -> {j1:?}");
+            assert!(dm < 1e-13, "mass: {dm:e}");
+            if walls == [false, false] {
+                let gain = [p.force_x, 0.0, p.force_z].map(|g| g * (n * steps) as f64);
+                for a in 0..3 {
+                    let d = (j1[a] - j0[a] - gain[a]).abs() / m0;
+                    assert!(d < 1e-13, "momentum {a}: {d:e}");
+                }
+            }
+        }
+    }
+    // the macroscopic velocity of a uniform state is that state
+    let p = params3([3, 3, 3], [false, false], 1.0, None);
+    let fi: [f64; Q3] = std::array::from_fn(|i| feq3(i, 1.02, [0.03, -0.02, 0.01]));
+    let (rho, u) = macroscopic3(&p, &fi);
+    assert!((rho - 1.02).abs() < 1e-15);
+    assert!(
+        (u[0] - 0.03).abs() < 1e-15 && (u[1] + 0.02).abs() < 1e-15 && (u[2] - 0.01).abs() < 1e-15
+    );
+}
