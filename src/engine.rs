@@ -41,16 +41,54 @@ pub struct Unstable {
     pub uy: f64,
 }
 
-/// (rho, ux, uy) at `cells` of host fields (`u` interleaved): the CPU twin of the
-/// `sample_macro` kernel.
+/// (rho, ux, uy) at `cells` of host fields (`u` interleaved, two components a
+/// cell, or three on the 3D lattice): the CPU twin of the `sample_macro` kernel.
 pub fn sample_fields(rho: &[f64], u: &[f64], cells: &[u64]) -> Vec<[f64; 3]> {
+    let d = u.len() / rho.len().max(1);
     cells
         .iter()
         .map(|&c| {
             let c = c as usize;
-            [rho[c], u[2 * c], u[2 * c + 1]]
+            [rho[c], u[d * c], u[d * c + 1]]
         })
         .collect()
+}
+
+/// Whether `p` is the 3D lattice (D3Q19: `nz` > 1).
+pub fn is_3d(p: &LbmParams) -> bool {
+    p.nz > 1
+}
+
+/// The velocities of the lattice of `p` (9, or 19 in 3D) and its components (2 or 3).
+pub fn lattice_of(p: &LbmParams) -> (usize, usize) {
+    if is_3d(p) {
+        (crate::lattice3::Q3, 3)
+    } else {
+        (crate::lattice::Q, 2)
+    }
+}
+
+/// The 3D lattice runs the fluid alone, x periodic, for now: anything else is
+/// refused with what is missing (docs/DESIGN.md, "3D").
+pub fn check_3d(init: &EngineInit) -> Result<()> {
+    let p = &init.params;
+    if !is_3d(p) {
+        return Ok(());
+    }
+    anyhow::ensure!(
+        init.particles.is_none(),
+        "the 3D lattice (nz = {}) has no particles yet",
+        p.nz
+    );
+    anyhow::ensure!(
+        p.boundary_x == crate::params::BOUNDARY_X_PERIODIC,
+        "the 3D lattice has x periodic only (no inlet and outlet yet)"
+    );
+    anyhow::ensure!(
+        p.absorb_cells == 0 && p.slip_bottom == 0 && p.slip_top == 0,
+        "the 3D lattice has no absorbing layer and no free-slip walls yet"
+    );
+    Ok(())
 }
 
 pub trait Engine {

@@ -8,7 +8,6 @@ pub mod fluid3;
 pub mod psc;
 
 use crate::engine::{Engine, EngineInit, Unstable};
-use crate::lattice::Q;
 use crate::params::{LbmParams, ParticleState, BOUNDARY_X_PERIODIC};
 use crate::particles::dem::{Dem, Domain, Particles};
 use crate::particles::{drag, ParticleModel};
@@ -39,13 +38,15 @@ pub struct CpuEngine {
 
 impl CpuEngine {
     pub fn new(init: EngineInit) -> Result<Self> {
+        crate::engine::check_3d(&init)?;
         let p = init.params;
-        let n = (p.nx as usize) * (p.ny as usize);
+        let n = fluid3::cells3(&p);
+        let (q, dims) = crate::engine::lattice_of(&p);
         anyhow::ensure!(
-            init.f.len() == Q * n,
+            init.f.len() == q * n,
             "initial f has {} values, expected {}",
             init.f.len(),
-            Q * n
+            q * n
         );
         let parts = init.particles.map(|pi| {
             let mut dem = Dem::new(pi.dem);
@@ -68,7 +69,7 @@ impl CpuEngine {
             f_next: init.f.clone(),
             f: init.f,
             rho: vec![1.0; n],
-            u: vec![0.0; 2 * n],
+            u: vec![0.0; dims * n],
             parts,
         })
     }
@@ -121,6 +122,15 @@ impl Engine for CpuEngine {
     fn stream_collide(&mut self, write_macro: bool) -> Result<()> {
         let mut p = self.params;
         p.write_macro = write_macro as i32;
+        if crate::engine::is_3d(&p) {
+            let out = write_macro.then_some(fluid3::Macro3 {
+                rho: &mut self.rho,
+                u: &mut self.u,
+            });
+            fluid3::stream_collide3(&p, &self.f, &mut self.f_next, out);
+            std::mem::swap(&mut self.f, &mut self.f_next);
+            return Ok(());
+        }
         let out = write_macro.then_some(Macro {
             rho: &mut self.rho,
             u: &mut self.u,
@@ -225,12 +235,16 @@ impl Engine for CpuEngine {
     }
 }
 
-/// The first cell with a non-finite or out-of-range density or a non-finite velocity.
+/// The first cell with a non-finite or out-of-range density or a non-finite
+/// velocity (`u` interleaved, two components a cell or three in 3D).
 pub fn first_unstable(rho: &[f64], u: &[f64], range: [f64; 2]) -> Option<Unstable> {
+    let d = u.len() / rho.len().max(1);
     rho.iter().enumerate().find_map(|(c, &r)| {
-        let (ux, uy) = (u[2 * c], u[2 * c + 1]);
-        let bad =
-            !(r.is_finite() && r >= range[0] && r <= range[1] && ux.is_finite() && uy.is_finite());
+        let (ux, uy) = (u[d * c], u[d * c + 1]);
+        let bad = !(r.is_finite()
+            && r >= range[0]
+            && r <= range[1]
+            && u[d * c..d * (c + 1)].iter().all(|v| v.is_finite()));
         bad.then_some(Unstable {
             cell: c,
             rho: r,

@@ -70,6 +70,58 @@ pub fn fluid_mlups<T: Real>(e: &mut CudaEngine<T>, steps: u64, reps: usize) -> R
     Ok(median(v))
 }
 
+/// Median MLUPS of `reps` blocks of `steps` steps of the 3D lattice
+/// (stream_collide3 + swap).
+pub fn fluid3_mlups<T: Real>(e: &mut CudaEngine<T>, steps: u64, reps: usize) -> Result<f64> {
+    for _ in 0..4 {
+        e.launch_stream_collide3(false)?;
+        e.swap();
+    }
+    e.synchronize()?;
+    let stream = e.stream().clone();
+    let mut v = Vec::new();
+    for _ in 0..reps {
+        let ms = time_ms(&stream, || {
+            for _ in 0..steps {
+                e.launch_stream_collide3(false)?;
+                e.swap();
+            }
+            Ok(())
+        })?;
+        v.push(e.n as f64 * steps as f64 / (ms * 1e-3) / 1e6);
+    }
+    e.synchronize()?;
+    Ok(median(v))
+}
+
+/// A 3D duct (walls in y and z, x periodic, a body force) of `n` cells a side
+/// at rest, filled on the host.
+fn duct3(n: usize) -> crate::engine::EngineInit {
+    let p = crate::params::LbmParams {
+        nx: n as i32,
+        ny: n as i32,
+        nz: n as i32,
+        boundary_x: crate::params::BOUNDARY_X_PERIODIC,
+        boundary_y: crate::params::BOUNDARY_Y_WALLS,
+        boundary_z: crate::params::BOUNDARY_Z_WALLS,
+        omega_plus: 1.0 / 0.8,
+        omega_minus: 1.0 / 0.8,
+        tau: 0.8,
+        force_x: 1e-6,
+        rho_outlet: 1.0,
+        ..Default::default()
+    };
+    let cells = n * n * n;
+    let f = (0..crate::lattice3::Q3 * cells)
+        .map(|k| crate::lattice3::W3[k / cells])
+        .collect();
+    crate::engine::EngineInit {
+        params: p,
+        f,
+        particles: None,
+    }
+}
+
 /// Median MLUPS of `reps` blocks of `steps` fluid steps replayed from one CUDA
 /// graph of `per_graph` steps (an even number: the graph ends on the buffers it
 /// started from). Launch gaps between the kernels of a graph are smaller than
@@ -214,6 +266,36 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
             e.block,
             100.0 * gbs / bw
         );
+    }
+    // the 3D lattice: D3Q19 moves 152 B a cell and step in f32 (19 reads and 19
+    // writes of 4 B), 304 in f64
+    for (n, f64_too) in [(256usize, true), (400, false)] {
+        let need = CudaEngine::<f32>::bytes_for(n * n * n, (19, 3), None) as f64;
+        if need > 0.6 * free as f64 {
+            continue;
+        }
+        let mut e = CudaEngine::<f32>::new_with(duct3(n), ordinal, super::CudaOptions::default())?;
+        let s3 = (steps / 4).max(5);
+        for block in [64, 128, 256] {
+            e.set_block(block);
+            let m = fluid3_mlups(&mut e, s3, reps)?;
+            let gbs = m * 152.0 / 1e3;
+            println!(
+                "stream_collide3 f32 duct {n}^3 block {block:>3}: {m:8.0} MLUPS  {gbs:6.0} GB/s effective  {:5.1} % of copy",
+                100.0 * gbs / bw
+            );
+        }
+        drop(e);
+        if f64_too {
+            let mut e =
+                CudaEngine::<f64>::new_with(duct3(n), ordinal, super::CudaOptions::default())?;
+            let m = fluid3_mlups(&mut e, s3, reps)?;
+            let gbs = m * 304.0 / 1e3;
+            println!(
+                "stream_collide3 f64 duct {n}^3 block 128: {m:8.0} MLUPS  {gbs:6.0} GB/s effective  {:5.1} % of copy",
+                100.0 * gbs / bw
+            );
+        }
     }
     super::bench_particles::run(steps, ordinal)?;
     println!("summary (f32 fluid-only, best block):");

@@ -11,7 +11,8 @@
 use super::launch::{arg, Gpu, Kernel, Lane, Launcher};
 use super::psc::GpuParticles;
 use super::Real;
-use crate::engine::{Engine, EngineInit, Unstable};
+use crate::cpu::fluid3::cells3 as cells;
+use crate::engine::{is_3d, lattice_of, Engine, EngineInit, Unstable};
 use crate::lattice::Q;
 use crate::params::{LbmParams, BOUNDARY_X_PERIODIC, KERNEL_FILL_EQUILIBRIUM, KERNEL_SAMPLE_MACRO};
 use crate::particles::dem::{Domain, Particles};
@@ -160,6 +161,7 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
     /// `fill_equilibrium` with the equilibrium of the inlet profile (benchmarks:
     /// no host copy of f).
     pub fn new_filled(p: LbmParams, ordinal: usize) -> Result<Self> {
+        ensure!(!is_3d(&p), "new_filled: the 2D lattice only");
         let opts = CudaOptions::from_env();
         let e = Self::allocate(Self::open(ordinal, opts)?, p, None, opts)?;
         let n = e.n as u64;
@@ -209,17 +211,23 @@ impl<T: Real> CudaEngine<T, Gpu> {
 impl<T: Real, L: Launcher> CudaEngine<T, L> {
     /// The engine on launcher `l` with the lattice and particles of `init`.
     fn start(l: L, init: EngineInit, opts: CudaOptions) -> Result<Self> {
+        crate::engine::check_3d(&init)?;
         let p = init.params;
-        let n = (p.nx.max(0) as usize) * (p.ny.max(0) as usize);
+        let n = cells(&p);
+        let (q, _) = lattice_of(&p);
         ensure!(
-            init.f.len() == Q * n,
+            init.f.len() == q * n,
             "initial f has {} values, expected {}",
             init.f.len(),
-            Q * n
+            q * n
         );
         let np = init.particles.as_ref().map(|pi| pi.particles.len());
         let mut e = Self::allocate(l, p, np, opts)?;
-        let host: Vec<T> = super::store(&init.f);
+        let host: Vec<T> = if is_3d(&p) {
+            super::store3(&init.f)
+        } else {
+            super::store(&init.f)
+        };
         e.l.write(Lane::Fluid, &host, &mut e.f, "uploading f")?;
         e.l.write(Lane::Fluid, &host, &mut e.f_next, "uploading f")?;
         if let Some(pi) = init.particles {
@@ -232,9 +240,13 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
     /// Bytes of device memory the engine needs for an `nx x ny` lattice and `np`
     /// particles.
     pub fn bytes_needed(nx: usize, ny: usize, np: Option<usize>) -> usize {
-        let n = nx * ny;
+        Self::bytes_for(nx * ny, (Q, 2), np)
+    }
+
+    /// Bytes for `n` cells of a lattice of `(q, dims)` ([`lattice_of`]) and `np` particles.
+    pub(crate) fn bytes_for(n: usize, (q, dims): (usize, usize), np: Option<usize>) -> usize {
         let t = std::mem::size_of::<T>();
-        let fluid = 2 * Q * n * t + 3 * n * t;
+        let fluid = 2 * q * n * t + (1 + dims) * n * t;
         fluid + np.map_or(0, |np| GpuParticles::<T, L>::bytes_needed(n, np))
     }
 
@@ -242,23 +254,29 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
         let (nx, ny) = (p.nx as usize, p.ny as usize);
         ensure!(nx >= 3 && ny >= 1, "lattice too small: {nx} x {ny}");
         ensure!(
+            !is_3d(&p) || (ny <= 65535 && p.nz <= 65535),
+            "the 3D lattice's ny and nz are at most 65535 (the launch grid): {ny} x {}",
+            p.nz
+        );
+        ensure!(
             (32..=256).contains(&opts.block) && opts.block % 32 == 0,
             "CudaOptions::block = {}: a multiple of 32 from 32 to 256",
             opts.block
         );
-        let n = nx * ny;
+        let n = cells(&p);
+        let (q, dims) = lattice_of(&p);
         l.check_memory(
-            Self::bytes_needed(nx, ny, np),
+            Self::bytes_for(n, (q, dims), np),
             &format!(
                 "the {nx} x {ny} lattice ({}{})",
                 T::NAME,
                 np.map_or(String::new(), |np| format!(", {np} particles"))
             ),
         )?;
-        let f = l.zeros::<T>(Q * n, "allocating f")?;
-        let f_next = l.zeros::<T>(Q * n, "allocating f_next")?;
+        let f = l.zeros::<T>(q * n, "allocating f")?;
+        let f_next = l.zeros::<T>(q * n, "allocating f_next")?;
         let rho = l.upload(Lane::Fluid, &vec![T::from_f64(1.0); n], "allocating rho")?;
-        let u = l.zeros::<T>(2 * n, "allocating u")?;
+        let u = l.zeros::<T>(dims * n, "allocating u")?;
         let bad = l.zeros::<u64>(1, "allocating")?;
         Ok(Self {
             l,
@@ -271,7 +289,7 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             bad,
             block: opts.block,
             grid_rows: 0,
-            wide: (Q * n) as u64 > u32::MAX as u64,
+            wide: (q * n) as u64 > u32::MAX as u64,
             streaming: opts.streaming,
             parts: None,
             drag_pending: false,
@@ -365,6 +383,11 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
     }
 
     fn stream_collide(&mut self, write_macro: bool) -> Result<()> {
+        if is_3d(&self.params) {
+            self.launch_stream_collide3(write_macro)?;
+            self.swap();
+            return Ok(());
+        }
         if !self.stream_collide_psc(write_macro)? {
             self.launch_stream_collide(write_macro)?;
             self.psc_collide(write_macro)?;
@@ -394,6 +417,11 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
         if cells.is_empty() {
             return Ok(vec![]);
         }
+        if is_3d(&self.params) {
+            // the gather kernel reads two components a cell: 3D samples on the host
+            let (rho, u) = self.macro_fields()?;
+            return Ok(crate::engine::sample_fields(&rho, &u, cells));
+        }
         let m = cells.len() as u64;
         let idx = self.l.upload(Lane::Fluid, cells, "sample_macro")?;
         let out = self.l.zeros::<f64>(3 * cells.len(), "sample_macro")?;
@@ -420,6 +448,11 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
     fn check_stability(&mut self, range: [f64; 2]) -> Result<Option<Unstable>> {
         if let Some(cp) = &self.parts {
             cp.check(&self.l)?;
+        }
+        if is_3d(&self.params) {
+            // the scan kernel reads two components a cell: 3D checks on the host
+            let (rho, u) = self.macro_fields()?;
+            return Ok(crate::cpu::first_unstable(&rho, &u, range));
         }
         let Some(c) = self.check_stability_cell(range)? else {
             return Ok(None);
@@ -448,7 +481,11 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
         let stored = self
             .download(&self.f)
             .context("copying f from the device")?;
-        Ok(super::unstore::<T>(stored))
+        Ok(if is_3d(&self.params) {
+            super::unstore3::<T>(stored)
+        } else {
+            super::unstore::<T>(stored)
+        })
     }
 }
 

@@ -5,8 +5,8 @@ use super::engine::CudaEngine;
 use super::launch::{arg, Kernel, Lane, Launcher};
 use super::Real;
 use crate::params::{
-    KERNEL_ABSORB, KERNEL_CHECK_STABILITY, KERNEL_STREAM_COLLIDE, KERNEL_STREAM_COLLIDE_CS,
-    KERNEL_STREAM_COLLIDE_WIDE, KERNEL_STREAM_COLLIDE_WIDE_CS,
+    KERNEL_ABSORB, KERNEL_CHECK_STABILITY, KERNEL_STREAM_COLLIDE, KERNEL_STREAM_COLLIDE3,
+    KERNEL_STREAM_COLLIDE_CS, KERNEL_STREAM_COLLIDE_WIDE, KERNEL_STREAM_COLLIDE_WIDE_CS,
 };
 use anyhow::Result;
 use cudarc::driver::LaunchConfig;
@@ -53,6 +53,30 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             l.launch(
                 Lane::Fluid,
                 Kernel::of::<T>(id),
+                cfg,
+                &mut [arg(&p), arg(&f), arg(&g), arg(&rho), arg(&u)],
+            )
+        }
+    }
+
+    /// `stream_collide3` kernel (kernels/fluid3.cu) over the 3D lattice, `f` ->
+    /// `f_next`, without the swap: threads along x, the grid's y and z the rows.
+    pub fn launch_stream_collide3(&mut self, write_macro: bool) -> Result<()> {
+        let mut p = self.params;
+        p.write_macro = write_macro as i32;
+        let cfg = LaunchConfig {
+            grid_dim: ((p.nx as u32).div_ceil(self.block), p.ny as u32, p.nz as u32),
+            block_dim: (self.block, 1, 1),
+            shared_mem_bytes: 0,
+        };
+        let l = &self.l;
+        let (f, g) = (l.addr(&self.f), l.addr(&self.f_next));
+        let (rho, u) = (l.addr(&self.rho), l.addr(&self.u));
+        // SAFETY: (LbmParams, f, g of 19 n, rho of n, u of 3 n)
+        unsafe {
+            l.launch(
+                Lane::Fluid,
+                Kernel::of::<T>(KERNEL_STREAM_COLLIDE3),
                 cfg,
                 &mut [arg(&p), arg(&f), arg(&g), arg(&rho), arg(&u)],
             )

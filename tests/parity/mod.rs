@@ -1554,6 +1554,103 @@ pub fn stream_collide3_matches_cpu() {
     eprintln!("stream_collide3, 16 combinations: worst relative L2 f64 {w64:.2e}, f32 {w32:.2e}");
 }
 
+/// The 3D lattice through the engines: a square duct (walls in y moving in
+/// opposite directions, walls in z, x periodic, a body force along x and z),
+/// BGK and TRT, 300 steps of the CUDA engine (f64 and f32) against the CPU
+/// engine: f, rho and u (three components) to the bounds of the 2D whole runs
+/// (f64 1e-11, f32 1e-4), the stability check quiet, the samples equal to the
+/// fields; then 200 + 100 steps through a restart from `f` equal to 300 steps,
+/// bit for bit.
+pub fn engines_in_3d_follow_cpu() {
+    let _g = gpu();
+    let (nx, ny, nz) = (12usize, 10usize, 9usize);
+    let n = nx * ny * nz;
+    for trt in [false, true] {
+        let tau = 0.8;
+        let p = LbmParams {
+            nx: nx as i32,
+            ny: ny as i32,
+            nz: nz as i32,
+            collision: if trt { COLLISION_TRT } else { COLLISION_BGK },
+            boundary_x: BOUNDARY_X_PERIODIC,
+            boundary_y: BOUNDARY_Y_WALLS,
+            boundary_z: BOUNDARY_Z_WALLS,
+            omega_plus: 1.0 / tau,
+            omega_minus: if trt {
+                psc_lbm::lattice::trt_omega_minus(tau, 3.0 / 16.0)
+            } else {
+                1.0 / tau
+            },
+            tau,
+            force_x: 2e-5,
+            force_z: -5e-6,
+            u_wall_bottom: 0.01,
+            u_wall_top: -0.01,
+            rho_outlet: 1.0,
+            ..Default::default()
+        };
+        let f0: Vec<f64> = (0..Q3 * n)
+            .map(|k| psc_lbm::lattice3::feq3(k / n, 1.0, [0.0; 3]))
+            .collect();
+        let i0 = init(p, f0, None);
+        let steps = 300;
+        let mut cpu = CpuEngine::new(i0.clone()).unwrap();
+        run_steps(&mut cpu, steps);
+        let (rc, uc) = cpu.macro_fields().unwrap();
+        let fc = cpu.f().unwrap();
+        assert_eq!(uc.len(), 3 * n);
+        for (name, tol_f) in [("f64", 1e-11), ("f32", 1e-4)] {
+            let open = |i: EngineInit| cuda::open_on::<L>(i, 0, name).unwrap();
+            let mut e = open(i0.clone());
+            run_steps(e.as_mut(), steps);
+            let (r, u) = e.macro_fields().unwrap();
+            let errs = [
+                rel_l2(&e.f().unwrap(), &fc),
+                rel_l2(&r, &rc),
+                rel_l2(&u, &uc),
+            ];
+            eprintln!(
+                "3D duct 12 x 10 x 9, trt {trt}, {steps} steps, {name}: relative L2 (f, rho, u) {}",
+                sci(&errs)
+            );
+            assert!(errs.iter().all(|&x| x < tol_f), "{name}: {errs:?}");
+            assert!(e.check_stability([0.5, 2.0]).unwrap().is_none());
+            let cells = [0u64, 7, (n / 2) as u64, (n - 1) as u64];
+            for (k, s) in e.sample(&cells).unwrap().iter().enumerate() {
+                let c = cells[k] as usize;
+                assert_eq!(*s, [r[c], u[3 * c], u[3 * c + 1]], "sample of cell {c}");
+            }
+            // restart from f after 200 steps
+            let mut a = open(i0.clone());
+            run_steps(a.as_mut(), 200);
+            let mut b = open(init(p, a.f().unwrap(), None));
+            run_steps(b.as_mut(), 100);
+            let fb = b.f().unwrap();
+            let fe = e.f().unwrap();
+            assert!(
+                fb.iter().zip(&fe).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "{name}: 200 + 100 steps differ from 300, relative L2 {:e}",
+                rel_l2(&fb, &fe)
+            );
+        }
+    }
+    // what the 3D lattice does not have yet is refused with the reason
+    let mut q = params(
+        8,
+        6,
+        COLLISION_BGK,
+        BOUNDARY_X_INLET_OUTLET,
+        BOUNDARY_Y_WALLS,
+        false,
+    );
+    q.nz = 4;
+    let e = CudaEngine::<f64, L>::new(init(q, vec![0.0; Q3 * 8 * 6 * 4], None), 0)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("x periodic"), "{e}");
+    eprintln!("3D engines: both collisions, restart bit for bit; an inlet in 3D refused: {e}");
+}
+
 /// Every parity test, needing requirement `req` (tests/harness).
 pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
     macro_rules! list {
@@ -1590,5 +1687,6 @@ pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
         gpu_free_slip_matches_cpu,
         gpu_dem_with_moving_walls_matches_cpu_dem,
         stream_collide3_matches_cpu,
+        engines_in_3d_follow_cpu,
     ]
 }
