@@ -11,7 +11,10 @@
  * source lies beyond a wall (in y, z or both) is the node's own opposite one,
  * plus 6 w_i c_ix u_w when the wall it crosses in y moves. BGK or TRT with the
  * Guo source. One thread per cell: threads along x, the grid's y and z the
- * lattice's rows (each below 65536). */
+ * lattice's rows (each below 65536). Cells away from the six faces take a
+ * branch-free pull of 19 shifted loads, the others the general pull; indices
+ * are 32-bit while 19 n < 2^32 (unsigned arithmetic, exact modulo 2^32, since
+ * every source index is in range), else 64-bit. */
 #include "common.cuh"
 
 #define Q3 19
@@ -37,33 +40,45 @@ __host__ __device__ constexpr T W3(int i) {
   return i == 0 ? T(1.0 / 3.0) : (i <= 6 ? T(1.0 / 18.0) : T(1.0 / 36.0));
 }
 
-template <typename T>
-__device__ __forceinline__ void stream_collide3_impl(const LbmParams &p, const T *__restrict__ f, T *__restrict__ g,
-                                                     T *__restrict__ rho_out, T *__restrict__ u_out) {
+/* The general pull of node (x, y, z): periodic wraps and the walls. */
+template <typename T, typename I>
+__device__ __forceinline__ void pull3_node(const LbmParams &p, const T *__restrict__ f, I n, I cell, int x, int y,
+                                           int z, T fi[Q3]) {
   const int nx = p.nx, ny = p.ny, nz = p.nz > 1 ? p.nz : 1;
-  const int x = blockIdx.x * blockDim.x + threadIdx.x;
-  const int y = blockIdx.y, z = blockIdx.z;
-  if (x >= nx || y >= ny || z >= nz) return;
-  const size_t n = size_t(nx) * size_t(ny) * size_t(nz);
-  const size_t cell = (size_t(z) * size_t(ny) + size_t(y)) * size_t(nx) + size_t(x);
   const bool walls_y = p.boundary_y == BOUNDARY_Y_WALLS, walls_z = p.boundary_z == BOUNDARY_Z_WALLS;
   const T ub = T(p.u_wall_bottom), ut = T(p.u_wall_top);
-  /* pull */
-  T fi[Q3];
 #pragma unroll
   for (int i = 0; i < Q3; i++) {
     const int ys = y - CY3(i), zs = z - CZ3(i);
     const bool out_y = ys < 0 || ys >= ny, out_z = zs < 0 || zs >= nz;
     if ((out_y && walls_y) || (out_z && walls_z)) {
       const T uw = !(out_y && walls_y) ? T(0) : (ys < 0 ? ub : ut);
-      fi[i] = f[size_t(OPP3(i)) * n + cell] + T(6) * W3<T>(i) * T(CX3(i)) * uw;
+      fi[i] = f[I(OPP3(i)) * n + cell] + T(6) * W3<T>(i) * T(CX3(i)) * uw;
     } else {
       int xs = x - CX3(i);
       xs = xs < 0 ? xs + nx : (xs >= nx ? xs - nx : xs);
       const int yw = ys < 0 ? ys + ny : (ys >= ny ? ys - ny : ys);
       const int zw = zs < 0 ? zs + nz : (zs >= nz ? zs - nz : zs);
-      fi[i] = f[size_t(i) * n + (size_t(zw) * size_t(ny) + size_t(yw)) * size_t(nx) + size_t(xs)];
+      fi[i] = f[I(i) * n + (I(zw) * I(ny) + I(yw)) * I(nx) + I(xs)];
     }
+  }
+}
+
+template <typename T, typename I>
+__device__ __forceinline__ void stream_collide3_cell(const LbmParams &p, const T *__restrict__ f, T *__restrict__ g,
+                                                     T *__restrict__ rho_out, T *__restrict__ u_out, int x, int y,
+                                                     int z) {
+  const int nx = p.nx, ny = p.ny, nz = p.nz > 1 ? p.nz : 1;
+  const I nxy = I(nx) * I(ny);
+  const I n = nxy * I(nz);
+  const I cell = (I(z) * I(ny) + I(y)) * I(nx) + I(x);
+  T fi[Q3];
+  if (x > 0 && x < nx - 1 && y > 0 && y < ny - 1 && z > 0 && z < nz - 1) {
+#pragma unroll
+    for (int i = 0; i < Q3; i++)
+      fi[i] = __ldg(&f[I(i) * n + cell - I(CX3(i)) - I(CY3(i)) * I(nx) - I(CZ3(i)) * nxy]);
+  } else {
+    pull3_node<T, I>(p, f, n, cell, x, y, z, fi);
   }
   /* moments (cpu::fluid3::macroscopic3's order); centred: the sum is drho */
   T sum = T(0);
@@ -106,13 +121,26 @@ __device__ __forceinline__ void stream_collide3_impl(const LbmParams &p, const T
     post[j] = fi[j] + sym - asym;
   }
 #pragma unroll
-  for (int i = 0; i < Q3; i++) g[size_t(i) * n + cell] = post[i];
+  for (int i = 0; i < Q3; i++) g[I(i) * n + cell] = post[i];
   if (p.write_macro) {
     rho_out[cell] = rho;
     u_out[3 * cell] = ux;
     u_out[3 * cell + 1] = uy;
     u_out[3 * cell + 2] = uz;
   }
+}
+
+template <typename T>
+__device__ __forceinline__ void stream_collide3_impl(const LbmParams &p, const T *__restrict__ f, T *__restrict__ g,
+                                                     T *__restrict__ rho_out, T *__restrict__ u_out) {
+  const int nz = p.nz > 1 ? p.nz : 1;
+  const int x = blockIdx.x * blockDim.x + threadIdx.x;
+  const int y = blockIdx.y, z = blockIdx.z;
+  if (x >= p.nx || y >= p.ny || z >= nz) return;
+  if (uint64_t(Q3) * uint64_t(p.nx) * uint64_t(p.ny) * uint64_t(nz) <= uint64_t(0xffffffffu))
+    stream_collide3_cell<T, uint32_t>(p, f, g, rho_out, u_out, x, y, z);
+  else
+    stream_collide3_cell<T, uint64_t>(p, f, g, rho_out, u_out, x, y, z);
 }
 
 extern "C" __global__ void __launch_bounds__(256)
