@@ -53,7 +53,7 @@ for l in sys.stdin:
     name="$(basename "$t")"
     objcopy --strip-debug "$t" "carry/${name%-*}"
   done
-  cp scripts/gpu.sh scripts/gpu_session.sh carry/
+  cp scripts/gpu.sh scripts/gpu_session.sh scripts/gpu_verify.sh carry/
   # the case files, so that carry/ alone runs anywhere (`carry/psc-lbm run carry/cases/...`)
   rm -rf carry/cases && cp -r cases carry/cases
   chmod +x carry/*
