@@ -50,6 +50,39 @@ pub fn cpu_fluid_mlups(nx: usize, ny: usize, steps: u64, reps: usize) -> f64 {
     v[reps / 2]
 }
 
+/// Median MLUPS of the CPU's D3Q19 step (cpu::fluid3) on an `n`^3 periodic box.
+pub fn cpu_fluid3_mlups(n: usize, steps: u64, reps: usize) -> f64 {
+    use crate::cpu::fluid3::stream_collide3;
+    use crate::lattice3::{Q3, W3};
+    let p = LbmParams {
+        nx: n as i32,
+        ny: n as i32,
+        nz: n as i32,
+        omega_plus: 1.0 / 0.8,
+        omega_minus: 1.0 / 0.8,
+        tau: 0.8,
+        rho_outlet: 1.0,
+        ..Default::default()
+    };
+    let cells = n * n * n;
+    let mut f: Vec<f64> = (0..Q3 * cells).map(|k| W3[k / cells]).collect();
+    let mut g = f.clone();
+    stream_collide3(&p, &f, &mut g, None);
+    std::mem::swap(&mut f, &mut g);
+    let mut v: Vec<f64> = (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..steps {
+                stream_collide3(&p, &f, &mut g, None);
+                std::mem::swap(&mut f, &mut g);
+            }
+            (cells as u64 * steps) as f64 / t.elapsed().as_secs_f64() / 1e6
+        })
+        .collect();
+    v.sort_by(f64::total_cmp);
+    v[reps / 2]
+}
+
 pub fn run(cuda: bool, steps: u64) -> Result<()> {
     if cuda {
         if !crate::cuda::built_with_kernels() {
@@ -61,6 +94,9 @@ pub fn run(cuda: bool, steps: u64) -> Result<()> {
     let threads = rayon::current_num_threads();
     let m = cpu_fluid_mlups(nx, ny, steps, 5);
     println!("cpu fluid-only {nx}x{ny} f64 BGK, {threads} threads: {m:.1} MLUPS (median of 5 x {steps} steps)");
+    let s3 = (steps / 10).max(3);
+    let m3 = cpu_fluid3_mlups(128, s3, 3);
+    println!("cpu fluid-only 3D 128^3 periodic f64 BGK (D3Q19), {threads} threads: {m3:.1} MLUPS (median of 3 x {s3} steps)");
     let (fluid, four) = cpu_paper_step_times(steps.min(20), 3)?;
     println!(
         "cpu paper channel (cases/paper/fourway_64.toml), time per step: fluid-only {:.2} ms, four-way 64 particles {:.2} ms, ratio {:.3}",

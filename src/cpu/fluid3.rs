@@ -160,28 +160,121 @@ pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option
     let rows = n / nx;
     let next = SharedMut(f_next.as_mut_ptr());
     let macro_out = out.map(|m| (SharedMut(m.rho.as_mut_ptr()), SharedMut(m.u.as_mut_ptr())));
-    (0..rows).into_par_iter().for_each(|r| {
-        let (y, z) = (r % ny, r / ny);
-        let src = row_sources(p, y, z);
-        for x in 0..nx {
-            let fi = pull_with(p, f, &src, x);
-            let (rho, u) = macroscopic3(p, &fi);
-            let post = collide3(p, &fi, rho, u);
-            let c = r * nx + x;
-            // SAFETY: cell c belongs to row r alone; the buffers hold Q3 n and n, 3 n values
-            unsafe {
-                for (i, v) in post.iter().enumerate() {
-                    *next.at(i * n + c) = *v;
-                }
-                if let Some((rp, up)) = macro_out {
-                    *rp.at(c) = rho;
-                    for (a, v) in u.iter().enumerate() {
-                        *up.at(3 * c + a) = *v;
+    // Each row is pulled plane by plane into a row buffer, collided cell by
+    // cell, and written back plane by plane: one memory stream at a time,
+    // where pulling and writing cell by cell would keep 38 streams open, more
+    // than the processor's prefetchers follow (measured: 4x slower).
+    (0..rows).into_par_iter().for_each_init(
+        || vec![0.0; (2 * Q3 + 4) * nx],
+        |buf, r| {
+            let (y, z) = (r % ny, r / ny);
+            let src = row_sources(p, y, z);
+            let (inb, rest) = buf.split_at_mut(Q3 * nx);
+            let (outb, mom) = rest.split_at_mut(Q3 * nx);
+            for (i, s) in src.iter().enumerate() {
+                let row = &f[s.plane * n + s.row..][..nx];
+                let dst = &mut inb[i * nx..(i + 1) * nx];
+                if s.bounce {
+                    dst.iter_mut().zip(row).for_each(|(d, v)| *d = v + s.add);
+                } else {
+                    // dst[x] = row[x - c_x], wrapped
+                    match CX3[i] {
+                        0 => dst.copy_from_slice(row),
+                        1 => {
+                            dst[0] = row[nx - 1];
+                            dst[1..].copy_from_slice(&row[..nx - 1]);
+                        }
+                        _ => {
+                            dst[..nx - 1].copy_from_slice(&row[1..]);
+                            dst[nx - 1] = row[0];
+                        }
                     }
                 }
             }
+            collide_row(p, inb, outb, &mut mom[..], nx);
+            if let Some((rp, up)) = macro_out {
+                let (rho, j) = mom.split_at(nx);
+                for x in 0..nx {
+                    let c = r * nx + x;
+                    // SAFETY: cell c belongs to row r alone; rho holds n and u 3 n values
+                    unsafe {
+                        *rp.at(c) = rho[x];
+                        for a in 0..3 {
+                            *up.at(3 * c + a) = j[a * nx + x];
+                        }
+                    }
+                }
+            }
+            for i in 0..Q3 {
+                // SAFETY: plane i of row r belongs to this task; f_next holds Q3 n values
+                let dst = unsafe { std::slice::from_raw_parts_mut(next.at(i * n + r * nx), nx) };
+                dst.copy_from_slice(&outb[i * nx..(i + 1) * nx]);
+            }
+        },
+    );
+}
+
+/// [`macroscopic3`] and [`collide3`] for a row of `nx` cells held plane by
+/// plane (`inb[i nx + x]`), into `outb` likewise and `mom` (rho, then ux, uy,
+/// uz, nx each): the same operations in the same order, written as loops over
+/// x that the compiler vectorises.
+fn collide_row(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [f64], nx: usize) {
+    let plane = |i: usize| &inb[i * nx..(i + 1) * nx];
+    let (rho, j) = mom.split_at_mut(nx);
+    let (jx, j) = j.split_at_mut(nx);
+    let (jy, jz) = j.split_at_mut(nx);
+    rho.fill(0.0);
+    for i in 0..Q3 {
+        rho.iter_mut().zip(plane(i)).for_each(|(r, v)| *r += v);
+    }
+    let force = [p.force_x, p.force_y, p.force_z];
+    for (a, (ja, cs)) in [(&mut *jx, &CX3), (&mut *jy, &CY3), (&mut *jz, &CZ3)]
+        .into_iter()
+        .enumerate()
+    {
+        ja.fill(0.5 * force[a]);
+        for (i, &ci) in cs.iter().enumerate().skip(1) {
+            let c = ci as f64;
+            ja.iter_mut().zip(plane(i)).for_each(|(s, v)| *s += c * v);
         }
-    });
+        ja.iter_mut()
+            .zip(rho.iter())
+            .for_each(|(s, r)| *s *= 1.0 / r);
+    }
+    let (wp, wm) = (p.omega_plus, p.omega_minus);
+    let (sp, sm) = (1.0 - 0.5 * wp, 1.0 - 0.5 * wm);
+    let (ux, uy, uz, rho) = (&*jx, &*jy, &*jz, &*rho);
+    let usq = |x: usize| 1.5 * (ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]);
+    let uf = |x: usize| 3.0 * (ux[x] * force[0] + uy[x] * force[1] + uz[x] * force[2]);
+    {
+        let (f0, o0) = (plane(0), &mut outb[..nx]);
+        for x in 0..nx {
+            let feq0 = W3[0] * rho[x] * (1.0 - usq(x));
+            o0[x] = f0[x] - wp * (f0[x] - feq0) + sp * W3[0] * (-uf(x));
+        }
+    }
+    for i in (1..Q3).step_by(2) {
+        let j = OPP3[i];
+        let c = [CX3[i] as f64, CY3[i] as f64, CZ3[i] as f64];
+        let cf = c[0] * force[0] + c[1] * force[1] + c[2] * force[2];
+        let w = W3[i];
+        let (fi, fj) = (plane(i), plane(j));
+        let (lo, hi) = outb.split_at_mut(j * nx);
+        let (oi, oj) = (&mut lo[i * nx..(i + 1) * nx], &mut hi[..nx]);
+        for x in 0..nx {
+            let cu = c[0] * ux[x] + c[1] * uy[x] + c[2] * uz[x];
+            let wr = w * rho[x];
+            let usq = usq(x);
+            let eqp = wr * (1.0 + 4.5 * cu * cu - usq);
+            let eqm = wr * 3.0 * cu;
+            let fp = 0.5 * (fi[x] + fj[x]);
+            let fm = 0.5 * (fi[x] - fj[x]);
+            let sym = -wp * (fp - eqp) + sp * w * (9.0 * cu * cf - uf(x));
+            let asym = -wm * (fm - eqm) + sm * w * 3.0 * cf;
+            oi[x] = fi[x] + sym + asym;
+            oj[x] = fj[x] + sym - asym;
+        }
+    }
 }
 
 /// A pointer the row tasks write through, each to its own cells.
