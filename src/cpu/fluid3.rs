@@ -165,7 +165,7 @@ pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option
     // where pulling and writing cell by cell would keep 38 streams open, more
     // than the processor's prefetchers follow (measured: 4x slower).
     (0..rows).into_par_iter().for_each_init(
-        || vec![0.0; (2 * Q3 + 4) * nx],
+        || vec![0.0; (2 * Q3 + 6) * nx],
         |buf, r| {
             let (y, z) = (r % ny, r / ny);
             let src = row_sources(p, y, z);
@@ -219,10 +219,39 @@ pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option
 /// uz, nx each): the same operations in the same order, written as loops over
 /// x that the compiler vectorises.
 fn collide_row(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [f64], nx: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the features were detected at run time.
+            unsafe { collide_row_avx2(p, inb, outb, mom, nx) };
+            return;
+        }
+    }
+    collide_row_generic(p, inb, outb, mom, nx);
+}
+
+/// [`collide_row_generic`] compiled for AVX2 and FMA (no contraction: the same
+/// roundings as the generic code).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn collide_row_avx2(
+    p: &LbmParams,
+    inb: &[f64],
+    outb: &mut [f64],
+    mom: &mut [f64],
+    nx: usize,
+) {
+    collide_row_generic(p, inb, outb, mom, nx);
+}
+
+#[inline(always)]
+fn collide_row_generic(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [f64], nx: usize) {
     let plane = |i: usize| &inb[i * nx..(i + 1) * nx];
     let (rho, j) = mom.split_at_mut(nx);
     let (jx, j) = j.split_at_mut(nx);
-    let (jy, jz) = j.split_at_mut(nx);
+    let (jy, j) = j.split_at_mut(nx);
+    let (jz, j) = j.split_at_mut(nx);
+    let (usq, uf) = j.split_at_mut(nx);
     rho.fill(0.0);
     for i in 0..Q3 {
         rho.iter_mut().zip(plane(i)).for_each(|(r, v)| *r += v);
@@ -244,13 +273,16 @@ fn collide_row(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [f64], nx
     let (wp, wm) = (p.omega_plus, p.omega_minus);
     let (sp, sm) = (1.0 - 0.5 * wp, 1.0 - 0.5 * wm);
     let (ux, uy, uz, rho) = (&*jx, &*jy, &*jz, &*rho);
-    let usq = |x: usize| 1.5 * (ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]);
-    let uf = |x: usize| 3.0 * (ux[x] * force[0] + uy[x] * force[1] + uz[x] * force[2]);
+    for x in 0..nx {
+        usq[x] = 1.5 * (ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]);
+        uf[x] = 3.0 * (ux[x] * force[0] + uy[x] * force[1] + uz[x] * force[2]);
+    }
+    let (usq, uf) = (&*usq, &*uf);
     {
         let (f0, o0) = (plane(0), &mut outb[..nx]);
         for x in 0..nx {
-            let feq0 = W3[0] * rho[x] * (1.0 - usq(x));
-            o0[x] = f0[x] - wp * (f0[x] - feq0) + sp * W3[0] * (-uf(x));
+            let feq0 = W3[0] * rho[x] * (1.0 - usq[x]);
+            o0[x] = f0[x] - wp * (f0[x] - feq0) + sp * W3[0] * (-uf[x]);
         }
     }
     for i in (1..Q3).step_by(2) {
@@ -264,12 +296,11 @@ fn collide_row(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [f64], nx
         for x in 0..nx {
             let cu = c[0] * ux[x] + c[1] * uy[x] + c[2] * uz[x];
             let wr = w * rho[x];
-            let usq = usq(x);
-            let eqp = wr * (1.0 + 4.5 * cu * cu - usq);
+            let eqp = wr * (1.0 + 4.5 * cu * cu - usq[x]);
             let eqm = wr * 3.0 * cu;
             let fp = 0.5 * (fi[x] + fj[x]);
             let fm = 0.5 * (fi[x] - fj[x]);
-            let sym = -wp * (fp - eqp) + sp * w * (9.0 * cu * cf - uf(x));
+            let sym = -wp * (fp - eqp) + sp * w * (9.0 * cu * cf - uf[x]);
             let asym = -wm * (fm - eqm) + sm * w * 3.0 * cf;
             oi[x] = fi[x] + sym + asym;
             oj[x] = fj[x] + sym - asym;
