@@ -49,32 +49,25 @@ pub fn copy_bandwidth(ctx: &Arc<CudaContext>, reps: usize) -> Result<(f64, usize
 
 /// Median MLUPS of `reps` blocks of `steps` fluid steps (stream_collide + swap).
 pub fn fluid_mlups<T: Real>(e: &mut CudaEngine<T>, steps: u64, reps: usize) -> Result<f64> {
-    for _ in 0..10 {
-        e.launch_stream_collide(false)?;
-        e.swap();
-    }
-    e.synchronize()?;
-    let stream = e.stream().clone();
-    let mut v = Vec::new();
-    for _ in 0..reps {
-        let ms = time_ms(&stream, || {
-            for _ in 0..steps {
-                e.launch_stream_collide(false)?;
-                e.swap();
-            }
-            Ok(())
-        })?;
-        v.push(e.n as f64 * steps as f64 / (ms * 1e-3) / 1e6);
-    }
-    e.synchronize()?;
-    Ok(median(v))
+    step_mlups(e, steps, reps, |e| e.launch_stream_collide(false))
 }
 
 /// Median MLUPS of `reps` blocks of `steps` steps of the 3D lattice
 /// (stream_collide3 + swap).
 pub fn fluid3_mlups<T: Real>(e: &mut CudaEngine<T>, steps: u64, reps: usize) -> Result<f64> {
-    for _ in 0..4 {
-        e.launch_stream_collide3(false)?;
+    step_mlups(e, steps, reps, |e| e.launch_stream_collide3(false))
+}
+
+/// Median MLUPS of `reps` blocks of `steps` launches of `step` (each followed by
+/// the swap), after a warm-up of ten.
+fn step_mlups<T: Real>(
+    e: &mut CudaEngine<T>,
+    steps: u64,
+    reps: usize,
+    step: impl Fn(&mut CudaEngine<T>) -> Result<()>,
+) -> Result<f64> {
+    for _ in 0..10 {
+        step(e)?;
         e.swap();
     }
     e.synchronize()?;
@@ -83,7 +76,7 @@ pub fn fluid3_mlups<T: Real>(e: &mut CudaEngine<T>, steps: u64, reps: usize) -> 
     for _ in 0..reps {
         let ms = time_ms(&stream, || {
             for _ in 0..steps {
-                e.launch_stream_collide3(false)?;
+                step(e)?;
                 e.swap();
             }
             Ok(())

@@ -5,8 +5,9 @@ use super::engine::CudaEngine;
 use super::launch::{arg, Kernel, Lane, Launcher};
 use super::Real;
 use crate::params::{
-    KERNEL_ABSORB, KERNEL_CHECK_STABILITY, KERNEL_STREAM_COLLIDE, KERNEL_STREAM_COLLIDE3,
-    KERNEL_STREAM_COLLIDE_CS, KERNEL_STREAM_COLLIDE_WIDE, KERNEL_STREAM_COLLIDE_WIDE_CS,
+    LbmParams, PscArgs, KERNEL_ABSORB, KERNEL_CHECK_STABILITY, KERNEL_STREAM_COLLIDE,
+    KERNEL_STREAM_COLLIDE3, KERNEL_STREAM_COLLIDE_CS, KERNEL_STREAM_COLLIDE_WIDE,
+    KERNEL_STREAM_COLLIDE_WIDE_CS,
 };
 use anyhow::Result;
 use cudarc::driver::LaunchConfig;
@@ -45,18 +46,29 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             (false, true) => KERNEL_STREAM_COLLIDE_CS,
             (true, true) => KERNEL_STREAM_COLLIDE_WIDE_CS,
         };
+        self.launch_fluid(id, cfg, &p, None)
+    }
+
+    /// A fluid kernel `id` of parameters (LbmParams, f, g, rho, u), with the
+    /// PSC kernels' arguments last where given (`stream_collide_psc`), on the
+    /// fluid lane.
+    pub(crate) fn launch_fluid(
+        &self,
+        id: i32,
+        cfg: LaunchConfig,
+        p: &LbmParams,
+        psc: Option<&PscArgs>,
+    ) -> Result<()> {
         let l = &self.l;
         let (f, g) = (l.addr(&self.f), l.addr(&self.f_next));
         let (rho, u) = (l.addr(&self.rho), l.addr(&self.u));
-        // SAFETY: (LbmParams, f, g of 9 n, rho of n, u of 2 n)
-        unsafe {
-            l.launch(
-                Lane::Fluid,
-                Kernel::of::<T>(id),
-                cfg,
-                &mut [arg(&p), arg(&f), arg(&g), arg(&rho), arg(&u)],
-            )
+        let mut params = vec![arg(p), arg(&f), arg(&g), arg(&rho), arg(&u)];
+        if let Some(a) = psc {
+            params.push(arg(a));
         }
+        // SAFETY: the fluid kernels take (LbmParams, f, g of Q n, rho of n, u of
+        // dims n), stream_collide_psc the PscArgs of the engine's particles after them
+        unsafe { l.launch(Lane::Fluid, Kernel::of::<T>(id), cfg, &mut params) }
     }
 
     /// `stream_collide3` kernel (kernels/fluid3.cu) over the 3D lattice, `f` ->
@@ -69,18 +81,7 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             block_dim: (self.block, 1, 1),
             shared_mem_bytes: 0,
         };
-        let l = &self.l;
-        let (f, g) = (l.addr(&self.f), l.addr(&self.f_next));
-        let (rho, u) = (l.addr(&self.rho), l.addr(&self.u));
-        // SAFETY: (LbmParams, f, g of 19 n, rho of n, u of 3 n)
-        unsafe {
-            l.launch(
-                Lane::Fluid,
-                Kernel::of::<T>(KERNEL_STREAM_COLLIDE3),
-                cfg,
-                &mut [arg(&p), arg(&f), arg(&g), arg(&rho), arg(&u)],
-            )
-        }
+        self.launch_fluid(KERNEL_STREAM_COLLIDE3, cfg, &p, None)
     }
 
     /// The absorbing layer on `f_next` (kernels/fluid.cu `absorb`), if the case has one.

@@ -365,18 +365,7 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
         self.drag_pending = false;
         self.psc_unseen = true;
         let cp = self.parts.as_ref().expect("particles");
-        let l = &self.l;
-        let (f, g) = (l.addr(&self.f), l.addr(&self.f_next));
-        let (rho, u) = (l.addr(&self.rho), l.addr(&self.u));
-        // SAFETY: (LbmParams, f, g, rho, u as stream_collide, PscArgs)
-        unsafe {
-            l.launch(
-                Lane::Fluid,
-                Kernel::of::<T>(KERNEL_STREAM_COLLIDE_PSC),
-                cfg,
-                &mut [arg(&p), arg(&f), arg(&g), arg(&rho), arg(&u), arg(&cp.args)],
-            )
-        }?;
+        self.launch_fluid(KERNEL_STREAM_COLLIDE_PSC, cfg, &p, Some(&cp.args))?;
         Ok(true)
     }
 
