@@ -26,13 +26,14 @@ nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.sm,clocks.max
 cat "$W/nvidia-smi.txt"
 "$C/psc-lbm" info > "$W/info.txt" 2>&1
 head -30 "$W/info.txt"
-PSC_LBM_REQUIRE_GPU=1 timeout 200 "$C/cuda_parity" --test-threads=1 --nocapture > "$W/parity.txt" 2>&1
+PSC_LBM_REQUIRE_GPU=1 timeout $(( $(left) < 200 ? $(left) - 5 : 200 )) "$C/cuda_parity" --test-threads=1 --nocapture > "$W/parity.txt" 2>&1
 echo "parity: exit $? at $(el) s"
 grep -E "^test |test result|panicked" "$W/parity.txt" | tail -40
-timeout 120 "$C/psc-lbm" bench --backend cuda --steps 100 > "$W/bench.txt" 2>&1
+[ "$(left)" -lt 60 ] && exit 0
+timeout $(( $(left) < 120 ? $(left) - 5 : 120 )) "$C/psc-lbm" bench --backend cuda --steps 100 > "$W/bench.txt" 2>&1
 echo "bench: exit $? at $(el) s"
 grep -E "^device|copy|MLUPS|four-way" "$W/bench.txt" | head -60
-if [ -x "$C/baseline/psc-lbm" ]; then
+if [ -x "$C/baseline/psc-lbm" ] && [ "$(left)" -gt 70 ]; then
   timeout 60 "$C/baseline/psc-lbm" bench --backend cuda --steps 100 > "$W/bench_base.txt" 2>&1
   echo "baseline bench: exit $? at $(el) s"
   grep -E "MLUPS|four-way" "$W/bench_base.txt" | head -30
