@@ -165,12 +165,11 @@ pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option
     // where pulling and writing cell by cell would keep 38 streams open, more
     // than the processor's prefetchers follow (measured: 4x slower).
     (0..rows).into_par_iter().for_each_init(
-        || vec![0.0; (2 * Q3 + 6) * nx],
+        || vec![0.0; (Q3 + 6) * nx],
         |buf, r| {
             let (y, z) = (r % ny, r / ny);
             let src = row_sources(p, y, z);
-            let (inb, rest) = buf.split_at_mut(Q3 * nx);
-            let (outb, mom) = rest.split_at_mut(Q3 * nx);
+            let (inb, mom) = buf.split_at_mut(Q3 * nx);
             for (i, s) in src.iter().enumerate() {
                 let row = &f[s.plane * n + s.row..][..nx];
                 let dst = &mut inb[i * nx..(i + 1) * nx];
@@ -191,7 +190,11 @@ pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option
                     }
                 }
             }
-            collide_row(p, inb, outb, &mut mom[..], nx);
+            // SAFETY: plane i of row r belongs to this task; f_next holds Q3 n values
+            let mut outs: [&mut [f64]; Q3] = std::array::from_fn(|i| unsafe {
+                std::slice::from_raw_parts_mut(next.at(i * n + r * nx), nx)
+            });
+            collide_row(p, inb, &mut outs, &mut mom[..], nx);
             if let Some((rp, up)) = macro_out {
                 let (rho, j) = mom.split_at(nx);
                 for x in 0..nx {
@@ -205,11 +208,6 @@ pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option
                     }
                 }
             }
-            for i in 0..Q3 {
-                // SAFETY: plane i of row r belongs to this task; f_next holds Q3 n values
-                let dst = unsafe { std::slice::from_raw_parts_mut(next.at(i * n + r * nx), nx) };
-                dst.copy_from_slice(&outb[i * nx..(i + 1) * nx]);
-            }
         },
     );
 }
@@ -218,7 +216,13 @@ pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option
 /// plane (`inb[i nx + x]`), into `outb` likewise and `mom` (rho, then ux, uy,
 /// uz, nx each): the same operations in the same order, written as loops over
 /// x that the compiler vectorises.
-fn collide_row(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [f64], nx: usize) {
+fn collide_row(
+    p: &LbmParams,
+    inb: &[f64],
+    outb: &mut [&mut [f64]; Q3],
+    mom: &mut [f64],
+    nx: usize,
+) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
@@ -237,7 +241,7 @@ fn collide_row(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [f64], nx
 unsafe fn collide_row_avx2(
     p: &LbmParams,
     inb: &[f64],
-    outb: &mut [f64],
+    outb: &mut [&mut [f64]; Q3],
     mom: &mut [f64],
     nx: usize,
 ) {
@@ -245,7 +249,13 @@ unsafe fn collide_row_avx2(
 }
 
 #[inline(always)]
-fn collide_row_generic(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [f64], nx: usize) {
+fn collide_row_generic(
+    p: &LbmParams,
+    inb: &[f64],
+    outb: &mut [&mut [f64]; Q3],
+    mom: &mut [f64],
+    nx: usize,
+) {
     let plane = |i: usize| &inb[i * nx..(i + 1) * nx];
     let (rho, j) = mom.split_at_mut(nx);
     let (jx, j) = j.split_at_mut(nx);
@@ -279,7 +289,7 @@ fn collide_row_generic(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [
     }
     let (usq, uf) = (&*usq, &*uf);
     {
-        let (f0, o0) = (plane(0), &mut outb[..nx]);
+        let (f0, o0) = (plane(0), &mut *outb[0]);
         for x in 0..nx {
             let feq0 = W3[0] * rho[x] * (1.0 - usq[x]);
             o0[x] = f0[x] - wp * (f0[x] - feq0) + sp * W3[0] * (-uf[x]);
@@ -291,8 +301,8 @@ fn collide_row_generic(p: &LbmParams, inb: &[f64], outb: &mut [f64], mom: &mut [
         let cf = c[0] * force[0] + c[1] * force[1] + c[2] * force[2];
         let w = W3[i];
         let (fi, fj) = (plane(i), plane(j));
-        let (lo, hi) = outb.split_at_mut(j * nx);
-        let (oi, oj) = (&mut lo[i * nx..(i + 1) * nx], &mut hi[..nx]);
+        let (lo, hi) = outb.split_at_mut(j);
+        let (oi, oj) = (&mut *lo[i], &mut *hi[0]);
         for x in 0..nx {
             let cu = c[0] * ux[x] + c[1] * uy[x] + c[2] * uz[x];
             let wr = w * rho[x];
