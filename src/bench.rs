@@ -52,19 +52,25 @@ pub fn cpu_fluid_mlups(nx: usize, ny: usize, steps: u64, reps: usize) -> f64 {
 
 /// Median MLUPS of the CPU's D3Q19 step (cpu::fluid3) on an `n`^3 periodic box.
 pub fn cpu_fluid3_mlups(n: usize, steps: u64, reps: usize) -> f64 {
+    cpu_fluid3_mlups_box([n; 3], steps, reps)
+}
+
+/// [`cpu_fluid3_mlups`] on an `nx` x `ny` x `nz` box.
+pub fn cpu_fluid3_mlups_box(dims: [usize; 3], steps: u64, reps: usize) -> f64 {
+    let [nx, ny, nz] = dims;
     use crate::cpu::fluid3::stream_collide3;
     use crate::lattice3::{Q3, W3};
     let p = LbmParams {
-        nx: n as i32,
-        ny: n as i32,
-        nz: n as i32,
+        nx: nx as i32,
+        ny: ny as i32,
+        nz: nz as i32,
         omega_plus: 1.0 / 0.8,
         omega_minus: 1.0 / 0.8,
         tau: 0.8,
         rho_outlet: 1.0,
         ..Default::default()
     };
-    let cells = n * n * n;
+    let cells = nx * ny * nz;
     let mut f: Vec<f64> = (0..Q3 * cells).map(|k| W3[k / cells]).collect();
     let mut g = f.clone();
     stream_collide3(&p, &f, &mut g, None);

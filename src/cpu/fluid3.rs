@@ -160,52 +160,65 @@ pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option
     let rows = n / nx;
     let next = SharedMut(f_next.as_mut_ptr());
     let macro_out = out.map(|m| (SharedMut(m.rho.as_mut_ptr()), SharedMut(m.u.as_mut_ptr())));
-    // Each row is pulled plane by plane into a row buffer, collided cell by
-    // cell, and written back plane by plane: one memory stream at a time,
-    // where pulling and writing cell by cell would keep 38 streams open, more
-    // than the processor's prefetchers follow (measured: 4x slower).
+    // Per row: the two end cells (x wraps) one by one; the cells between as
+    // loops over x on 19 slices of f shifted by -c_x (no copy; a moving wall's
+    // bounce-back plane, which adds a constant, is copied into a buffer with
+    // it), collided straight into the 19 output rows.
     (0..rows).into_par_iter().for_each_init(
         || vec![0.0; (Q3 + 6) * nx],
         |buf, r| {
             let (y, z) = (r % ny, r / ny);
             let src = row_sources(p, y, z);
-            let (inb, mom) = buf.split_at_mut(Q3 * nx);
-            for (i, s) in src.iter().enumerate() {
-                let row = &f[s.plane * n + s.row..][..nx];
-                let dst = &mut inb[i * nx..(i + 1) * nx];
-                if s.bounce {
-                    dst.iter_mut().zip(row).for_each(|(d, v)| *d = v + s.add);
-                } else {
-                    // dst[x] = row[x - c_x], wrapped
-                    match CX3[i] {
-                        0 => dst.copy_from_slice(row),
-                        1 => {
-                            dst[0] = row[nx - 1];
-                            dst[1..].copy_from_slice(&row[..nx - 1]);
-                        }
-                        _ => {
-                            dst[..nx - 1].copy_from_slice(&row[1..]);
-                            dst[nx - 1] = row[0];
-                        }
-                    }
-                }
-            }
             // SAFETY: plane i of row r belongs to this task; f_next holds Q3 n values
             let mut outs: [&mut [f64]; Q3] = std::array::from_fn(|i| unsafe {
                 std::slice::from_raw_parts_mut(next.at(i * n + r * nx), nx)
             });
-            collide_row(p, inb, &mut outs, &mut mom[..], nx);
-            if let Some((rp, up)) = macro_out {
-                let (rho, j) = mom.split_at(nx);
-                for x in 0..nx {
+            let put_macro = |x: usize, rho: f64, u: [f64; 3]| {
+                if let Some((rp, up)) = macro_out {
                     let c = r * nx + x;
                     // SAFETY: cell c belongs to row r alone; rho holds n and u 3 n values
                     unsafe {
-                        *rp.at(c) = rho[x];
-                        for a in 0..3 {
-                            *up.at(3 * c + a) = j[a * nx + x];
+                        *rp.at(c) = rho;
+                        for (a, v) in u.iter().enumerate() {
+                            *up.at(3 * c + a) = *v;
                         }
                     }
+                }
+            };
+            for x in [0, nx - 1] {
+                let fi = pull_with(p, f, &src, x);
+                let (rho, u) = macroscopic3(p, &fi);
+                let post = collide3(p, &fi, rho, u);
+                for (o, v) in outs.iter_mut().zip(post) {
+                    o[x] = v;
+                }
+                put_macro(x, rho, u);
+            }
+            if nx <= 2 {
+                return;
+            }
+            let m = nx - 2;
+            let (copies, mom) = buf.split_at_mut(Q3 * nx);
+            let mut copies = copies.chunks_mut(nx);
+            let ins: [&[f64]; Q3] = std::array::from_fn(|i| {
+                let s = src[i];
+                let shift = if s.bounce { 0 } else { CX3[i] as isize };
+                let start = ((s.plane * n + s.row) as isize + 1 - shift) as usize;
+                let row = &f[start..start + m];
+                if s.add == 0.0 {
+                    row
+                } else {
+                    let c = copies.next().expect("a buffer a plane");
+                    c[..m].iter_mut().zip(row).for_each(|(d, v)| *d = v + s.add);
+                    &c[..m]
+                }
+            });
+            let mut inner: [&mut [f64]; Q3] = outs.each_mut().map(|o| &mut o[1..nx - 1]);
+            collide_row(p, &ins, &mut inner, &mut mom[..], m);
+            if macro_out.is_some() {
+                let (rho, j) = mom.split_at(m);
+                for k in 0..m {
+                    put_macro(k + 1, rho[k], [j[k], j[m + k], j[2 * m + k]]);
                 }
             }
         },
@@ -218,7 +231,7 @@ pub fn stream_collide3(p: &LbmParams, f: &[f64], f_next: &mut [f64], out: Option
 /// x that the compiler vectorises.
 fn collide_row(
     p: &LbmParams,
-    inb: &[f64],
+    inb: &[&[f64]; Q3],
     outb: &mut [&mut [f64]; Q3],
     mom: &mut [f64],
     nx: usize,
@@ -240,7 +253,7 @@ fn collide_row(
 #[target_feature(enable = "avx2,fma")]
 unsafe fn collide_row_avx2(
     p: &LbmParams,
-    inb: &[f64],
+    inb: &[&[f64]; Q3],
     outb: &mut [&mut [f64]; Q3],
     mom: &mut [f64],
     nx: usize,
@@ -251,12 +264,12 @@ unsafe fn collide_row_avx2(
 #[inline(always)]
 fn collide_row_generic(
     p: &LbmParams,
-    inb: &[f64],
+    inb: &[&[f64]; Q3],
     outb: &mut [&mut [f64]; Q3],
     mom: &mut [f64],
     nx: usize,
 ) {
-    let plane = |i: usize| &inb[i * nx..(i + 1) * nx];
+    let plane = |i: usize| &inb[i][..nx];
     let (rho, j) = mom.split_at_mut(nx);
     let (jx, j) = j.split_at_mut(nx);
     let (jy, j) = j.split_at_mut(nx);
@@ -272,9 +285,14 @@ fn collide_row_generic(
         .enumerate()
     {
         ja.fill(0.5 * force[a]);
+        // the ten velocities with a component along a (adding 0 c_i f_i for the
+        // others changes nothing but the sign of an exact zero)
         for (i, &ci) in cs.iter().enumerate().skip(1) {
-            let c = ci as f64;
-            ja.iter_mut().zip(plane(i)).for_each(|(s, v)| *s += c * v);
+            match ci {
+                1 => ja.iter_mut().zip(plane(i)).for_each(|(s, v)| *s += v),
+                -1 => ja.iter_mut().zip(plane(i)).for_each(|(s, v)| *s -= v),
+                _ => {}
+            }
         }
         ja.iter_mut()
             .zip(rho.iter())
