@@ -62,13 +62,25 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
         let l = &self.l;
         let (f, g) = (l.addr(&self.f), l.addr(&self.f_next));
         let (rho, u) = (l.addr(&self.rho), l.addr(&self.u));
-        let mut params = vec![arg(p), arg(&f), arg(&g), arg(&rho), arg(&u)];
-        if let Some(a) = psc {
-            params.push(arg(a));
-        }
+        // no allocation on the time step's path: six slots, the last for the PscArgs
+        let mut params = [
+            arg(p),
+            arg(&f),
+            arg(&g),
+            arg(&rho),
+            arg(&u),
+            std::ptr::null_mut(),
+        ];
+        let k = match psc {
+            Some(a) => {
+                params[5] = arg(a);
+                6
+            }
+            None => 5,
+        };
         // SAFETY: the fluid kernels take (LbmParams, f, g of Q n, rho of n, u of
         // dims n), stream_collide_psc the PscArgs of the engine's particles after them
-        unsafe { l.launch(Lane::Fluid, Kernel::of::<T>(id), cfg, &mut params) }
+        unsafe { l.launch(Lane::Fluid, Kernel::of::<T>(id), cfg, &mut params[..k]) }
     }
 
     /// `stream_collide3` kernel (kernels/fluid3.cu) over the 3D lattice, `f` ->

@@ -355,7 +355,8 @@ impl Gpu {
                 params,
             )
         }
-        .cx(&format!("launching {}", k.symbol()))?;
+        // the message is built only on failure: this runs on every launch
+        .map_err(|e| anyhow!("launching {}: {e:?}", k.symbol()))?;
         if self.sync_each {
             self.synchronize()
                 .map_err(|e| anyhow!("kernel {} failed: {e}", k.symbol()))?;
