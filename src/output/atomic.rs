@@ -31,7 +31,7 @@ pub(super) fn write_h5_atomic(
 ) -> Result<()> {
     let tmp = tmp_path(path)?;
     let written = (|| -> Result<()> {
-        let h5 = hdf5::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let h5 = super::h5::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
         fill(&h5).with_context(|| format!("writing {}", tmp.display()))?;
         h5.close()
             .with_context(|| format!("closing {}", tmp.display()))?;
@@ -104,6 +104,29 @@ mod tests {
         assert!(write_atomic(&dir.join("no/such/b.txt"), b"x").is_err());
     }
 
+    /// The flake this guards against: a process started while an HDF5 file is being
+    /// written inherits its descriptor (HDF5 opens without close-on-exec), and with
+    /// HDF5's file locking it kept the renamed file locked ("unable to lock file,
+    /// errno = 11") until it exited. Reproduced deterministically with a child started
+    /// inside `fill`; fails with `hdf5::File::open`, passes with `h5::open`.
+    #[test]
+    fn file_written_while_a_child_starts_reads_back() {
+        let dir = scratch("atomic-h5-child");
+        let path = dir.join("c.h5");
+        let mut child = None;
+        write_h5_atomic(&path, |h5| {
+            put_dataset(h5, "a", ArrayView::from_shape(2, &[3.0, 4.0][..])?)?;
+            child = Some(std::process::Command::new("sleep").arg("30").spawn()?);
+            Ok(())
+        })
+        .unwrap();
+        let mut child = child.unwrap();
+        let read = crate::output::h5::open(&path).and_then(|h5| h5.dataset("a")?.read_raw::<f64>());
+        let _ = child.kill();
+        let _ = child.wait();
+        assert_eq!(read.unwrap(), [3.0, 4.0]);
+    }
+
     #[test]
     fn failed_hdf5_write_leaves_previous_file_intact() {
         let dir = scratch("atomic-h5");
@@ -122,7 +145,7 @@ mod tests {
         .unwrap_err();
         assert!(format!("{err:#}").contains("x.h5"));
         assert_eq!(names_in(&dir), ["x.h5"]);
-        let h5 = hdf5::File::open(&path).unwrap();
+        let h5 = crate::output::h5::open(&path).unwrap();
         assert_eq!(h5.dataset("a").unwrap().read_raw::<f64>().unwrap(), ones);
         drop(h5);
         // a failure before anything exists leaves no final file

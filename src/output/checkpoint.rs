@@ -157,7 +157,7 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint> {
 }
 
 fn read_checkpoint_inner(path: &Path) -> Result<Checkpoint> {
-    let h5 = hdf5::File::open(path)?;
+    let h5 = super::h5::open(path)?;
     let format = get_str_attr(&h5, "format")?;
     ensure!(
         format == CHECKPOINT_FORMAT,
@@ -425,7 +425,7 @@ mod tests {
             assert_eq!(v.to_bits(), v0.to_bits(), "{name}");
         }
         // f is stored [9, ny, nx] so that f[i * n + cell] reads as f[i][y][x]
-        let h5 = hdf5::File::open(&path).unwrap();
+        let h5 = crate::output::h5::open(&path).unwrap();
         assert_eq!(h5.dataset("f").unwrap().shape(), [9, ny, nx]);
     }
 

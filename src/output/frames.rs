@@ -425,7 +425,7 @@ fn pad_to_3<T: Default + Copy>(
 /// Returns `(nx, ny, rho, u)`.
 pub fn read_fields(path: &Path) -> Result<(usize, usize, Vec<f64>, Vec<f64>)> {
     (|| -> Result<_> {
-        let h5 = hdf5::File::open(path)?;
+        let h5 = super::h5::open(path)?;
         let nx = usize::try_from(get_attr::<u64>(&h5, "nx")?)?;
         let ny = usize::try_from(get_attr::<u64>(&h5, "ny")?)?;
         let rho = get_f64_dataset(&h5, "rho", &[ny, nx])?;
@@ -450,7 +450,7 @@ pub struct FieldsRead {
 /// velocity components, a 3D one (or a slice of it) with three.
 pub fn read_fields3(path: &Path) -> Result<FieldsRead> {
     (|| -> Result<_> {
-        let h5 = hdf5::File::open(path)?;
+        let h5 = super::h5::open(path)?;
         let nx = usize::try_from(get_attr::<u64>(&h5, "nx")?)?;
         let ny = usize::try_from(get_attr::<u64>(&h5, "ny")?)?;
         let nz = match h5.attr("nz") {
@@ -513,7 +513,7 @@ mod tests {
         assert_eq!(path, dir.join("fields_000000007.h5"));
         assert_eq!(names_in(&dir), ["fields.xdmf", "fields_000000007.h5"]);
 
-        let h5 = hdf5::File::open(&path).unwrap();
+        let h5 = crate::output::h5::open(&path).unwrap();
         assert_eq!(read_f64(&h5, "rho"), (vec![3, 5], fl.rho.clone()));
         assert_eq!(read_f64(&h5, "u"), (vec![3, 5, 2], fl.u.clone()));
         assert_eq!(read_f64(&h5, "solid_fraction"), (vec![3, 5], fl.sf.clone()));
@@ -573,7 +573,7 @@ mod tests {
             ..frame
         };
         let path = out.write_frame(&bare).unwrap();
-        let h5 = hdf5::File::open(&path).unwrap();
+        let h5 = crate::output::h5::open(&path).unwrap();
         assert!(!h5.link_exists("solid_fraction"));
         assert!(!h5.link_exists("particles"));
         assert!(h5.link_exists("rho"));
@@ -597,7 +597,7 @@ mod tests {
             particles: Some(pframe(&p)),
         };
         out.write_frame(&frame).unwrap();
-        let h5 = hdf5::File::open(dir.join("fields_000000001.h5")).unwrap();
+        let h5 = crate::output::h5::open(dir.join("fields_000000001.h5")).unwrap();
         for (ds, unit) in [
             ("rho", "kg/m^3"),
             ("u", "m/s"),
@@ -626,7 +626,7 @@ mod tests {
         })
         .unwrap();
         out.write_frame(&Frame { step: 2, ..frame }).unwrap();
-        let h5 = hdf5::File::open(dir.join("fields_000000002.h5")).unwrap();
+        let h5 = crate::output::h5::open(dir.join("fields_000000002.h5")).unwrap();
         for absent in ["rho", "u3", "flags", "solid_fraction"] {
             assert!(!h5.link_exists(absent), "{absent}");
         }
@@ -730,7 +730,7 @@ mod tests {
                 .flat_map(|&c| [u[3 * c], u[3 * c + 1], u[3 * c + 2]])
                 .collect();
             assert_eq!(back.u, want_u);
-            let h5 = hdf5::File::open(&path).unwrap();
+            let h5 = crate::output::h5::open(&path).unwrap();
             assert_eq!(get_attr::<u64>(&h5, "nz").unwrap(), dims[2] as u64);
             assert_eq!(get_attr::<[f64; 3]>(&h5, "origin").unwrap(), origin);
             let shape = h5.dataset("u3").unwrap().shape();

@@ -5,6 +5,27 @@ use anyhow::{ensure, Context, Result};
 use hdf5::types::VarLenUnicode;
 use ndarray::ArrayView;
 
+/// Opens an HDF5 file for reading, without HDF5's file locking.
+///
+/// Every file of a run is written to `<name>.tmp` and renamed into place
+/// ([`super::atomic`]), so a reader never sees a partial file and the lock adds
+/// nothing. It does harm: HDF5 opens its files without close-on-exec, so a
+/// process started while one is open (a sweep's run, a test's child) inherits the
+/// descriptor with its `flock` and keeps the renamed file locked until it exits;
+/// opening it then fails with "unable to lock file, errno = 11".
+pub(crate) fn open(path: impl AsRef<std::path::Path>) -> hdf5::Result<hdf5::File> {
+    hdf5::File::with_options()
+        .with_fapl(|p| p.file_locking(false))
+        .open(path)
+}
+
+/// Creates (truncates) an HDF5 file, without HDF5's file locking (see [`open`]).
+pub(super) fn create(path: impl AsRef<std::path::Path>) -> hdf5::Result<hdf5::File> {
+    hdf5::File::with_options()
+        .with_fapl(|p| p.file_locking(false))
+        .create(path)
+}
+
 pub(super) fn put_attr<T: hdf5::H5Type>(loc: &hdf5::Location, name: &str, value: &T) -> Result<()> {
     loc.new_attr::<T>()
         .create(name)

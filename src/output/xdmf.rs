@@ -60,7 +60,7 @@ pub(super) fn scan_frames(dir: &Path, grid: Grid) -> Result<Vec<FrameEntry>> {
 }
 
 fn frame_entry(path: &Path, name: &str, grid: Grid) -> Result<Option<FrameEntry>> {
-    let h5 = hdf5::File::open(path)?;
+    let h5 = super::h5::open(path)?;
     let nx: u64 = get_attr(&h5, "nx")?;
     let ny: u64 = get_attr(&h5, "ny")?;
     let dx: f64 = get_attr(&h5, "dx")?;
@@ -455,7 +455,7 @@ pub(super) mod tests {
             }
             assert_eq!(format, "HDF");
             let (file, ds) = text.split_once(":/").unwrap();
-            let h5 = hdf5::File::open(dir.join(file)).unwrap();
+            let h5 = crate::output::h5::open(dir.join(file)).unwrap();
             let ds = h5.dataset(ds).unwrap_or_else(|e| panic!("{text}: {e}"));
             assert_eq!(&ds.shape(), dims, "{text}");
         }
