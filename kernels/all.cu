@@ -3,5 +3,6 @@
 #include "fluid.cu"
 #include "fluid3.cu"
 #include "psc.cu"
+#include "psc3.cu"
 #include "dem.cu"
 #include "drag.cu"

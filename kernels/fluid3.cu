@@ -117,30 +117,17 @@ __device__ __forceinline__ void pull3_node(const LbmParams &p, const T *__restri
   }
 }
 
-template <typename T, typename I>
-__device__ __forceinline__ void stream_collide3_cell(const LbmParams &p, const T *__restrict__ f, T *__restrict__ g,
-                                                     T *__restrict__ rho_out, T *__restrict__ u_out,
-                                                     const T *__restrict__ inlet, int x, int y, int z) {
-  const int nx = p.nx, ny = p.ny, nz = p.nz > 1 ? p.nz : 1;
-  const I nxy = I(nx) * I(ny);
-  const I n = nxy * I(nz);
-  const I cell = (I(z) * I(ny) + I(y)) * I(nx) + I(x);
-  T fi[Q3];
-  if (x > 0 && x < nx - 1 && y > 0 && y < ny - 1 && z > 0 && z < nz - 1) {
-#pragma unroll
-    for (int i = 0; i < Q3; i++)
-      fi[i] = __ldg(&f[I(i) * n + cell - I(CX3(i)) - I(CY3(i)) * I(nx) - I(CZ3(i)) * nxy]);
-  } else {
-    pull3_node<T, I>(p, f, inlet, n, cell, x, y, z, fi);
-  }
-  /* moments (cpu::fluid3::macroscopic3's order); centred: the sum is drho */
+/* The moments of one node, in cpu::fluid3::macroscopic3's order (centred: the
+ * sum is drho), with half the body force in the momentum (Guo). */
+template <typename T>
+__device__ __forceinline__ void macroscopic3(const LbmParams &p, const T fi[Q3], T &drho, T &rho, T &ux, T &uy,
+                                             T &uz) {
   T sum = T(0);
 #pragma unroll
   for (int i = 0; i < Q3; i++) sum += fi[i];
-  const T drho = centred<T>() ? sum : sum - T(1);
-  const T rho = centred<T>() ? T(1) + sum : sum;
-  const T fx = T(p.force_x), fy = T(p.force_y), fz = T(p.force_z);
-  T jx = T(0.5) * fx, jy = T(0.5) * fy, jz = T(0.5) * fz;
+  drho = centred<T>() ? sum : sum - T(1);
+  rho = centred<T>() ? T(1) + sum : sum;
+  T jx = T(0.5) * T(p.force_x), jy = T(0.5) * T(p.force_y), jz = T(0.5) * T(p.force_z);
 #pragma unroll
   for (int i = 1; i < Q3; i++) {
     jx += T(CX3(i)) * fi[i];
@@ -148,14 +135,32 @@ __device__ __forceinline__ void stream_collide3_cell(const LbmParams &p, const T
     jz += T(CZ3(i)) * fi[i];
   }
   const T inv = T(1) / rho;
-  const T ux = jx * inv, uy = jy * inv, uz = jz * inv;
-  /* collision (cpu::fluid3::collide3) */
+  ux = jx * inv;
+  uy = jy * inv;
+  uz = jz * inv;
+}
+
+/* The equilibrium of velocity i in the stored form (centred: f_eq - w_i), in
+ * lattice3::feq3's order. */
+template <typename T>
+__device__ __forceinline__ T feq3(int i, T drho, T rho, T ux, T uy, T uz) {
+  const T cu = T(CX3(i)) * ux + T(CY3(i)) * uy + T(CZ3(i)) * uz;
+  const T usq = ux * ux + uy * uy + uz * uz;
+  if (centred<T>()) return W3<T>(i) * (drho + rho * (T(3) * cu + T(4.5) * cu * cu - T(1.5) * usq));
+  return W3<T>(i) * rho * (T(1) + T(3) * cu + T(4.5) * cu * cu - T(1.5) * usq);
+}
+
+/* The collision of one node (cpu::fluid3::collide3): TRT, or BGK with equal
+ * rates, with the Guo source split between them. */
+template <typename T>
+__device__ __forceinline__ void collide3(const LbmParams &p, const T fi[Q3], T drho, T rho, T ux, T uy, T uz,
+                                         T post[Q3]) {
+  const T fx = T(p.force_x), fy = T(p.force_y), fz = T(p.force_z);
   const T wp = T(p.omega_plus), wm = T(p.omega_minus);
   const T sp = T(1) - T(0.5) * wp, sm = T(1) - T(0.5) * wm;
   const T usq = T(1.5) * (ux * ux + uy * uy + uz * uz);
   const T uf = T(3) * (ux * fx + uy * fy + uz * fz);
   const T feq0 = centred<T>() ? W3<T>(0) * (drho - rho * usq) : W3<T>(0) * rho * (T(1) - usq);
-  T post[Q3];
   post[0] = fi[0] - wp * (fi[0] - feq0) + sp * W3<T>(0) * (-uf);
 #pragma unroll
   for (int i = 1; i < Q3; i += 2) {
@@ -173,6 +178,28 @@ __device__ __forceinline__ void stream_collide3_cell(const LbmParams &p, const T
     post[i] = fi[i] + sym + asym;
     post[j] = fi[j] + sym - asym;
   }
+}
+
+template <typename T, typename I>
+__device__ __forceinline__ void stream_collide3_cell(const LbmParams &p, const T *__restrict__ f, T *__restrict__ g,
+                                                     T *__restrict__ rho_out, T *__restrict__ u_out,
+                                                     const T *__restrict__ inlet, int x, int y, int z) {
+  const int nx = p.nx, ny = p.ny, nz = p.nz > 1 ? p.nz : 1;
+  const I nxy = I(nx) * I(ny);
+  const I n = nxy * I(nz);
+  const I cell = (I(z) * I(ny) + I(y)) * I(nx) + I(x);
+  T fi[Q3];
+  if (x > 0 && x < nx - 1 && y > 0 && y < ny - 1 && z > 0 && z < nz - 1) {
+#pragma unroll
+    for (int i = 0; i < Q3; i++)
+      fi[i] = __ldg(&f[I(i) * n + cell - I(CX3(i)) - I(CY3(i)) * I(nx) - I(CZ3(i)) * nxy]);
+  } else {
+    pull3_node<T, I>(p, f, inlet, n, cell, x, y, z, fi);
+  }
+  T drho, rho, ux, uy, uz;
+  macroscopic3<T>(p, fi, drho, rho, ux, uy, uz);
+  T post[Q3];
+  collide3<T>(p, fi, drho, rho, ux, uy, uz, post);
 #pragma unroll
   for (int i = 0; i < Q3; i++) g[I(i) * n + cell] = post[i];
   if (p.write_macro) {

@@ -105,6 +105,7 @@ size_t psc_layout_psc_args(size_t *out, size_t cap) {
   size_t k = 0;
   PUT(sizeof(PscArgs));
   PUT(offsetof(PscArgs, state));
+  PUT(offsetof(PscArgs, sphere));
   PUT(offsetof(PscArgs, bbox));
   PUT(offsetof(PscArgs, raw_count));
   PUT(offsetof(PscArgs, raw_pid));
@@ -122,7 +123,10 @@ size_t psc_layout_psc_args(size_t *out, size_t cap) {
   PUT(offsetof(PscArgs, np));
   PUT(offsetof(PscArgs, nx));
   PUT(offsetof(PscArgs, ny));
+  PUT(offsetof(PscArgs, nz));
   PUT(offsetof(PscArgs, periodic));
+  PUT(offsetof(PscArgs, periodic_y));
+  PUT(offsetof(PscArgs, periodic_z));
   PUT(offsetof(PscArgs, method));
   PUT(offsetof(PscArgs, method_arg));
   PUT(offsetof(PscArgs, ovf_cap));

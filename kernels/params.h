@@ -55,6 +55,9 @@ typedef unsigned long long uint64_t;
 #define FRACTION_POLYGON 1
 #define FRACTION_SUPERSAMPLE 2
 #define FRACTION_POLYGON_SECTORS 3
+/* spheres (particles::sphere, map_solid_fraction3): the cube cut by the tangent
+ * plane, curvature-corrected; FRACTION_SUPERSAMPLE samples n^3 points */
+#define FRACTION_PLANE 4
 /* How a particle moves (particles::dem::Motion) */
 #define MOTION_FREE 0
 #define MOTION_FIXED 1
@@ -88,7 +91,10 @@ typedef unsigned long long uint64_t;
 #define KERNEL_DEM_STEP_GRID 15         /* one form */
 #define KERNEL_DRAG_FORCE 16
 #define KERNEL_STREAM_COLLIDE3 17       /* the 3D lattice (D3Q19, fluid3.cu) */
-#define KERNEL_COUNT 18
+#define KERNEL_MAP_SOLID_FRACTION3 18   /* spheres (psc3.cu) */
+#define KERNEL_PSC_COLLIDE3 19
+#define KERNEL_REDUCE_PARTICLE_FORCES3 20
+#define KERNEL_COUNT 21
 
 /* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {
@@ -211,7 +217,8 @@ typedef struct DemArgs {
  * (psc.cu PscReal); the Rust side fills them from buffers of that T. */
 typedef struct PscArgs {
   PSC_PTR(const ParticleState) state; /* np */
-  PSC_PTR(struct int4) bbox;  /* np: the particle's box (x0, y0, width, height), written by the mapping */
+  PSC_PTR(const SphereState) sphere; /* np, 3D (map_solid_fraction3, psc_collide3); state unused there */
+  PSC_PTR(struct int4) bbox;  /* 2 np: the particle's box ((x0, y0, z0, width), (height, depth, 0, 0)), written by the mapping */
   PSC_PTR(unsigned) raw_count; /* n: candidates per cell (map_solid_fraction's atomics) */
   PSC_PTR(unsigned) raw_pid;   /* PSC_SLOTS n */
   PSC_PTR(void) raw_eps;       /* PSC_SLOTS n, T */
@@ -222,13 +229,16 @@ typedef struct PscArgs {
   PSC_PTR(unsigned char) count; /* n: final slots per cell */
   PSC_PTR(unsigned) pid;        /* PSC_SLOTS n */
   PSC_PTR(void) eps;            /* PSC_SLOTS n, T */
-  PSC_PTR(void) slot_force;     /* 3 PSC_SLOTS n, T: fx, fy, torque per cell slot */
-  PSC_PTR(double) force;        /* 2 np: per-particle sums */
-  PSC_PTR(double) torque;       /* np */
+  PSC_PTR(void) slot_force;     /* K PSC_SLOTS n, T: fx, fy, torque per cell slot (K = 3), 3D force and torque vectors (K = 6) */
+  PSC_PTR(double) force;        /* 2 np (3D: 3 np): per-particle sums */
+  PSC_PTR(double) torque;       /* np (3D: 3 np) */
   int32_t np;         /* particles (one block each) */
   int32_t nx;
   int32_t ny;
+  int32_t nz;         /* 3D: cells along z; 2D: 0 or 1 */
   int32_t periodic;   /* 1: the particles' x wraps */
+  int32_t periodic_y; /* 3D: y wraps (2D: 0, the walls) */
+  int32_t periodic_z; /* 3D: z wraps */
   int32_t method;     /* FRACTION_* */
   uint32_t method_arg; /* polygon sides or sub-samples per side */
   uint32_t ovf_cap;

@@ -291,10 +291,46 @@ __device__ double cell_fraction(int method, unsigned arg, const double2 *verts, 
   return fmin(fmax(a, 0.0), 1.0);
 }
 
-/* Bounding box of a disk as geometry::covered_cells visits it: x unwrapped (xa..xa+w-1,
+/* A particle's box of cells: lower corner (x0, y0, z0), unwrapped along a
+ * periodic axis, and its extent (w, h, d); a disk's has z0 = 0, d = 1. Stored
+ * as two int4 per particle in PscArgs::bbox ((x0, y0, z0, w), (h, d, 0, 0)).
+ * Its cells are visited x fastest, then y, then z, as the CPU's mapping visits
+ * them. */
+struct PscBox {
+  int x0, y0, z0, w, h, d;
+};
+
+__device__ __forceinline__ PscBox load_box(const PscArgs &a, int p) {
+  const int4 u = a.bbox[2 * p], v = a.bbox[2 * p + 1];
+  PscBox b = {u.x, u.y, u.z, u.w, v.x, v.y};
+  return b;
+}
+
+__device__ __forceinline__ void store_box(const PscArgs &a, int p, const PscBox &b) {
+  a.bbox[2 * p] = make_int4(b.x0, b.y0, b.z0, b.w);
+  a.bbox[2 * p + 1] = make_int4(b.h, b.d, 0, 0);
+}
+
+__device__ __forceinline__ int box_cells(const PscBox &b) { return b.w * b.h * b.d; }
+
+__device__ __forceinline__ int wrap_axis(int v, int n) {
+  int w = v % n;
+  return w < 0 ? w + n : w;
+}
+
+/* the lattice index of the box's k-th cell (wrapped: a no-op on a clipped axis) */
+__device__ __forceinline__ size_t box_cell(const PscBox &b, const PscArgs &a, int k) {
+  const int x = wrap_axis(b.x0 + k % b.w, a.nx);
+  const int nz = a.nz > 1 ? a.nz : 1;
+  const int y = wrap_axis(b.y0 + (k / b.w) % b.h, a.ny);
+  const int z = wrap_axis(b.z0 + k / (b.w * b.h), nz);
+  return (size_t(z) * a.ny + y) * a.nx + x;
+}
+
+/* Bounding box of a disk as geometry::covered_cells visits it: x unwrapped (x0..x0+w-1,
  * clipped to the lattice when x is not periodic), rows clipped to [0, ny). */
-__device__ __forceinline__ int4 disk_box(const ParticleState &s, int nx, int ny, int periodic) {
-  int4 b = make_int4(0, 0, 0, 0);
+__device__ __forceinline__ PscBox disk_box(const ParticleState &s, int nx, int ny, int periodic) {
+  PscBox b = {0, 0, 0, 0, 0, 1};
   if (isnan(s.radius) || s.radius <= 0.0 || !isfinite(s.x) || !isfinite(s.y)) return b;
   long long xa = (long long)floor(s.x - s.radius);
   long long xb = (long long)ceil(s.x + s.radius) - 1;
@@ -307,16 +343,11 @@ __device__ __forceinline__ int4 disk_box(const ParticleState &s, int nx, int ny,
     if (xb > nx - 1) xb = nx - 1;
   }
   if (xb < xa || yb < ya) return b;
-  b.x = int(xa);
-  b.y = int(ya);
-  b.z = int(xb - xa + 1);
-  b.w = int(yb - ya + 1);
+  b.x0 = int(xa);
+  b.y0 = int(ya);
+  b.w = int(xb - xa + 1);
+  b.h = int(yb - ya + 1);
   return b;
-}
-
-__device__ __forceinline__ int wrap_x(int x, int nx) {
-  int w = x % nx;
-  return w < 0 ? w + nx : w;
 }
 
 /* ---- mapping ---- */
@@ -336,14 +367,30 @@ extern "C" __global__ void psc_clear(const PscArgs a) {
   const int p = blockIdx.x;
   if (p >= a.np) return;
   if (p == 0 && threadIdx.x == 0) *a.ovf_n = 0;
-  const int4 b = a.bbox[p];
-  const int cells = b.z * b.w;
+  const PscBox b = load_box(a, p);
+  const int cells = box_cells(b);
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-    const int y = b.y + k / b.z;
-    const int x = wrap_x(b.x + k % b.z, a.nx);
-    const size_t c = size_t(y) * a.nx + x;
+    const size_t c = box_cell(b, a, k);
     a.raw_count[c] = 0;
     a.count[c] = 0;
+  }
+}
+
+/* A candidate (particle p, fraction e) of cell c: a raw slot claimed with an
+ * integer atomicAdd, or the overflow list beyond PSC_SLOTS. */
+template <typename T>
+__device__ __forceinline__ void add_raw_slot(const PscArgs &a, const PscReal<T> &r, size_t c, int p, double e) {
+  const unsigned slot = atomicAdd(&a.raw_count[c], 1u);
+  if (slot < PSC_SLOTS) {
+    a.raw_pid[PSC_SLOTS * c + slot] = unsigned(p);
+    r.raw_eps[PSC_SLOTS * c + slot] = T(e);
+  } else {
+    const unsigned o = atomicAdd(a.ovf_n, 1u);
+    if (o < a.ovf_cap) {
+      a.ovf_cell[o] = unsigned(c);
+      a.ovf_pid[o] = unsigned(p);
+      r.ovf_eps[o] = T(e);
+    }
   }
 }
 
@@ -354,13 +401,12 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
   const int p = blockIdx.x;
   if (p >= a.np) return;
   /* the final counts of the previous box (only psc_finalize, next, writes them) */
-  const int4 ob = a.bbox[p];
-  for (int k = threadIdx.x; k < ob.z * ob.w; k += blockDim.x)
-    a.count[size_t(ob.y + k / ob.z) * a.nx + wrap_x(ob.x + k % ob.z, a.nx)] = 0;
+  const PscBox ob = load_box(a, p);
+  for (int k = threadIdx.x; k < box_cells(ob); k += blockDim.x) a.count[box_cell(ob, a, k)] = 0;
   __syncthreads();
   const ParticleState s = a.state[p];
-  const int4 b = disk_box(s, a.nx, a.ny, a.periodic);
-  if (threadIdx.x == 0) a.bbox[p] = b;
+  const PscBox b = disk_box(s, a.nx, a.ny, a.periodic);
+  if (threadIdx.x == 0) store_box(a, p, b);
   int nv = 0;
   double inner = 0.0;
   if (a.method == FRACTION_POLYGON || a.method == FRACTION_POLYGON_SECTORS) {
@@ -384,27 +430,14 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
   } else if (a.method == FRACTION_EXACT) {
     inner = s.radius;
   }
-  const int cells = b.z * b.w;
+  const int cells = box_cells(b);
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-    const int y = b.y + k / b.z;
-    const int xu = b.x + k % b.z;
+    const int y = b.y0 + k / b.w;
+    const int xu = b.x0 + k % b.w;
     const double e = cell_fraction(a.method, a.method_arg, verts, edge, inv, nv, inner, s.x, s.y, s.radius,
                                    double(xu), double(y));
     if (!(e >= PSC_MIN_FRACTION)) continue;
-    const int x = a.periodic ? wrap_x(xu, a.nx) : xu;
-    const size_t c = size_t(y) * a.nx + x;
-    const unsigned slot = atomicAdd(&a.raw_count[c], 1u);
-    if (slot < PSC_SLOTS) {
-      a.raw_pid[PSC_SLOTS * c + slot] = unsigned(p);
-      r.raw_eps[PSC_SLOTS * c + slot] = T(e);
-    } else {
-      const unsigned o = atomicAdd(a.ovf_n, 1u);
-      if (o < a.ovf_cap) {
-        a.ovf_cell[o] = unsigned(c);
-        a.ovf_pid[o] = unsigned(p);
-        r.ovf_eps[o] = T(e);
-      }
-    }
+    add_raw_slot<T>(a, r, box_cell(b, a, k), p, e);
   }
 }
 
@@ -415,16 +448,14 @@ __device__ void psc_finalize_impl(const PscArgs &a) {
   const PscReal<T> r(a);
   const int p = blockIdx.x;
   if (p >= a.np) return;
-  const int4 b = a.bbox[p];
-  const int cells = b.z * b.w;
+  const PscBox b = load_box(a, p);
+  const int cells = box_cells(b);
   const unsigned no = min(a.ovf_n[0], a.ovf_cap);
   /* the entry count of this mapping, for the host's overflow check (ovf_n[0] is
    * zeroed by the reduction or psc_clear before the next mapping) */
   if (p == 0 && threadIdx.x == 0) a.ovf_n[1] = a.ovf_n[0];
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-    const int y = b.y + k / b.z;
-    const int x = wrap_x(b.x + k % b.z, a.nx);
-    const size_t c = size_t(y) * a.nx + x;
+    const size_t c = box_cell(b, a, k);
     const unsigned rc = a.raw_count[c];
     if (rc == 0) continue;
     unsigned cp[PSC_CAND];
@@ -590,11 +621,11 @@ __device__ void psc_collide_impl(const LbmParams &prm, const T *__restrict__ f, 
   const Lp<T> p(prm);
   const int q = blockIdx.x;
   if (q >= a.np) return;
-  const int4 b = a.bbox[q];
-  const int cells = b.z * b.w;
+  const PscBox b = load_box(a, q);
+  const int cells = box_cells(b);
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-    const int y = b.y + k / b.z;
-    const int x = wrap_x(b.x + k % b.z, p.nx);
+    const int y = b.y0 + k / b.w;
+    const int x = wrap_axis(b.x0 + k % b.w, p.nx);
     const uint64_t c = uint64_t(y) * p.nx + x;
     const int kc = a.count[c];
     if (kc == 0 || a.pid[PSC_SLOTS * c] != unsigned(q)) continue;
@@ -649,48 +680,43 @@ __device__ void stream_collide_psc_impl(const LbmParams &prm, const T *__restric
 
 /* at most REDUCE_THREADS threads per block, a power of two (the tree below) */
 #define REDUCE_THREADS 256
-template <typename T>
+/* K values a slot: (fx, fy, torque) in 2D, force and torque vectors in 3D
+ * (psc3.cu); the sums go to force (2 or 3 per particle) and torque (1 or 3). */
+template <typename T, int K>
 __device__ void reduce_particle_forces_impl(const PscArgs &a) {
-  __shared__ double sh[3][REDUCE_THREADS];
+  __shared__ double sh[K][REDUCE_THREADS];
   const PscReal<T> r(a);
   const int q = blockIdx.x;
   if (q >= a.np) return;
-  const int4 b = a.bbox[q];
-  const int cells = b.z * b.w;
+  const PscBox b = load_box(a, q);
+  const int cells = box_cells(b);
   /* the raw slots were consumed by psc_finalize: clear them for the next mapping */
   if (q == 0 && threadIdx.x == 0) a.ovf_n[0] = 0; /* psc_finalize published it in ovf_n[1] */
-  double fx = 0.0, fy = 0.0, t = 0.0;
+  double v[K];
+  for (int d = 0; d < K; d++) v[d] = 0.0;
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-    const int y = b.y + k / b.z;
-    const int x = wrap_x(b.x + k % b.z, a.nx);
-    const size_t c = size_t(y) * a.nx + x;
+    const size_t c = box_cell(b, a, k);
     a.raw_count[c] = 0;
     const int kc = a.count[c];
     for (int s = 0; s < kc; s++) {
       if (a.pid[PSC_SLOTS * c + s] == unsigned(q)) {
-        const size_t o = (PSC_SLOTS * c + s) * 3;
-        fx += double(r.slot_force[o]);
-        fy += double(r.slot_force[o + 1]);
-        t += double(r.slot_force[o + 2]);
+        const size_t o = (PSC_SLOTS * c + s) * K;
+        for (int d = 0; d < K; d++) v[d] += double(r.slot_force[o + d]);
       }
     }
   }
-  sh[0][threadIdx.x] = fx;
-  sh[1][threadIdx.x] = fy;
-  sh[2][threadIdx.x] = t;
+  for (int d = 0; d < K; d++) sh[d][threadIdx.x] = v[d];
   __syncthreads();
   for (unsigned w = blockDim.x / 2; w > 0; w >>= 1) {
-    if (threadIdx.x < w) {
-      sh[0][threadIdx.x] += sh[0][threadIdx.x + w];
-      sh[1][threadIdx.x] += sh[1][threadIdx.x + w];
-      sh[2][threadIdx.x] += sh[2][threadIdx.x + w];
-    }
+    if (threadIdx.x < w)
+      for (int d = 0; d < K; d++) sh[d][threadIdx.x] += sh[d][threadIdx.x + w];
     __syncthreads();
   }
   if (threadIdx.x == 0) {
-    a.force[2 * q] = sh[0][0];
-    a.force[2 * q + 1] = sh[1][0];
-    a.torque[q] = sh[2][0];
+    /* 2D: force (2 np), torque (np); 3D: force (3 np), torque (3 np) */
+    const int nf = K == 3 ? 2 : 3, nt = K - nf;
+    for (int d = 0; d < nf; d++) a.force[nf * q + d] = sh[d][0];
+    for (int d = 0; d < nt; d++) a.torque[nt * q + d] = sh[nf + d][0];
   }
 }
 
@@ -705,7 +731,7 @@ __device__ void reduce_particle_forces_impl(const PscArgs &a) {
     stream_collide_psc_impl<T, uint32_t>(p, f, g, rho_out, u_out, a);                                               \
   }                                                                                                                 \
   extern "C" __global__ void __launch_bounds__(REDUCE_THREADS) reduce_particle_forces_##SUF(const PscArgs a) {      \
-    reduce_particle_forces_impl<T>(a);                                                                              \
+    reduce_particle_forces_impl<T, 3>(a);                                                                              \
   }
 PSC_KERNELS(f32, float)
 PSC_KERNELS(f64, double)

@@ -24,6 +24,7 @@ pub const FRACTION_EXACT: i32 = 0;
 pub const FRACTION_POLYGON: i32 = 1;
 pub const FRACTION_SUPERSAMPLE: i32 = 2;
 pub const FRACTION_POLYGON_SECTORS: i32 = 3;
+pub const FRACTION_PLANE: i32 = 4;
 pub const MOTION_FREE: i32 = 0;
 pub const MOTION_FIXED: i32 = 1;
 pub const MOTION_PRESCRIBED: i32 = 2;
@@ -49,7 +50,10 @@ pub const KERNEL_DEM_STEP: i32 = 14;
 pub const KERNEL_DEM_STEP_GRID: i32 = 15;
 pub const KERNEL_DRAG_FORCE: i32 = 16;
 pub const KERNEL_STREAM_COLLIDE3: i32 = 17;
-pub const KERNEL_COUNT: i32 = 18;
+pub const KERNEL_MAP_SOLID_FRACTION3: i32 = 18;
+pub const KERNEL_PSC_COLLIDE3: i32 = 19;
+pub const KERNEL_REDUCE_PARTICLE_FORCES3: i32 = 20;
+pub const KERNEL_COUNT: i32 = 21;
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct LbmParams {
@@ -304,6 +308,7 @@ const _: () = {
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct PscArgs {
     pub state: u64,
+    pub sphere: u64,
     pub bbox: u64,
     pub raw_count: u64,
     pub raw_pid: u64,
@@ -321,38 +326,48 @@ pub struct PscArgs {
     pub np: i32,
     pub nx: i32,
     pub ny: i32,
+    pub nz: i32,
     pub periodic: i32,
+    pub periodic_y: i32,
+    pub periodic_z: i32,
     pub method: i32,
     pub method_arg: u32,
     pub ovf_cap: u32,
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of PscArgs"][::std::mem::size_of::<PscArgs>() - 152usize];
+    ["Size of PscArgs"][::std::mem::size_of::<PscArgs>() - 168usize];
     ["Alignment of PscArgs"][::std::mem::align_of::<PscArgs>() - 8usize];
     ["Offset of field: PscArgs::state"][::std::mem::offset_of!(PscArgs, state) - 0usize];
-    ["Offset of field: PscArgs::bbox"][::std::mem::offset_of!(PscArgs, bbox) - 8usize];
-    ["Offset of field: PscArgs::raw_count"][::std::mem::offset_of!(PscArgs, raw_count) - 16usize];
-    ["Offset of field: PscArgs::raw_pid"][::std::mem::offset_of!(PscArgs, raw_pid) - 24usize];
-    ["Offset of field: PscArgs::raw_eps"][::std::mem::offset_of!(PscArgs, raw_eps) - 32usize];
-    ["Offset of field: PscArgs::ovf_n"][::std::mem::offset_of!(PscArgs, ovf_n) - 40usize];
-    ["Offset of field: PscArgs::ovf_cell"][::std::mem::offset_of!(PscArgs, ovf_cell) - 48usize];
-    ["Offset of field: PscArgs::ovf_pid"][::std::mem::offset_of!(PscArgs, ovf_pid) - 56usize];
-    ["Offset of field: PscArgs::ovf_eps"][::std::mem::offset_of!(PscArgs, ovf_eps) - 64usize];
-    ["Offset of field: PscArgs::count"][::std::mem::offset_of!(PscArgs, count) - 72usize];
-    ["Offset of field: PscArgs::pid"][::std::mem::offset_of!(PscArgs, pid) - 80usize];
-    ["Offset of field: PscArgs::eps"][::std::mem::offset_of!(PscArgs, eps) - 88usize];
-    ["Offset of field: PscArgs::slot_force"][::std::mem::offset_of!(PscArgs, slot_force) - 96usize];
-    ["Offset of field: PscArgs::force"][::std::mem::offset_of!(PscArgs, force) - 104usize];
-    ["Offset of field: PscArgs::torque"][::std::mem::offset_of!(PscArgs, torque) - 112usize];
-    ["Offset of field: PscArgs::np"][::std::mem::offset_of!(PscArgs, np) - 120usize];
-    ["Offset of field: PscArgs::nx"][::std::mem::offset_of!(PscArgs, nx) - 124usize];
-    ["Offset of field: PscArgs::ny"][::std::mem::offset_of!(PscArgs, ny) - 128usize];
-    ["Offset of field: PscArgs::periodic"][::std::mem::offset_of!(PscArgs, periodic) - 132usize];
-    ["Offset of field: PscArgs::method"][::std::mem::offset_of!(PscArgs, method) - 136usize];
+    ["Offset of field: PscArgs::sphere"][::std::mem::offset_of!(PscArgs, sphere) - 8usize];
+    ["Offset of field: PscArgs::bbox"][::std::mem::offset_of!(PscArgs, bbox) - 16usize];
+    ["Offset of field: PscArgs::raw_count"][::std::mem::offset_of!(PscArgs, raw_count) - 24usize];
+    ["Offset of field: PscArgs::raw_pid"][::std::mem::offset_of!(PscArgs, raw_pid) - 32usize];
+    ["Offset of field: PscArgs::raw_eps"][::std::mem::offset_of!(PscArgs, raw_eps) - 40usize];
+    ["Offset of field: PscArgs::ovf_n"][::std::mem::offset_of!(PscArgs, ovf_n) - 48usize];
+    ["Offset of field: PscArgs::ovf_cell"][::std::mem::offset_of!(PscArgs, ovf_cell) - 56usize];
+    ["Offset of field: PscArgs::ovf_pid"][::std::mem::offset_of!(PscArgs, ovf_pid) - 64usize];
+    ["Offset of field: PscArgs::ovf_eps"][::std::mem::offset_of!(PscArgs, ovf_eps) - 72usize];
+    ["Offset of field: PscArgs::count"][::std::mem::offset_of!(PscArgs, count) - 80usize];
+    ["Offset of field: PscArgs::pid"][::std::mem::offset_of!(PscArgs, pid) - 88usize];
+    ["Offset of field: PscArgs::eps"][::std::mem::offset_of!(PscArgs, eps) - 96usize];
+    ["Offset of field: PscArgs::slot_force"]
+        [::std::mem::offset_of!(PscArgs, slot_force) - 104usize];
+    ["Offset of field: PscArgs::force"][::std::mem::offset_of!(PscArgs, force) - 112usize];
+    ["Offset of field: PscArgs::torque"][::std::mem::offset_of!(PscArgs, torque) - 120usize];
+    ["Offset of field: PscArgs::np"][::std::mem::offset_of!(PscArgs, np) - 128usize];
+    ["Offset of field: PscArgs::nx"][::std::mem::offset_of!(PscArgs, nx) - 132usize];
+    ["Offset of field: PscArgs::ny"][::std::mem::offset_of!(PscArgs, ny) - 136usize];
+    ["Offset of field: PscArgs::nz"][::std::mem::offset_of!(PscArgs, nz) - 140usize];
+    ["Offset of field: PscArgs::periodic"][::std::mem::offset_of!(PscArgs, periodic) - 144usize];
+    ["Offset of field: PscArgs::periodic_y"]
+        [::std::mem::offset_of!(PscArgs, periodic_y) - 148usize];
+    ["Offset of field: PscArgs::periodic_z"]
+        [::std::mem::offset_of!(PscArgs, periodic_z) - 152usize];
+    ["Offset of field: PscArgs::method"][::std::mem::offset_of!(PscArgs, method) - 156usize];
     ["Offset of field: PscArgs::method_arg"]
-        [::std::mem::offset_of!(PscArgs, method_arg) - 140usize];
-    ["Offset of field: PscArgs::ovf_cap"][::std::mem::offset_of!(PscArgs, ovf_cap) - 144usize];
+        [::std::mem::offset_of!(PscArgs, method_arg) - 160usize];
+    ["Offset of field: PscArgs::ovf_cap"][::std::mem::offset_of!(PscArgs, ovf_cap) - 164usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

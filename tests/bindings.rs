@@ -157,6 +157,7 @@ fn layout_matches_c_compiler() {
     let rust = vec![
         size_of::<PscArgs>(),
         offset_of!(PscArgs, state),
+        offset_of!(PscArgs, sphere),
         offset_of!(PscArgs, bbox),
         offset_of!(PscArgs, raw_count),
         offset_of!(PscArgs, raw_pid),
@@ -174,7 +175,10 @@ fn layout_matches_c_compiler() {
         offset_of!(PscArgs, np),
         offset_of!(PscArgs, nx),
         offset_of!(PscArgs, ny),
+        offset_of!(PscArgs, nz),
         offset_of!(PscArgs, periodic),
+        offset_of!(PscArgs, periodic_y),
+        offset_of!(PscArgs, periodic_z),
         offset_of!(PscArgs, method),
         offset_of!(PscArgs, method_arg),
         offset_of!(PscArgs, ovf_cap),

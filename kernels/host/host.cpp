@@ -13,6 +13,7 @@
 #include "../fluid.cu"
 #include "../fluid3.cu"
 #include "../psc.cu"
+#include "../psc3.cu"
 #include "../dem.cu"
 #include "../drag.cu"
 
@@ -55,6 +56,10 @@
          A(5, PscArgs));
 #define RUN_REDUCE_PARTICLE_FORCES(S) launch(g, one, reduce_particle_forces_##S, A(0, PscArgs));
 #define RUN_DRAG_FORCE(S) launch(g, b, drag_force_##S, A(0, DragArgs));
+#define RUN_MAP_SOLID_FRACTION3(S) launch(g, one, map_solid_fraction3_##S, A(0, PscArgs));
+#define RUN_PSC_COLLIDE3(S) \
+  launch(g, one, psc_collide3_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, const T *), A(4, PscArgs));
+#define RUN_REDUCE_PARTICLE_FORCES3(S) launch(g, one, reduce_particle_forces3_##S, A(0, PscArgs));
 #define RUN_STREAM_COLLIDE3(S) \
   launch(g, b, stream_collide3_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *), A(5, const T *));
 
@@ -82,6 +87,9 @@ extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned
     case KERNEL_DEM_STEP_GRID: launch(one, one, dem_step_grid, A(0, DemArgs)); break;
     case KERNEL_DRAG_FORCE: TYPED(RUN_DRAG_FORCE) break;
     case KERNEL_STREAM_COLLIDE3: TYPED(RUN_STREAM_COLLIDE3) break;
+    case KERNEL_MAP_SOLID_FRACTION3: TYPED(RUN_MAP_SOLID_FRACTION3) break;
+    case KERNEL_PSC_COLLIDE3: TYPED(RUN_PSC_COLLIDE3) break;
+    case KERNEL_REDUCE_PARTICLE_FORCES3: TYPED(RUN_REDUCE_PARTICLE_FORCES3) break;
     default: return -1;
   }
   return 0;

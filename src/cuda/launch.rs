@@ -53,6 +53,9 @@ pub const KERNEL_NAMES: [(&str, bool); KERNEL_COUNT as usize] = [
     ("dem_step_grid", false),
     ("drag_force", true),
     ("stream_collide3", true),
+    ("map_solid_fraction3", true),
+    ("psc_collide3", true),
+    ("reduce_particle_forces3", true),
 ];
 
 /// Every kernel symbol of the fatbin (and of the compute_61 PTX).
@@ -126,6 +129,7 @@ impl Elem for f32 {}
 impl Elem for f64 {}
 impl Elem for [i32; 4] {}
 impl Elem for ParticleState {}
+impl Elem for SphereState {}
 
 /// One kernel parameter for [`Launcher::launch`]: a pointer to its value.
 pub fn arg<A>(a: &A) -> *mut c_void {

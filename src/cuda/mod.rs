@@ -22,6 +22,7 @@ mod engine;
 mod fluid;
 pub mod launch;
 mod psc;
+pub mod psc3;
 
 pub use engine::{CudaEngine, CudaOptions};
 pub use launch::{Gpu, Host, Launcher};
@@ -214,6 +215,8 @@ fn unstore_with<T: Real>(mut stored: Vec<f64>, w: &[f64]) -> Vec<f64> {
 // kernels declare them.
 unsafe impl DeviceRepr for crate::params::ParticleState {}
 unsafe impl ValidAsZeroBits for crate::params::ParticleState {}
+unsafe impl DeviceRepr for crate::params::SphereState {}
+unsafe impl ValidAsZeroBits for crate::params::SphereState {}
 
 /// Runs a driver call that may panic when no driver library is present
 /// (cudarc's dynamic loading panics on a missing libcuda) and turns the panic

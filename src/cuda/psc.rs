@@ -16,9 +16,9 @@ use super::Real;
 use crate::cpu::particle_states;
 use crate::engine::ParticleInit;
 use crate::params::{
-    LbmParams, ParticleState, PscArgs, BOUNDARY_X_PERIODIC, FRACTION_EXACT, FRACTION_POLYGON,
-    FRACTION_POLYGON_SECTORS, FRACTION_SUPERSAMPLE, KERNEL_MAP_SOLID_FRACTION, KERNEL_PSC_CLEAR,
-    KERNEL_PSC_COLLIDE, KERNEL_PSC_FINALIZE, KERNEL_REDUCE_PARTICLE_FORCES,
+    LbmParams, ParticleState, PscArgs, SphereState, BOUNDARY_X_PERIODIC, FRACTION_EXACT,
+    FRACTION_POLYGON, FRACTION_POLYGON_SECTORS, FRACTION_SUPERSAMPLE, KERNEL_MAP_SOLID_FRACTION,
+    KERNEL_PSC_CLEAR, KERNEL_PSC_COLLIDE, KERNEL_PSC_FINALIZE, KERNEL_REDUCE_PARTICLE_FORCES,
     KERNEL_STREAM_COLLIDE_PSC, PSC_SLOTS,
 };
 use crate::particles::dem::{Dem, Domain, Particles};
@@ -77,9 +77,12 @@ pub(crate) fn kernel_method(
 /// The buffers of the PSC kernels (kernels/params.h `PscArgs`) of launcher `L`,
 /// with T the lattice precision.
 pub struct PscBuffers<L: Launcher, T: Real> {
-    /// Particle states the mapping and the collision read (np).
+    /// Particle states the mapping and the collision read (np; spheres: 1, unused).
     pub state: L::Buf<ParticleState>,
-    /// Each particle's box (x0, y0, width, height), written by the mapping.
+    /// Sphere states (np; disks: 1, unused).
+    pub sphere: L::Buf<SphereState>,
+    /// Each particle's box, two int4 ((x0, y0, z0, width), (height, depth, 0, 0)),
+    /// written by the mapping.
     pub bbox: L::Buf<[i32; 4]>,
     pub raw_count: L::Buf<u32>,
     pub raw_pid: L::Buf<u32>,
@@ -94,18 +97,23 @@ pub struct PscBuffers<L: Launcher, T: Real> {
     pub pid: L::Buf<u32>,
     pub eps: L::Buf<T>,
     pub slot_force: L::Buf<T>,
-    /// Per-particle force (2 np) and torque (np) after `reduce_particle_forces`.
+    /// Per-particle force (2 np; spheres 3 np) and torque (np; spheres 3 np)
+    /// after the reduction.
     pub force: L::Buf<f64>,
     pub torque: L::Buf<f64>,
 }
 
 impl<L: Launcher, T: Real> PscBuffers<L, T> {
-    /// Zeros for `np` particles on a lattice of `n` cells.
-    pub fn new(s: &L, n: usize, np: usize) -> Result<Self> {
+    /// Zeros for `np` disks (or `spheres`) on a lattice of `n` cells.
+    pub fn new(s: &L, n: usize, np: usize, spheres: bool) -> Result<Self> {
         let m = "PSC map";
+        // values per slot and per particle's force and torque
+        let (k, nf, nt) = if spheres { (6, 3, 3) } else { (3, 2, 1) };
+        let (nd, ns) = if spheres { (1, np) } else { (np, 1) };
         Ok(Self {
-            state: s.zeros(np, "particles")?,
-            bbox: s.zeros(np, "particles")?,
+            state: s.zeros(nd, "particles")?,
+            sphere: s.zeros(ns, "particles")?,
+            bbox: s.zeros(2 * np, "particles")?,
             raw_count: s.zeros(n, m)?,
             raw_pid: s.zeros(SLOTS * n, m)?,
             raw_eps: s.zeros(SLOTS * n, m)?,
@@ -116,15 +124,15 @@ impl<L: Launcher, T: Real> PscBuffers<L, T> {
             count: s.zeros(n, m)?,
             pid: s.zeros(SLOTS * n, m)?,
             eps: s.zeros(SLOTS * n, m)?,
-            slot_force: s.zeros(3 * SLOTS * n, "PSC forces")?,
-            force: s.zeros(2 * np, "particle forces")?,
-            torque: s.zeros(np, "particle forces")?,
+            slot_force: s.zeros(k * SLOTS * n, "PSC forces")?,
+            force: s.zeros(nf * np, "particle forces")?,
+            torque: s.zeros(nt * np, "particle forces")?,
         })
     }
 
     /// The PSC kernels' arguments: the addresses of these buffers, `np`
     /// particles on the lattice of `p`, the kernels' solid-fraction `method`
-    /// ([`kernel_method`]) and whether the particles' x wraps. The per-particle
+    /// ([`kernel_method`]) and which axes the particles wrap along. The per-particle
     /// sums go to `sums` (force, torque addresses: the device DEM's held
     /// hydrodynamic force) where given, else to `force` and `torque`.
     pub fn args(
@@ -133,12 +141,13 @@ impl<L: Launcher, T: Real> PscBuffers<L, T> {
         p: &LbmParams,
         np: usize,
         method: (i32, u32),
-        periodic: bool,
+        periodic: [bool; 3],
         sums: Option<(u64, u64)>,
     ) -> PscArgs {
         let (force, torque) = sums.unwrap_or_else(|| (s.addr(&self.force), s.addr(&self.torque)));
         PscArgs {
             state: s.addr(&self.state),
+            sphere: s.addr(&self.sphere),
             bbox: s.addr(&self.bbox),
             raw_count: s.addr(&self.raw_count),
             raw_pid: s.addr(&self.raw_pid),
@@ -156,7 +165,10 @@ impl<L: Launcher, T: Real> PscBuffers<L, T> {
             np: np as i32,
             nx: p.nx,
             ny: p.ny,
-            periodic: periodic as i32,
+            nz: p.nz,
+            periodic: periodic[0] as i32,
+            periodic_y: periodic[1] as i32,
+            periodic_z: periodic[2] as i32,
             method: method.0,
             method_arg: method.1,
             ovf_cap: OVERFLOW_CAP as u32,
@@ -206,7 +218,7 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
         let t = std::mem::size_of::<T>();
         n * (4 + 4 * SLOTS + t * SLOTS + 1 + 4 * SLOTS + t * SLOTS + 3 * t * SLOTS)
             + OVERFLOW_CAP * (8 + t)
-            + np.max(1) * (48 + 16 + 24)
+            + np.max(1) * (48 + 32 + 24)
     }
 
     pub fn new(l: &L, pi: ParticleInit, n: usize, p: LbmParams, opts: CudaOptions) -> Result<Self> {
@@ -231,14 +243,21 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
         let mut states = Vec::with_capacity(np);
         particle_states(&pi.particles, &mut states);
         states.resize(np, ParticleState::default());
-        let mut b = PscBuffers::new(l, n, np)?;
+        let mut b = PscBuffers::new(l, n, np, false)?;
         l.write(Lane::Fluid, &states, &mut b.state, "particles")?;
         // the kernels' DEM holds the hydrodynamic force the reduction writes
         let sums = gpu
             .as_ref()
             .map(|g| (l.addr(&g.b.hforce), l.addr(&g.b.htorque)));
         let periodic = p.boundary_x == BOUNDARY_X_PERIODIC;
-        let args = b.args(l, &p, pi.particles.len(), method, periodic, sums);
+        let args = b.args(
+            l,
+            &p,
+            pi.particles.len(),
+            method,
+            [periodic, false, false],
+            sums,
+        );
         Ok(Self {
             states,
             b,
@@ -266,7 +285,7 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
     }
 }
 
-fn per_particle(np: usize, threads: u32) -> LaunchConfig {
+pub(super) fn per_particle(np: usize, threads: u32) -> LaunchConfig {
     LaunchConfig {
         grid_dim: (np as u32, 1, 1),
         block_dim: (threads, 1, 1),

@@ -1685,6 +1685,251 @@ pub fn engines_in_3d_follow_cpu() {
 }
 
 /// Every parity test, needing requirement `req` (tests/harness).
+/// The sphere PSC kernels (kernels/psc3.cu: map_solid_fraction3, psc_finalize,
+/// psc_collide3, reduce_particle_forces3; src/cuda/psc3.rs) against cpu::psc3,
+/// one step on random populations of a 24 x 20 x 18 lattice after
+/// stream_collide3: six spheres of radius 2.3 to 4.1, two pairs close enough to
+/// share cells (two slots) and one crossing the periodic x and z faces, moving
+/// and spinning; x and z periodic with y walls, and y and z walls with the
+/// inlet and outlet; BGK and TRT, both weightings, the printed operator, a body
+/// force; the plane cut and 3^3-point supersampling. The slots must match slot
+/// for slot (count and ids exactly, eps to 1e-12 in f64, f32's rounding in
+/// f32), f, force and torque to the 2D PSC bounds (f64 1e-12 / 1e-10, f32
+/// 1e-5 / 1e-3; host 1e-14 / 1e-11 and 2e-6).
+pub fn psc3_matches_cpu() {
+    use psc_lbm::particles::sphere::SphereFractionMethod;
+    let _g = gpu();
+    let (nx, ny, nz) = (24usize, 20usize, 18usize);
+    let n = nx * ny * nz;
+    let mut r = Rng(47);
+    let f: Vec<f64> = (0..Q3 * n)
+        .map(|k| {
+            psc_lbm::lattice3::feq3(k / n, 1.0, [0.03, -0.01, 0.02])
+                * (1.0 + 0.2 * (r.next() - 0.5))
+        })
+        .collect();
+    let sphere = |x: f64, y: f64, z: f64, radius: f64, r: &mut Rng| SphereState {
+        x,
+        y,
+        z,
+        vx: 0.02 * (r.next() - 0.5),
+        vy: 0.02 * (r.next() - 0.5),
+        vz: 0.02 * (r.next() - 0.5),
+        omega_x: 0.004 * (r.next() - 0.5),
+        omega_y: 0.004 * (r.next() - 0.5),
+        omega_z: 0.004 * (r.next() - 0.5),
+        radius,
+    };
+    let spheres = vec![
+        sphere(6.3, 6.1, 5.7, 3.1, &mut r),
+        sphere(12.4, 6.6, 6.2, 2.9, &mut r), // shares cells with the first
+        sphere(0.8, 13.7, 16.9, 3.6, &mut r), // across x = 0 and z = nz
+        sphere(17.2, 14.1, 9.3, 4.1, &mut r),
+        sphere(17.9, 6.2, 12.8, 2.3, &mut r),
+        sphere(11.0, 14.3, 4.2, 2.6, &mut r), // close to the fourth
+    ];
+    let rmax = 4.1;
+    let methods = [
+        SphereFractionMethod::Plane,
+        SphereFractionMethod::Supersample { n: 3 },
+    ];
+    let mut worst = [0.0f64; 4];
+    let mut shared = 0;
+    for (io, collision, weight, op, force) in [
+        (
+            false,
+            COLLISION_BGK,
+            PSC_WEIGHT_NOBLE,
+            PSC_OPERATOR_NOBLE,
+            true,
+        ),
+        (
+            false,
+            COLLISION_TRT,
+            PSC_WEIGHT_EPS,
+            PSC_OPERATOR_NOBLE,
+            false,
+        ),
+        (
+            true,
+            COLLISION_BGK,
+            PSC_WEIGHT_NOBLE,
+            PSC_OPERATOR_NOBLE,
+            false,
+        ),
+        (
+            false,
+            COLLISION_BGK,
+            PSC_WEIGHT_NOBLE,
+            PSC_OPERATOR_PRINTED,
+            false,
+        ),
+    ] {
+        let tau = 0.8;
+        let p = LbmParams {
+            nx: nx as i32,
+            ny: ny as i32,
+            nz: nz as i32,
+            collision,
+            boundary_x: if io {
+                BOUNDARY_X_INLET_OUTLET
+            } else {
+                BOUNDARY_X_PERIODIC
+            },
+            inlet_profile: INLET_PARABOLIC,
+            u_inlet: 0.04,
+            rho_outlet: 0.99,
+            boundary_y: BOUNDARY_Y_WALLS,
+            boundary_z: if io {
+                BOUNDARY_Z_WALLS
+            } else {
+                BOUNDARY_Z_PERIODIC
+            },
+            omega_plus: 1.0 / tau,
+            omega_minus: if collision == COLLISION_TRT {
+                psc_lbm::lattice::trt_omega_minus(tau, 3.0 / 16.0)
+            } else {
+                1.0 / tau
+            },
+            tau,
+            psc_weight: weight,
+            psc_operator: op,
+            force_x: if force { 1e-5 } else { 0.0 },
+            force_y: if force { -2e-6 } else { 0.0 },
+            force_z: if force { 3e-6 } else { 0.0 },
+            u_wall_bottom: 0.01,
+            write_macro: 1,
+            ..Default::default()
+        };
+        let inlet = psc_lbm::developed::inlet_profile(&p);
+        for method in methods {
+            // the CPU: stream_collide3, then the PSC pass
+            let mut map = cpu::psc3::PscMap3::new(n);
+            cpu::psc3::map_solid_fraction3(&mut map, &p, &spheres, method);
+            let mut g = vec![0.0; Q3 * n];
+            cpu::fluid3::stream_collide3(&p, &f, &mut g, None, &inlet);
+            cpu::psc3::psc_collide3(&p, &f, &mut g, &mut map, &spheres, &inlet);
+            let (mut force_c, mut torque_c) = (vec![[0.0; 3]; 6], vec![[0.0; 3]; 6]);
+            cpu::psc3::reduce_particle_forces3(&map, &mut force_c, &mut torque_c);
+            shared = shared.max((0..n).filter(|&c| map.count[c] == 2).count());
+            let flat = |v: &[[f64; 3]]| -> Vec<f64> { v.iter().flatten().copied().collect() };
+            for f64_kernels in [true, false] {
+                let (g_k, slots, (force_k, torque_k)) = if f64_kernels {
+                    psc3_kernel_step::<f64>(&p, &f, &inlet, &spheres, rmax, method)
+                } else {
+                    psc3_kernel_step::<f32>(&p, &f, &inlet, &spheres, rmax, method)
+                };
+                // slot for slot
+                let eps_tol = if f64_kernels { 1e-12 } else { 1e-7 };
+                for c in 0..n {
+                    assert_eq!(
+                        slots.count[c], map.count[c],
+                        "{method:?}: count of cell {c}"
+                    );
+                    for s in 0..map.count[c] as usize {
+                        let k = c * PSC_SLOTS as usize + s;
+                        assert_eq!(
+                            slots.pid[k], map.pid[k],
+                            "{method:?}: id of cell {c} slot {s}"
+                        );
+                        assert!(
+                            (slots.eps[k] - map.eps[k]).abs() <= eps_tol,
+                            "{method:?}: eps of cell {c} slot {s}: {} against {}",
+                            slots.eps[k],
+                            map.eps[k]
+                        );
+                    }
+                }
+                let ef = rel_l2(&g_k, &g);
+                let eforce = rel_l2(&flat(&force_k), &flat(&force_c));
+                let etorque = rel_l2(&flat(&torque_k), &flat(&torque_c));
+                let name = if f64_kernels { "f64" } else { "f32" };
+                eprintln!(
+                    "psc3 io {io} collision {collision} weight {weight} op {op} {method:?} {name}: relative L2 f {ef:.2e}, force {eforce:.2e}, torque {etorque:.2e}"
+                );
+                if f64_kernels {
+                    let (tf, tforce) = (tol(1e-12, 1e-14), tol(1e-10, 1e-11));
+                    assert!(ef < tf && eforce < tforce && etorque < tforce, "{name}");
+                    worst[0] = worst[0].max(ef);
+                    worst[1] = worst[1].max(eforce.max(etorque));
+                } else {
+                    assert!(
+                        ef < tol(1e-5, 2e-6) && eforce < 1e-3 && etorque < 1e-3,
+                        "{name}"
+                    );
+                    worst[2] = worst[2].max(ef);
+                    worst[3] = worst[3].max(eforce.max(etorque));
+                }
+            }
+        }
+    }
+    assert!(
+        shared > 0,
+        "no cell holds two spheres: the test misses the second slot"
+    );
+    eprintln!(
+        "psc3 worst: f64 (f {:.1e}, forces {:.1e}), f32 (f {:.1e}, forces {:.1e}); {shared} cells with two spheres",
+        worst[0], worst[1], worst[2], worst[3]
+    );
+}
+
+/// One step of the sphere PSC stage through the launcher: stream_collide3, the
+/// mapping, psc_collide3 and the reduction; f (f64, unstored), the slots, and
+/// the spheres' force and torque.
+fn psc3_kernel_step<T: Real>(
+    p: &LbmParams,
+    f: &[f64],
+    inlet: &[f64],
+    spheres: &[SphereState],
+    rmax: f64,
+    method: psc_lbm::particles::sphere::SphereFractionMethod,
+) -> (Vec<f64>, cuda::PscSlots, psc_lbm::cuda::psc3::SphereForces) {
+    use psc_lbm::cuda::launch::{arg, Kernel, Lane, Launcher};
+    use psc_lbm::cuda::psc3::GpuSpheres;
+    let l = L::open(0, &CudaOptions::default()).unwrap();
+    let n = cpu::fluid3::cells3(p);
+    let fa = l.upload(Lane::Fluid, &cuda::store3::<T>(f), "f").unwrap();
+    let ga = l.zeros::<T>(Q3 * n, "g").unwrap();
+    let ra = l.zeros::<T>(n, "rho").unwrap();
+    let ua = l.zeros::<T>(3 * n, "u").unwrap();
+    let prof: Vec<T> = inlet.iter().map(|&v| T::from_f64(v)).collect();
+    let ia = l.upload(Lane::Fluid, &prof, "inlet").unwrap();
+    let (fp, gp, rp, up, ip) = (
+        l.addr(&fa),
+        l.addr(&ga),
+        l.addr(&ra),
+        l.addr(&ua),
+        l.addr(&ia),
+    );
+    let mut sp = GpuSpheres::<T, L>::new(&l, p, spheres.len(), rmax, method).unwrap();
+    sp.map(&l, spheres).unwrap();
+    let cfg = cudarc::driver::LaunchConfig {
+        grid_dim: ((p.nx as u32).div_ceil(128), p.ny as u32, p.nz as u32),
+        block_dim: (128, 1, 1),
+        shared_mem_bytes: 0,
+    };
+    // SAFETY: (LbmParams, f, g of 19 n, rho of n, u of 3 n, inlet of ny nz) of this launcher
+    unsafe {
+        l.launch(
+            Lane::Fluid,
+            Kernel::of::<T>(KERNEL_STREAM_COLLIDE3),
+            cfg,
+            &mut [arg(p), arg(&fp), arg(&gp), arg(&rp), arg(&up), arg(&ip)],
+        )
+    }
+    .unwrap();
+    sp.collide(&l, p, fp, gp, ip).unwrap();
+    let forces = sp.reduce(&l).unwrap();
+    let slots = sp.slots(&l).unwrap();
+    let g: Vec<f64> = l
+        .read(Lane::Fluid, &ga, "g")
+        .unwrap()
+        .into_iter()
+        .map(Into::into)
+        .collect();
+    (cuda::unstore3::<T>(g), slots, forces)
+}
+
 pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
     macro_rules! list {
         ($($f:ident),* $(,)?) => {
@@ -1721,5 +1966,6 @@ pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
         gpu_dem_with_moving_walls_matches_cpu_dem,
         stream_collide3_matches_cpu,
         engines_in_3d_follow_cpu,
+        psc3_matches_cpu,
     ]
 }
