@@ -89,7 +89,7 @@ fn step_mlups<T: Real>(
 
 /// A 3D duct (walls in y and z, x periodic, a body force) of `n` cells a side
 /// at rest, filled on the host.
-fn duct3(n: usize) -> crate::engine::EngineInit {
+pub(super) fn duct3(n: usize) -> crate::engine::EngineInit {
     let p = duct3_params(n);
     let cells = n * n * n;
     let f = (0..crate::lattice3::Q3 * cells)
@@ -317,6 +317,7 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
             }
         }
     }
+    super::bench_particles::spheres3(steps, ordinal)?;
     super::bench_particles::run(steps, ordinal)?;
     println!("summary (f32 fluid-only, best block):");
     for &(nx, ny) in &lattices {

@@ -3,6 +3,8 @@
 //! dense four-way cases at area fractions of 1, 5, 10 and 20 %, step time against the
 //! fluid-only step of the same engine (bars: <= 1.1x for the paper case; 1.5x, 2x and
 //! 3x at 5, 10 and 20 %). The case text is embedded, so the bench needs no file.
+//! In 3D ([`spheres3`]): the sphere PSC stage (mapping, psc_collide3, reduction)
+//! on a duct at volume fractions of 1 and 10 %, against the fluid-only step.
 use super::engine::{CudaEngine, CudaOptions};
 use crate::engine::{Engine, EngineInit};
 use anyhow::Result;
@@ -163,6 +165,92 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
                 b[0], b[1], b[2], b[3], b[4], b.iter().sum::<f64>()
             );
         }
+    }
+    Ok(())
+}
+
+/// The sphere PSC stage in 3D (kernels/psc3.cu through cuda::psc3), fixed
+/// spheres of radius 2.5 (5 cells across, the paper's particle) placed by
+/// random sequential addition in a 192^3 duct at volume fractions of 1 and
+/// 10 %: each phase alone (events) and their sum against the fluid-only step
+/// (stream_collide3). The DEM of spheres is not on the GPU yet, so this is the
+/// PSC part of a four-way step (bars of #20: 1.3x at 1 %, 2.5x at 10 % for the
+/// whole step).
+pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
+    use super::launch::Launcher;
+    use super::psc3::GpuSpheres;
+    use crate::particles::seed::{random_sequential3, Region3};
+    use crate::particles::sphere::SphereFractionMethod;
+    let n = 192usize;
+    let mut e =
+        CudaEngine::<f32>::new_with(super::bench::duct3(n), ordinal, CudaOptions::default())?;
+    let p = *e.params();
+    let fluid_stream = e.stream().clone();
+    let part_stream = e.particle_stream().clone();
+    let s3 = (steps / 4).max(10);
+    let fluid = {
+        for _ in 0..5 {
+            e.launch_stream_collide3(false)?;
+            e.swap();
+        }
+        e.synchronize()?;
+        let ms = super::bench::time_ms(&fluid_stream, || {
+            for _ in 0..s3 {
+                e.launch_stream_collide3(false)?;
+                e.swap();
+            }
+            Ok(())
+        })?;
+        ms * 1e3 / s3 as f64
+    };
+    let r = 2.5;
+    let vol = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+    for phi in [0.01, 0.10] {
+        let count = (phi * (n * n * n) as f64 / vol).round() as usize;
+        let reg = Region3 {
+            lo: [0.0; 3],
+            hi: [n as f64; 3],
+            gap: 0.5,
+            periodic: [true, false, false],
+        };
+        let centres = random_sequential3(&vec![r; count], reg, 2026)
+            .map_err(|(k, a)| anyhow::anyhow!("placed {k} of {count} spheres in {a} attempts"))?;
+        let spheres: Vec<crate::params::SphereState> = centres
+            .iter()
+            .map(|c| crate::params::SphereState {
+                x: c[0],
+                y: c[1],
+                z: c[2],
+                radius: r,
+                ..Default::default()
+            })
+            .collect();
+        let mut sp =
+            GpuSpheres::<f32, super::Gpu>::new(&e.l, &p, count, r, SphereFractionMethod::Plane)?;
+        sp.upload(&e.l, &spheres)?;
+        sp.map_uploaded(&e.l)?;
+        e.synchronize()?;
+        let mut acc = [0.0; 3];
+        let reps = s3.min(20);
+        for _ in 0..reps {
+            e.synchronize()?;
+            acc[0] += super::bench::time_ms(&part_stream, || sp.map_uploaded(&e.l))?;
+            e.synchronize()?;
+            let (f, g) = (e.l.addr(&e.f), e.l.addr(&e.f_next));
+            acc[1] += super::bench::time_ms(&fluid_stream, || sp.collide(&e.l, &p, f, g, f))?;
+            e.synchronize()?;
+            acc[2] += super::bench::time_ms(&part_stream, || sp.reduce_kernel(&e.l))?;
+        }
+        let us = acc.map(|t| t * 1e3 / reps as f64);
+        let psc: f64 = us.iter().sum();
+        println!(
+            "spheres3 PSC f32 duct {n}^3: {count} spheres of r = {r} (volume fraction {:.3}): map {:.1} us, psc_collide3 {:.1} us, reduce {:.1} us; fluid-only {fluid:.1} us/step; fluid + PSC = {:.2}x (no DEM)",
+            count as f64 * vol / (n * n * n) as f64,
+            us[0],
+            us[1],
+            us[2],
+            (fluid + psc) / fluid
+        );
     }
     Ok(())
 }

@@ -75,6 +75,12 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
 
     /// Uploads the spheres' states and maps them to cells.
     pub fn map(&mut self, l: &L, spheres: &[SphereState]) -> Result<()> {
+        self.upload(l, spheres)?;
+        self.map_uploaded(l)
+    }
+
+    /// Uploads the spheres' states (what the next mapping and collision read).
+    pub fn upload(&mut self, l: &L, spheres: &[SphereState]) -> Result<()> {
         if spheres.len() != self.np {
             bail!("{} spheres for buffers of {}", spheres.len(), self.np);
         }
@@ -86,7 +92,14 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
             spheres,
             &mut self.b.sphere,
             "sphere states",
-        )?;
+        )
+    }
+
+    /// The mapping kernels on the uploaded states (particle lane).
+    pub fn map_uploaded(&mut self, l: &L) -> Result<()> {
+        if self.np == 0 {
+            return Ok(());
+        }
         let cfg = per_particle(self.np, self.threads);
         let a = self.args;
         let run = |id| {
@@ -123,8 +136,14 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
 
     /// Sums the slot forces per sphere: force and torque vectors.
     pub fn reduce(&mut self, l: &L) -> Result<SphereForces> {
+        self.reduce_kernel(l)?;
+        self.forces(l)
+    }
+
+    /// The reduction kernel (particle lane), after the collision.
+    pub fn reduce_kernel(&mut self, l: &L) -> Result<()> {
         if self.np == 0 {
-            return Ok((Vec::new(), Vec::new()));
+            return Ok(());
         }
         l.synchronize()?;
         // SAFETY: (PscArgs)
@@ -137,6 +156,14 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
             )
         }?;
         self.raw_clean = true;
+        Ok(())
+    }
+
+    /// The force and torque vectors of the last reduction.
+    pub fn forces(&self, l: &L) -> Result<SphereForces> {
+        if self.np == 0 {
+            return Ok((Vec::new(), Vec::new()));
+        }
         let f = l.read(Lane::Particles, &self.b.force, "sphere forces")?;
         let t = l.read(Lane::Particles, &self.b.torque, "sphere torques")?;
         let vec3 = |v: Vec<f64>| -> Vec<[f64; 3]> {
