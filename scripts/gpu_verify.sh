@@ -30,7 +30,7 @@ PSC_LBM_REQUIRE_GPU=1 timeout $(( $(left) < 200 ? $(left) - 5 : 200 )) "$C/cuda_
 echo "parity: exit $? at $(el) s"
 grep -E "^test |test result|panicked" "$W/parity.txt" | tail -40
 [ "$(left)" -lt 60 ] && exit 0
-timeout $(( $(left) < 120 ? $(left) - 5 : 120 )) "$C/psc-lbm" bench --backend cuda --steps 100 > "$W/bench.txt" 2>&1
+timeout $(( $(left) < 160 ? $(left) - 5 : 160 )) "$C/psc-lbm" bench --backend cuda --steps 100 > "$W/bench.txt" 2>&1
 echo "bench: exit $? at $(el) s"
 grep -E "^device|copy|MLUPS|four-way" "$W/bench.txt" | head -60
 if [ -x "$C/baseline/psc-lbm" ] && [ "$(left)" -gt 70 ]; then
