@@ -685,6 +685,12 @@ mod tests {
             (KERNEL_DEM_STEP_GRID, "dem_step_grid"),
             (KERNEL_DRAG_FORCE, "drag_force_f32"),
             (KERNEL_STREAM_COLLIDE3, "stream_collide3_f32"),
+            (KERNEL_MAP_SOLID_FRACTION3, "map_solid_fraction3_f32"),
+            (KERNEL_PSC_COLLIDE3, "psc_collide3_f32"),
+            (
+                KERNEL_REDUCE_PARTICLE_FORCES3,
+                "reduce_particle_forces3_f32",
+            ),
         ];
         assert_eq!(by_number.len(), KERNEL_COUNT as usize);
         for (id, name) in by_number {
