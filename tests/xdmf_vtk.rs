@@ -131,8 +131,18 @@ fn xdmf_read_back() {
         .find(|r| r[0] == "time")
         .expect("no time steps read");
     let frame = out_dir.join("fields_000000200.h5");
-    let h5 = hdf5::File::open(&frame).unwrap();
-    let t200: f64 = h5.attr("time").unwrap().read_scalar().unwrap();
+    // read and closed before read_fields opens the frame (HDF5 refuses a second
+    // open of a file in one process with other file-locking settings)
+    let (t200, x): (f64, Vec<f64>) = {
+        let h5 = hdf5::File::open(&frame).unwrap();
+        let t = h5.attr("time").unwrap().read_scalar().unwrap();
+        let x = h5
+            .dataset("particles/x")
+            .unwrap()
+            .read_raw::<f64>()
+            .unwrap();
+        (t, x)
+    };
     assert!(
         close(num(time[1]), t200, 1e-12 * t200),
         "time {} vs {t200}",
@@ -200,11 +210,6 @@ fn xdmf_read_back() {
     assert!(seen >= 3, "u values read back: {seen}");
     // particles: 3 vertices at the frame's centres, z = 0, inside the fluid grid
     assert_eq!(parts[3].parse::<usize>().unwrap(), 3, "particle points");
-    let x = h5
-        .dataset("particles/x")
-        .unwrap()
-        .read_raw::<f64>()
-        .unwrap();
     let points: Vec<&Vec<&str>> = recs
         .iter()
         .filter(|r| r[0] == "point" && r[1] == "particles")
