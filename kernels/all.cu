@@ -5,4 +5,5 @@
 #include "psc.cu"
 #include "psc3.cu"
 #include "dem.cu"
+#include "dem3.cu"
 #include "drag.cu"

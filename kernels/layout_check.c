@@ -81,6 +81,25 @@ size_t psc_layout_dem_args(size_t *out, size_t cap) {
   return k;
 }
 
+size_t psc_layout_dem3_args(size_t *out, size_t cap) {
+  size_t k = 0;
+  PUT(sizeof(Dem3Args));
+  PUT(offsetof(Dem3Args, x));
+  PUT(offsetof(Dem3Args, state));
+  PUT(offsetof(Dem3Args, pi));
+  PUT(offsetof(Dem3Args, hist));
+  PUT(offsetof(Dem3Args, ctl));
+  PUT(offsetof(Dem3Args, len));
+  PUT(offsetof(Dem3Args, skin));
+  PUT(offsetof(Dem3Args, g));
+  PUT(offsetof(Dem3Args, uw1));
+  PUT(offsetof(Dem3Args, n));
+  PUT(offsetof(Dem3Args, buoyancy));
+  PUT(offsetof(Dem3Args, nb));
+  PUT(offsetof(Dem3Args, periodic));
+  return k;
+}
+
 size_t psc_layout_drag_args(size_t *out, size_t cap) {
   size_t k = 0;
   PUT(sizeof(DragArgs));

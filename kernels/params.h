@@ -94,7 +94,8 @@ typedef unsigned long long uint64_t;
 #define KERNEL_MAP_SOLID_FRACTION3 18   /* spheres (psc3.cu) */
 #define KERNEL_PSC_COLLIDE3 19
 #define KERNEL_REDUCE_PARTICLE_FORCES3 20
-#define KERNEL_COUNT 21
+#define KERNEL_DEM3_STEP 21             /* one form (dem3.cu) */
+#define KERNEL_COUNT 22
 
 /* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {
@@ -205,6 +206,49 @@ typedef struct DemArgs {
   double uw0, uw1; /* x velocities of the walls y = 0 and y = ny (tangential contact) */
   long long n, cap, nbx, nby, substeps, periodic, walls, contacts, buoyancy;
 } DemArgs;
+
+/* The DEM of spheres (kernels/dem3.cu dem3_step; CPU twin particles::dem3):
+ * the state (f64, three components per vector), the pair list of DemArgs's
+ * structure with three history values a pair, the walls y = 0, ny (moving in
+ * x) and, when z is closed, z = 0, nz, and the scalars. Filled by
+ * src/cuda/dem3.rs. */
+typedef struct Dem3Args {
+  PSC_PTR(double) x;      /* 3n */
+  PSC_PTR(double) v;      /* 3n */
+  PSC_PTR(double) om;     /* 3n */
+  PSC_PTR(const double) rad;
+  PSC_PTR(const double) dens;
+  PSC_PTR(const long long) motion; /* MOTION_* */
+  PSC_PTR(const double) presc;     /* 6n: v, omega of prescribed spheres */
+  PSC_PTR(const double) hforce;    /* 3n hydrodynamic force (held) */
+  PSC_PTR(const double) htorque;   /* 3n */
+  PSC_PTR(double) cf;              /* 3n contact force */
+  PSC_PTR(double) ct;              /* 3n contact torque */
+  PSC_PTR(double) wall_hist;       /* 12n: walls y = 0, y = ny, z = 0, z = nz, 3 each */
+  PSC_PTR(SphereState) state;      /* n: written at the end, for the PSC kernels */
+  PSC_PTR(unsigned) pi[2];
+  PSC_PTR(unsigned) pj[2];
+  PSC_PTR(double) hist[2];  /* 3 per pair */
+  PSC_PTR(double) pf;       /* 10 per pair: force on j (3), torque on i (3), on j (3), touching */
+  PSC_PTR(unsigned) cnt;    /* n */
+  PSC_PTR(unsigned) off;    /* n + 1 */
+  PSC_PTR(unsigned) jcnt;   /* n */
+  PSC_PTR(unsigned) joff;   /* n + 1 */
+  PSC_PTR(unsigned) jlist;
+  PSC_PTR(double) xb;       /* 3n positions at the build */
+  PSC_PTR(unsigned) bin_of; /* n */
+  PSC_PTR(unsigned) bcount; /* nbins */
+  PSC_PTR(unsigned) bstart; /* nbins + 1 */
+  PSC_PTR(unsigned) bitems; /* n */
+  PSC_PTR(long long) ctl;   /* as DemArgs::ctl */
+  double len[3];            /* the box: nx, ny, nz */
+  double skin, stiffness, cg, kt, mu;
+  double g[3];              /* gravity */
+  double uw0, uw1;          /* x velocities of the walls y = 0 and y = ny */
+  long long n, cap, substeps, contacts, buoyancy;
+  long long nb[3];          /* bins per axis */
+  long long periodic[3];
+} Dem3Args;
 
 /* The PSC kernels (kernels/psc.cu psc_clear, map_solid_fraction, psc_finalize,
  * psc_collide, stream_collide_psc, reduce_particle_forces): the particle states,

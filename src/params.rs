@@ -53,7 +53,8 @@ pub const KERNEL_STREAM_COLLIDE3: i32 = 17;
 pub const KERNEL_MAP_SOLID_FRACTION3: i32 = 18;
 pub const KERNEL_PSC_COLLIDE3: i32 = 19;
 pub const KERNEL_REDUCE_PARTICLE_FORCES3: i32 = 20;
-pub const KERNEL_COUNT: i32 = 21;
+pub const KERNEL_DEM3_STEP: i32 = 21;
+pub const KERNEL_COUNT: i32 = 22;
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct LbmParams {
@@ -303,6 +304,104 @@ const _: () = {
     ["Offset of field: DemArgs::walls"][::std::mem::offset_of!(DemArgs, walls) - 432usize];
     ["Offset of field: DemArgs::contacts"][::std::mem::offset_of!(DemArgs, contacts) - 440usize];
     ["Offset of field: DemArgs::buoyancy"][::std::mem::offset_of!(DemArgs, buoyancy) - 448usize];
+};
+#[repr(C)]
+#[derive(Debug, Default, Copy, Clone, PartialEq)]
+pub struct Dem3Args {
+    pub x: u64,
+    pub v: u64,
+    pub om: u64,
+    pub rad: u64,
+    pub dens: u64,
+    pub motion: u64,
+    pub presc: u64,
+    pub hforce: u64,
+    pub htorque: u64,
+    pub cf: u64,
+    pub ct: u64,
+    pub wall_hist: u64,
+    pub state: u64,
+    pub pi: [u64; 2usize],
+    pub pj: [u64; 2usize],
+    pub hist: [u64; 2usize],
+    pub pf: u64,
+    pub cnt: u64,
+    pub off: u64,
+    pub jcnt: u64,
+    pub joff: u64,
+    pub jlist: u64,
+    pub xb: u64,
+    pub bin_of: u64,
+    pub bcount: u64,
+    pub bstart: u64,
+    pub bitems: u64,
+    pub ctl: u64,
+    pub len: [f64; 3usize],
+    pub skin: f64,
+    pub stiffness: f64,
+    pub cg: f64,
+    pub kt: f64,
+    pub mu: f64,
+    pub g: [f64; 3usize],
+    pub uw0: f64,
+    pub uw1: f64,
+    pub n: ::std::os::raw::c_longlong,
+    pub cap: ::std::os::raw::c_longlong,
+    pub substeps: ::std::os::raw::c_longlong,
+    pub contacts: ::std::os::raw::c_longlong,
+    pub buoyancy: ::std::os::raw::c_longlong,
+    pub nb: [::std::os::raw::c_longlong; 3usize],
+    pub periodic: [::std::os::raw::c_longlong; 3usize],
+}
+#[allow(clippy::unnecessary_operation, clippy::identity_op)]
+const _: () = {
+    ["Size of Dem3Args"][::std::mem::size_of::<Dem3Args>() - 440usize];
+    ["Alignment of Dem3Args"][::std::mem::align_of::<Dem3Args>() - 8usize];
+    ["Offset of field: Dem3Args::x"][::std::mem::offset_of!(Dem3Args, x) - 0usize];
+    ["Offset of field: Dem3Args::v"][::std::mem::offset_of!(Dem3Args, v) - 8usize];
+    ["Offset of field: Dem3Args::om"][::std::mem::offset_of!(Dem3Args, om) - 16usize];
+    ["Offset of field: Dem3Args::rad"][::std::mem::offset_of!(Dem3Args, rad) - 24usize];
+    ["Offset of field: Dem3Args::dens"][::std::mem::offset_of!(Dem3Args, dens) - 32usize];
+    ["Offset of field: Dem3Args::motion"][::std::mem::offset_of!(Dem3Args, motion) - 40usize];
+    ["Offset of field: Dem3Args::presc"][::std::mem::offset_of!(Dem3Args, presc) - 48usize];
+    ["Offset of field: Dem3Args::hforce"][::std::mem::offset_of!(Dem3Args, hforce) - 56usize];
+    ["Offset of field: Dem3Args::htorque"][::std::mem::offset_of!(Dem3Args, htorque) - 64usize];
+    ["Offset of field: Dem3Args::cf"][::std::mem::offset_of!(Dem3Args, cf) - 72usize];
+    ["Offset of field: Dem3Args::ct"][::std::mem::offset_of!(Dem3Args, ct) - 80usize];
+    ["Offset of field: Dem3Args::wall_hist"][::std::mem::offset_of!(Dem3Args, wall_hist) - 88usize];
+    ["Offset of field: Dem3Args::state"][::std::mem::offset_of!(Dem3Args, state) - 96usize];
+    ["Offset of field: Dem3Args::pi"][::std::mem::offset_of!(Dem3Args, pi) - 104usize];
+    ["Offset of field: Dem3Args::pj"][::std::mem::offset_of!(Dem3Args, pj) - 120usize];
+    ["Offset of field: Dem3Args::hist"][::std::mem::offset_of!(Dem3Args, hist) - 136usize];
+    ["Offset of field: Dem3Args::pf"][::std::mem::offset_of!(Dem3Args, pf) - 152usize];
+    ["Offset of field: Dem3Args::cnt"][::std::mem::offset_of!(Dem3Args, cnt) - 160usize];
+    ["Offset of field: Dem3Args::off"][::std::mem::offset_of!(Dem3Args, off) - 168usize];
+    ["Offset of field: Dem3Args::jcnt"][::std::mem::offset_of!(Dem3Args, jcnt) - 176usize];
+    ["Offset of field: Dem3Args::joff"][::std::mem::offset_of!(Dem3Args, joff) - 184usize];
+    ["Offset of field: Dem3Args::jlist"][::std::mem::offset_of!(Dem3Args, jlist) - 192usize];
+    ["Offset of field: Dem3Args::xb"][::std::mem::offset_of!(Dem3Args, xb) - 200usize];
+    ["Offset of field: Dem3Args::bin_of"][::std::mem::offset_of!(Dem3Args, bin_of) - 208usize];
+    ["Offset of field: Dem3Args::bcount"][::std::mem::offset_of!(Dem3Args, bcount) - 216usize];
+    ["Offset of field: Dem3Args::bstart"][::std::mem::offset_of!(Dem3Args, bstart) - 224usize];
+    ["Offset of field: Dem3Args::bitems"][::std::mem::offset_of!(Dem3Args, bitems) - 232usize];
+    ["Offset of field: Dem3Args::ctl"][::std::mem::offset_of!(Dem3Args, ctl) - 240usize];
+    ["Offset of field: Dem3Args::len"][::std::mem::offset_of!(Dem3Args, len) - 248usize];
+    ["Offset of field: Dem3Args::skin"][::std::mem::offset_of!(Dem3Args, skin) - 272usize];
+    ["Offset of field: Dem3Args::stiffness"]
+        [::std::mem::offset_of!(Dem3Args, stiffness) - 280usize];
+    ["Offset of field: Dem3Args::cg"][::std::mem::offset_of!(Dem3Args, cg) - 288usize];
+    ["Offset of field: Dem3Args::kt"][::std::mem::offset_of!(Dem3Args, kt) - 296usize];
+    ["Offset of field: Dem3Args::mu"][::std::mem::offset_of!(Dem3Args, mu) - 304usize];
+    ["Offset of field: Dem3Args::g"][::std::mem::offset_of!(Dem3Args, g) - 312usize];
+    ["Offset of field: Dem3Args::uw0"][::std::mem::offset_of!(Dem3Args, uw0) - 336usize];
+    ["Offset of field: Dem3Args::uw1"][::std::mem::offset_of!(Dem3Args, uw1) - 344usize];
+    ["Offset of field: Dem3Args::n"][::std::mem::offset_of!(Dem3Args, n) - 352usize];
+    ["Offset of field: Dem3Args::cap"][::std::mem::offset_of!(Dem3Args, cap) - 360usize];
+    ["Offset of field: Dem3Args::substeps"][::std::mem::offset_of!(Dem3Args, substeps) - 368usize];
+    ["Offset of field: Dem3Args::contacts"][::std::mem::offset_of!(Dem3Args, contacts) - 376usize];
+    ["Offset of field: Dem3Args::buoyancy"][::std::mem::offset_of!(Dem3Args, buoyancy) - 384usize];
+    ["Offset of field: Dem3Args::nb"][::std::mem::offset_of!(Dem3Args, nb) - 392usize];
+    ["Offset of field: Dem3Args::periodic"][::std::mem::offset_of!(Dem3Args, periodic) - 416usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

@@ -35,7 +35,7 @@ fn bindings_match_header() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let generated = bindgen::Builder::default()
         .header(root.join("kernels/params.h").to_string_lossy())
-        .allowlist_type("LbmParams|ParticleState|SphereState|DemArgs|PscArgs|DragArgs")
+        .allowlist_type("LbmParams|ParticleState|SphereState|DemArgs|Dem3Args|PscArgs|DragArgs")
         .clang_arg("-DPSC_LBM_BINDGEN")
         .allowlist_var(
             "PSC_.*|COLLISION_.*|BOUNDARY_.*|INLET_.*|FLAG_.*|FRACTION_.*|MOTION_.*|DRAG_.*|KERNEL_.*",
@@ -66,6 +66,7 @@ extern "C" {
     fn psc_layout_particle_state(out: *mut usize, cap: usize) -> usize;
     fn psc_layout_sphere_state(out: *mut usize, cap: usize) -> usize;
     fn psc_layout_dem_args(out: *mut usize, cap: usize) -> usize;
+    fn psc_layout_dem3_args(out: *mut usize, cap: usize) -> usize;
     fn psc_layout_psc_args(out: *mut usize, cap: usize) -> usize;
     fn psc_layout_drag_args(out: *mut usize, cap: usize) -> usize;
 }
@@ -152,6 +153,25 @@ fn layout_matches_c_compiler() {
         offset_of!(DemArgs, buoyancy),
     ];
     assert_eq!(rust, c_layout(psc_layout_dem_args));
+    // Dem3Args (the sphere DEM), likewise
+    use psc_lbm::params::Dem3Args;
+    let rust = vec![
+        size_of::<Dem3Args>(),
+        offset_of!(Dem3Args, x),
+        offset_of!(Dem3Args, state),
+        offset_of!(Dem3Args, pi),
+        offset_of!(Dem3Args, hist),
+        offset_of!(Dem3Args, ctl),
+        offset_of!(Dem3Args, len),
+        offset_of!(Dem3Args, skin),
+        offset_of!(Dem3Args, g),
+        offset_of!(Dem3Args, uw1),
+        offset_of!(Dem3Args, n),
+        offset_of!(Dem3Args, buoyancy),
+        offset_of!(Dem3Args, nb),
+        offset_of!(Dem3Args, periodic),
+    ];
+    assert_eq!(rust, c_layout(psc_layout_dem3_args));
     // PscArgs: every field (the pointers, void ones included, are the mirror's u64)
     use psc_lbm::params::PscArgs;
     let rust = vec![

@@ -15,6 +15,7 @@
 #include "../psc.cu"
 #include "../psc3.cu"
 #include "../dem.cu"
+#include "../dem3.cu"
 #include "../drag.cu"
 
 /* parameter i of the launch, of type T */
@@ -90,6 +91,7 @@ extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned
     case KERNEL_MAP_SOLID_FRACTION3: TYPED(RUN_MAP_SOLID_FRACTION3) break;
     case KERNEL_PSC_COLLIDE3: TYPED(RUN_PSC_COLLIDE3) break;
     case KERNEL_REDUCE_PARTICLE_FORCES3: TYPED(RUN_REDUCE_PARTICLE_FORCES3) break;
+    case KERNEL_DEM3_STEP: launch(one, one, dem3_step, A(0, Dem3Args)); break;
     default: return -1;
   }
   return 0;

@@ -56,6 +56,7 @@ pub const KERNEL_NAMES: [(&str, bool); KERNEL_COUNT as usize] = [
     ("map_solid_fraction3", true),
     ("psc_collide3", true),
     ("reduce_particle_forces3", true),
+    ("dem3_step", false),
 ];
 
 /// Every kernel symbol of the fatbin (and of the compute_61 PTX).
@@ -691,6 +692,7 @@ mod tests {
                 KERNEL_REDUCE_PARTICLE_FORCES3,
                 "reduce_particle_forces3_f32",
             ),
+            (KERNEL_DEM3_STEP, "dem3_step"),
         ];
         assert_eq!(by_number.len(), KERNEL_COUNT as usize);
         for (id, name) in by_number {

@@ -17,6 +17,7 @@
 pub mod bench;
 pub mod bench_particles;
 mod dem;
+pub mod dem3;
 mod drag;
 mod engine;
 mod fluid;

@@ -207,6 +207,15 @@ pub fn brute_force_contacts3(s: &Spheres, d: &Domain3) -> Vec<(u32, u32)> {
     out
 }
 
+/// Bins per axis of the pair list's cell-linked list: at least one bin of at
+/// least `2 r_max + skin` (periodic axes with fewer than three bins are
+/// searched whole).
+pub fn pair_list_bins3(s: &Spheres, d: &Domain3, skin: f64) -> [usize; 3] {
+    let rmax = s.radius.iter().copied().fold(0.0, f64::max);
+    let reach = 2.0 * rmax + skin;
+    std::array::from_fn(|k| ((d.n[k] / reach).floor() as usize).max(1))
+}
+
 /// The pair list with its tangential histories (module doc).
 #[derive(Debug, Clone, Default)]
 pub struct PairList3 {
@@ -240,11 +249,7 @@ impl PairList3 {
     }
 
     fn rebuild(&mut self, s: &Spheres, d: &Domain3, skin: f64) {
-        let rmax = s.radius.iter().copied().fold(0.0, f64::max);
-        let reach = 2.0 * rmax + skin;
-        // bins per axis: at least one bin of at least `reach`; periodic axes
-        // with fewer than three bins are searched whole
-        let nb: [usize; 3] = std::array::from_fn(|k| ((d.n[k] / reach).floor() as usize).max(1));
+        let nb = pair_list_bins3(s, d, skin);
         let bin_of = |x: [f64; 3]| -> [usize; 3] {
             std::array::from_fn(|k| {
                 let b = (x[k] / d.n[k] * nb[k] as f64).floor();

@@ -1930,6 +1930,117 @@ fn psc3_kernel_step<T: Real>(
     (cuda::unstore3::<T>(g), slots, forces)
 }
 
+/// The DEM of spheres (kernels/dem3.cu `dem3_step`, cuda::dem3::GpuDem3) against
+/// particles::dem3::Dem3, 200 LBM steps of 10 sub-steps: 400 spheres of two
+/// sizes (r 1 and 1.5, 20 % by volume) at random positions, velocities and
+/// spins in a box periodic in x with walls in y (the top one moving) and z,
+/// friction, a dashpot, gravity with buoyancy (the spheres pile up on the wall
+/// y = 0), a held hydrodynamic force and torque, one
+/// fixed sphere, one on an axle and one prescribed. Positions, velocities and
+/// spins every 20 steps, and the rebuilds: on the host launcher bit for bit
+/// (the same operations in the same order, no FMA); on a card to 1e-9 relative
+/// (FMA contraction, amplified by the collisions over 2000 sub-steps).
+pub fn dem3_matches_cpu() {
+    use psc_lbm::cuda::dem3::GpuDem3;
+    use psc_lbm::cuda::launch::Launcher;
+    use psc_lbm::particles::dem3::{Dem3, Dem3Params, Domain3, Motion3, Spheres};
+    let _g = gpu();
+    let l = L::open(0, &CudaOptions::default()).unwrap();
+    let d = Domain3 {
+        n: [30.0, 24.0, 20.0],
+        periodic: [true, false, false],
+    };
+    let mut r = Rng(71);
+    let mut s = Spheres::default();
+    while s.len() < 400 {
+        let rad = if s.len() % 3 == 0 { 1.5 } else { 1.0 };
+        let x = [
+            30.0 * r.next(),
+            rad + (24.0 - 2.0 * rad) * r.next(),
+            rad + (20.0 - 2.0 * rad) * r.next(),
+        ];
+        let clear = (0..s.len()).all(|q| {
+            let m = d.separation(s.x[q], x);
+            (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt() > rad + s.radius[q]
+        });
+        if !clear {
+            continue;
+        }
+        let v = [
+            0.1 * (r.next() - 0.5),
+            0.1 * (r.next() - 0.5),
+            0.1 * (r.next() - 0.5),
+        ];
+        let motion = match s.len() {
+            7 => Motion3::Fixed,
+            11 => Motion3::Rotating,
+            13 => Motion3::Prescribed {
+                v: [0.01, 0.0, -0.005],
+                omega: [0.0, 0.002, 0.0],
+            },
+            _ => Motion3::Free,
+        };
+        s.push(x, v, rad, 1.8, motion);
+        let k = s.len() - 1;
+        s.omega[k] = [
+            0.02 * (r.next() - 0.5),
+            0.02 * (r.next() - 0.5),
+            0.02 * (r.next() - 0.5),
+        ];
+        s.force[k] = [
+            1e-4 * (r.next() - 0.5),
+            1e-4 * (r.next() - 0.5),
+            1e-4 * (r.next() - 0.5),
+        ];
+        s.torque[k] = [
+            1e-5 * (r.next() - 0.5),
+            1e-5 * (r.next() - 0.5),
+            1e-5 * (r.next() - 0.5),
+        ];
+    }
+    let prm = Dem3Params {
+        stiffness: 20.0,
+        restitution: Some(0.8),
+        tangential_stiffness: 10.0,
+        friction: 0.3,
+        wall_velocity: [0.0, 0.02],
+        gravity: [0.0, -2e-3, 0.0],
+        buoyancy: true,
+        skin: 0.5,
+        substeps: 10,
+    };
+    let mut dem = Dem3::new(prm);
+    let mut touching = 0;
+    let gd = GpuDem3::<L>::new(&l, &s, &d, &prm).unwrap();
+    let mut sg = s.clone();
+    let mut worst = 0.0f64;
+    for step in 1..=200 {
+        dem.step(&mut s, &d);
+        gd.step(&l).unwrap();
+        if step % 20 != 0 {
+            continue;
+        }
+        let rebuilds = gd.download(&l, &mut sg).unwrap();
+        let (cf, _) = dem.contact_force();
+        touching += cf.iter().filter(|f| f.iter().any(|v| *v != 0.0)).count();
+        let flat = |v: &[[f64; 3]]| -> Vec<f64> { v.iter().flatten().copied().collect() };
+        let ex = rel_l2(&flat(&sg.x), &flat(&s.x));
+        let ev = rel_l2(&flat(&sg.v), &flat(&s.v));
+        let eo = rel_l2(&flat(&sg.omega), &flat(&s.omega));
+        worst = worst.max(ex.max(ev).max(eo));
+        eprintln!(
+            "dem3 step {step}: relative L2 x {ex:.2e}, v {ev:.2e}, omega {eo:.2e}; rebuilds {rebuilds} (CPU {})",
+            dem.pairs.rebuilds()
+        );
+        assert!(ex.max(ev).max(eo) <= tol(1e-9, 0.0), "step {step}");
+        assert_eq!(rebuilds, dem.pairs.rebuilds(), "rebuilds at step {step}");
+    }
+    eprintln!(
+        "dem3 worst relative L2 {worst:.2e}; {touching} spheres in contact summed over the ten samples"
+    );
+    assert!(touching > 500, "too few contacts to test them: {touching}");
+}
+
 pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
     macro_rules! list {
         ($($f:ident),* $(,)?) => {
@@ -1967,5 +2078,6 @@ pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
         stream_collide3_matches_cpu,
         engines_in_3d_follow_cpu,
         psc3_matches_cpu,
+        dem3_matches_cpu,
     ]
 }

@@ -1,0 +1,501 @@
+/* DEM of spheres on the GPU: one LBM step of velocity-Verlet sub-steps with the
+ * pair list of Nishiura & Sakaguchi (2011), contacts with spheres and walls,
+ * mirroring src/particles/dem3.rs expression for expression and in the same
+ * accumulation order (CPU twin: particles::dem3::Dem3::step). The structure is
+ * dem.cu's (a team of threads, its barrier, scans and maxima from there), on
+ * one block (dem3_step): a sphere's three-component state, a vector
+ * tangential history per contact and four walls.
+ *
+ * Deterministic: integer atomics only for counts and bin filling, every list
+ * whose filling order is not deterministic is sorted before use, and each
+ * sphere sums its contacts in the CPU's order: the pairs (i, p), i < p, then
+ * (p, j), in the sorted list's order, then the walls y = 0, y = ny, z = 0,
+ * z = nz. Arguments: Dem3Args (params.h). */
+
+__device__ __forceinline__ long long ctl3(const Dem3Args &a, int k) { return ((volatile long long *)a.ctl)[k]; }
+
+__device__ __forceinline__ double dot3(const double a[3], const double b[3]) {
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+/* dem3::cross */
+__device__ __forceinline__ void cross3(const double a[3], const double b[3], double out[3]) {
+  out[0] = a[1] * b[2] - a[2] * b[1];
+  out[1] = a[2] * b[0] - a[0] * b[2];
+  out[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+/* Domain3::separation: b - a, to the nearest image along periodic axes */
+__device__ __forceinline__ void separation3(const Dem3Args &a, long long i, long long j, double r[3]) {
+  for (int k = 0; k < 3; k++) {
+    const double d = a.x[3 * j + k] - a.x[3 * i + k];
+    r[k] = a.periodic[k] ? d - a.len[k] * round(d / a.len[k]) : d;
+  }
+}
+
+/* Domain3::wrap of one coordinate */
+__device__ __forceinline__ double wrap3(const Dem3Args &a, double x, int k) {
+  if (!a.periodic[k]) return x;
+  double w = fmod(x, a.len[k]);
+  if (w < 0.0) w += a.len[k];
+  return w >= a.len[k] ? 0.0 : w;
+}
+
+/* Spheres::mass, inertia */
+__device__ __forceinline__ double mass3(const Dem3Args &a, long long i) {
+  const double r = a.rad[i];
+  return a.dens[i] * 4.0 / 3.0 * M_PI * (r * r * r);
+}
+__device__ __forceinline__ double inertia3(const Dem3Args &a, long long i) {
+  return 0.4 * mass3(a, i) * a.rad[i] * a.rad[i];
+}
+
+/* dem3::tangential: re-projects xi onto the plane normal to n (length kept),
+ * advances it by vt dt, returns the force truncated to mu max(f_n, 0) */
+__device__ void tangential3(double kt, double mu, double f_n, double xi[3], const double n[3], const double vt[3],
+                            double dt, double ft[3]) {
+  if (kt == 0.0) {
+    ft[0] = ft[1] = ft[2] = 0.0;
+    return;
+  }
+  const double len = sqrt(dot3(xi, xi));
+  double p[3] = {xi[0], xi[1], xi[2]};
+  const double pn = dot3(p, n);
+  for (int k = 0; k < 3; k++) p[k] += -pn * n[k];
+  const double plen = sqrt(dot3(p, p));
+  for (int k = 0; k < 3; k++) xi[k] = plen > 0.0 ? p[k] * len / plen : 0.0;
+  for (int k = 0; k < 3; k++) xi[k] += dt * vt[k];
+  for (int k = 0; k < 3; k++) ft[k] = -kt * xi[k];
+  const double lim = mu * fmax(f_n, 0.0);
+  const double fl = sqrt(dot3(ft, ft));
+  if (fl > lim) {
+    for (int k = 0; k < 3; k++) ft[k] = fl > 0.0 ? ft[k] * lim / fl : 0.0;
+    for (int k = 0; k < 3; k++) xi[k] = -ft[k] / kt;
+  }
+}
+
+/* dem3::contact_force: the force on body j (f) and its tangential part (ft) */
+__device__ void contact_force3(const Dem3Args &a, double delta, const double vrel[3], const double n[3], double m_eff,
+                               double xi[3], double dt, double f[3], double ft[3]) {
+  const double vn = dot3(vrel, n);
+  const double gamma = (a.cg > 0.0 && isfinite(m_eff)) ? a.cg * sqrt(m_eff * a.stiffness) : 0.0;
+  const double f_n = a.stiffness * delta - gamma * vn;
+  double vt[3] = {vrel[0], vrel[1], vrel[2]};
+  for (int k = 0; k < 3; k++) vt[k] += -vn * n[k];
+  tangential3(a.kt, a.mu, f_n, xi, n, vt, dt, ft);
+  for (int k = 0; k < 3; k++) f[k] = n[k] * f_n;
+  for (int k = 0; k < 3; k++) f[k] += 1.0 * ft[k];
+}
+
+/* ---- pair list ---- */
+
+template <class Team>
+__device__ double max_disp2_3(const Dem3Args &a, Team &t, double *shd) {
+  /* infinity when some sphere moved more than skin / 2 (or is NaN): Dem3's test
+   * !(d2 <= h^2); else the largest d2 */
+  const double h = 0.5 * a.skin;
+  double m = 0.0;
+  for (long long i = t.rank(); i < a.n; i += t.size()) {
+    double d[3];
+    for (int k = 0; k < 3; k++) {
+      const double dd = a.x[3 * i + k] - a.xb[3 * i + k];
+      d[k] = a.periodic[k] ? dd - a.len[k] * round(dd / a.len[k]) : dd;
+    }
+    const double d2 = dot3(d, d);
+    /* !(d2 <= h^2): a NaN counts as moved */
+    if (!(d2 <= h * h))
+      m = INFINITY;
+    else if (d2 > m)
+      m = d2;
+  }
+  return team_max(t, m, shd);
+}
+
+/* PairList3::rebuild's bin of a (wrapped) position */
+__device__ __forceinline__ unsigned bin3(const Dem3Args &a, long long i) {
+  long long b[3];
+  for (int k = 0; k < 3; k++) {
+    const double x = wrap3(a, a.x[3 * i + k], k);
+    const double f = floor(x / a.len[k] * double(a.nb[k]));
+    long long c = f > 0.0 ? (long long)fmin(f, 9.0e18) : 0; /* `as usize` saturates */
+    if (c > a.nb[k] - 1) c = a.nb[k] - 1;
+    b[k] = c;
+  }
+  return unsigned((b[2] * a.nb[1] + b[1]) * a.nb[0] + b[0]);
+}
+
+/* The bins around bin b along axis k (all of them with fewer than three) */
+__device__ __forceinline__ int around3(const Dem3Args &a, long long b, int k, long long out[3]) {
+  const long long n = a.nb[k];
+  if (n < 3) {
+    for (long long q = 0; q < n; q++) out[q] = q;
+    return int(n);
+  }
+  int m = 0;
+  for (int o = -1; o <= 1; o++) {
+    const long long v = b + o;
+    if (a.periodic[k])
+      out[m++] = ((v % n) + n) % n;
+    else if (v >= 0 && v < n)
+      out[m++] = v;
+  }
+  return m;
+}
+
+/* Visits every j > i within reach (r_i + r_j + skin) in the bins around i's. */
+template <typename F>
+__device__ __forceinline__ void for_neighbours3(const Dem3Args &a, long long i, F fn) {
+  const long long b = a.bin_of[i];
+  const long long bx = b % a.nb[0], by = (b / a.nb[0]) % a.nb[1], bz = b / (a.nb[0] * a.nb[1]);
+  long long xs[3], ys[3], zs[3];
+  const int nx = around3(a, bx, 0, xs), ny = around3(a, by, 1, ys), nz = around3(a, bz, 2, zs);
+  for (int qz = 0; qz < nz; qz++)
+    for (int qy = 0; qy < ny; qy++)
+      for (int qx = 0; qx < nx; qx++) {
+        const long long bb = (zs[qz] * a.nb[1] + ys[qy]) * a.nb[0] + xs[qx];
+        for (unsigned k = a.bstart[bb]; k < a.bstart[bb + 1]; k++) {
+          const long long j = a.bitems[k];
+          if (j <= i) continue;
+          double r[3];
+          separation3(a, i, j, r);
+          const double lim = a.rad[i] + a.rad[j] + a.skin;
+          if (dot3(r, r) < lim * lim) fn(j);
+        }
+      }
+}
+
+/* Rebuilds the pair list into buffer nb, histories carried over from ob. */
+template <class Team>
+__device__ void rebuild3(const Dem3Args &a, Team &t, int nb, int ob, unsigned *shu) {
+  const long long n = a.n, nbins = a.nb[0] * a.nb[1] * a.nb[2];
+  const long long np_old = ctl3(a, 1);
+  const bool had_old = ctl3(a, 2) != 0;
+  const long long r0 = t.rank(), rs = t.size();
+  for (long long b = r0; b < nbins; b += rs) a.bcount[b] = 0;
+  t.sync();
+  for (long long i = r0; i < n; i += rs) {
+    const unsigned b = bin3(a, i);
+    a.bin_of[i] = b;
+    atomicAdd(&a.bcount[b], 1u);
+  }
+  t.sync();
+  team_scan(t, a.bcount, a.bstart, nbins, shu);
+  for (long long b = r0; b < nbins; b += rs) a.bcount[b] = 0;
+  t.sync();
+  for (long long i = r0; i < n; i += rs) {
+    const unsigned b = a.bin_of[i];
+    const unsigned k = atomicAdd(&a.bcount[b], 1u);
+    a.bitems[a.bstart[b] + k] = unsigned(i);
+  }
+  t.sync();
+  /* count, scan, write, sort (and drop repeats) per sphere */
+  for (long long i = r0; i < n; i += rs) {
+    unsigned c = 0;
+    for_neighbours3(a, i, [&](long long) { c++; });
+    a.cnt[i] = c;
+  }
+  t.sync();
+  team_scan(t, a.cnt, a.off, n, shu);
+  const long long total = ((volatile unsigned *)a.off)[n];
+  if (total > a.cap) {
+    t.sync();
+    if (t.leader()) {
+      a.ctl[4] = total;
+      a.ctl[1] = 0;
+    }
+    t.sync();
+    return;
+  }
+  unsigned *pi = a.pi[nb], *pj = a.pj[nb];
+  double *hist = a.hist[nb];
+  for (long long i = r0; i < n; i += rs) {
+    unsigned w = a.off[i];
+    for_neighbours3(a, i, [&](long long j) {
+      pi[w] = unsigned(i);
+      pj[w] = unsigned(j);
+      w++;
+    });
+    const unsigned s0 = a.off[i], s1 = a.off[i + 1];
+    for (unsigned p = s0 + 1; p < s1; p++) {
+      const unsigned v = pj[p];
+      unsigned q = p;
+      while (q > s0 && pj[q - 1] > v) {
+        pj[q] = pj[q - 1];
+        q--;
+      }
+      pj[q] = v;
+    }
+  }
+  t.sync();
+  const unsigned *opi = a.pi[ob], *opj = a.pj[ob];
+  const double *oh = a.hist[ob];
+  for (long long k = r0; k < total; k += rs) {
+    double h[3] = {0.0, 0.0, 0.0};
+    if (had_old && np_old > 0) {
+      const unsigned ki = pi[k], kj = pj[k];
+      long long lo = 0, hi = np_old;
+      while (lo < hi) {
+        const long long mid = (lo + hi) / 2;
+        if (opi[mid] < ki || (opi[mid] == ki && opj[mid] < kj))
+          lo = mid + 1;
+        else
+          hi = mid;
+      }
+      if (lo < np_old && opi[lo] == ki && opj[lo] == kj)
+        for (int d = 0; d < 3; d++) h[d] = oh[3 * lo + d];
+    }
+    for (int d = 0; d < 3; d++) hist[3 * k + d] = h[d];
+  }
+  /* per-sphere lists of the pairs (i, p), ascending */
+  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
+  t.sync();
+  for (long long k = r0; k < total; k += rs) atomicAdd(&a.jcnt[pj[k]], 1u);
+  t.sync();
+  team_scan(t, a.jcnt, a.joff, n, shu);
+  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
+  t.sync();
+  for (long long k = r0; k < total; k += rs) {
+    const unsigned p = pj[k];
+    const unsigned w = atomicAdd(&a.jcnt[p], 1u);
+    a.jlist[a.joff[p] + w] = unsigned(k);
+  }
+  t.sync();
+  for (long long i = r0; i < n; i += rs) {
+    const unsigned s0 = a.joff[i], s1 = a.joff[i + 1];
+    for (unsigned p = s0 + 1; p < s1; p++) {
+      const unsigned v = a.jlist[p];
+      unsigned q = p;
+      while (q > s0 && a.jlist[q - 1] > v) {
+        a.jlist[q] = a.jlist[q - 1];
+        q--;
+      }
+      a.jlist[q] = v;
+    }
+    for (int d = 0; d < 3; d++) a.xb[3 * i + d] = a.x[3 * i + d];
+  }
+  t.sync();
+  if (t.leader()) {
+    a.ctl[0] = nb;
+    a.ctl[1] = total;
+    a.ctl[2] = 1;
+    a.ctl[3] = ctl3(a, 3) + 1;
+  }
+  t.sync();
+}
+
+/* PairList3::update: rebuild when not built or some sphere moved more than skin / 2 */
+template <class Team>
+__device__ void update3(const Dem3Args &a, Team &t, unsigned *shu, double *shd) {
+  const bool built = ctl3(a, 2) != 0;
+  bool need = !built;
+  if (built) need = isinf(max_disp2_3(a, t, shd)); /* some sphere beyond skin / 2 (or NaN) */
+  if (need) {
+    const int cur = int(ctl3(a, 0));
+    t.sync();
+    rebuild3(a, t, built ? 1 - cur : cur, built ? cur : 1 - cur, shu);
+  }
+}
+
+/* ---- integration ---- */
+
+/* Dem3::accel and half_kick of sphere i */
+__device__ __forceinline__ void kick3(const Dem3Args &a, long long i, double h) {
+  const long long mo = a.motion[i];
+  const double m = mass3(a, i), in = inertia3(a, i);
+  const double body = a.buoyancy ? (a.dens[i] - 1.0) / a.dens[i] : 1.0;
+  if (mo == MOTION_FREE)
+    for (int k = 0; k < 3; k++) {
+      const double acc = (a.cf[3 * i + k] + a.hforce[3 * i + k]) / m + body * a.g[k];
+      a.v[3 * i + k] += h * acc;
+    }
+  if (mo == MOTION_FREE || mo == MOTION_ROTATING)
+    for (int k = 0; k < 3; k++) {
+      const double al = (a.ct[3 * i + k] + a.htorque[3 * i + k]) / in;
+      a.om[3 * i + k] += h * al;
+    }
+}
+
+/* The drift of a sub-step, then the wrap (every sphere: held ones have v = 0) */
+__device__ __forceinline__ void drift3(const Dem3Args &a, long long i, double dt) {
+  for (int k = 0; k < 3; k++) {
+    a.x[3 * i + k] += dt * a.v[3 * i + k];
+    a.x[3 * i + k] = wrap3(a, a.x[3 * i + k], k);
+  }
+}
+
+/* Dem3::forces: the pairs in parallel (force on j, torques on i and j), then each
+ * sphere sums its own in the CPU's order and its walls */
+template <class Team>
+__device__ void forces3(const Dem3Args &a, Team &t, double dt) {
+  const long long n = a.n;
+  const int cur = int(ctl3(a, 0));
+  const long long np = ctl3(a, 1);
+  const unsigned *pi = a.pi[cur], *pj = a.pj[cur];
+  double *hist = a.hist[cur];
+  if (a.contacts) {
+    for (long long q = t.rank(); q < np; q += t.size()) {
+      const long long i = pi[q], j = pj[q];
+      double r[3];
+      separation3(a, i, j, r);
+      const double dist = sqrt(dot3(r, r));
+      const double delta = a.rad[i] + a.rad[j] - dist;
+      double *pf = a.pf + 10 * q;
+      if (delta <= 0.0 || dist == 0.0) {
+        for (int d = 0; d < 3; d++) hist[3 * q + d] = 0.0;
+        pf[9] = 0.0;
+        continue;
+      }
+      double nv[3];
+      for (int d = 0; d < 3; d++) nv[d] = r[d] / dist;
+      const bool fi = a.motion[i] == MOTION_FREE, fj = a.motion[j] == MOTION_FREE;
+      const double mi = fi ? mass3(a, i) : INFINITY, mj = fj ? mass3(a, j) : INFINITY;
+      const double m_eff = isinf(mi) ? mj : (isinf(mj) ? mi : mi * mj / (mi + mj));
+      double vrel[3], ri_n[3], rj_n[3], ci[3], cj[3];
+      for (int d = 0; d < 3; d++) {
+        vrel[d] = a.v[3 * j + d];
+        ri_n[d] = nv[d] * a.rad[i];
+        rj_n[d] = -nv[d] * a.rad[j];
+      }
+      for (int d = 0; d < 3; d++) vrel[d] += -1.0 * a.v[3 * i + d];
+      cross3(a.om + 3 * i, ri_n, ci);
+      cross3(a.om + 3 * j, rj_n, cj);
+      for (int d = 0; d < 3; d++) vrel[d] += 1.0 * cj[d];
+      for (int d = 0; d < 3; d++) vrel[d] += -1.0 * ci[d];
+      double xi[3] = {hist[3 * q], hist[3 * q + 1], hist[3 * q + 2]};
+      double f[3], ft[3], mft[3], ti[3], tj[3];
+      contact_force3(a, delta, vrel, nv, m_eff, xi, dt, f, ft);
+      for (int d = 0; d < 3; d++) {
+        hist[3 * q + d] = xi[d];
+        mft[d] = -ft[d];
+      }
+      cross3(ri_n, mft, ti);
+      cross3(rj_n, ft, tj);
+      for (int d = 0; d < 3; d++) {
+        pf[d] = f[d];
+        pf[3 + d] = ti[d];
+        pf[6 + d] = tj[d];
+      }
+      pf[9] = 1.0;
+    }
+    t.sync();
+  }
+  for (long long p = t.rank(); p < n; p += t.size()) {
+    double cf[3] = {0.0, 0.0, 0.0}, ct[3] = {0.0, 0.0, 0.0};
+    if (a.contacts) {
+      /* (i, p): p is body j */
+      for (unsigned s = a.joff[p]; s < a.joff[p + 1]; s++) {
+        const double *pf = a.pf + 10 * a.jlist[s];
+        if (pf[9] == 0.0) continue;
+        for (int d = 0; d < 3; d++) cf[d] += 1.0 * pf[d];
+        for (int d = 0; d < 3; d++) ct[d] += 1.0 * pf[6 + d];
+      }
+      /* (p, j): p is body i */
+      for (unsigned q = a.off[p]; q < a.off[p + 1]; q++) {
+        const double *pf = a.pf + 10 * q;
+        if (pf[9] == 0.0) continue;
+        for (int d = 0; d < 3; d++) cf[d] += -1.0 * pf[d];
+        for (int d = 0; d < 3; d++) ct[d] += 1.0 * pf[3 + d];
+      }
+    }
+    /* walls [y = 0, y = ny, z = 0, z = nz]: the sphere as body i, the wall as j */
+    const double r = a.rad[p];
+    for (int w = 0; w < 4; w++) {
+      const int axis = w < 2 ? 1 : 2;
+      if (a.periodic[axis]) continue;
+      const double at = (w % 2 == 0) ? 0.0 : a.len[axis];
+      const double normal = (w % 2 == 0) ? -1.0 : 1.0;
+      double *xi = a.wall_hist + 12 * p + 3 * w;
+      const double gap = normal * (at - a.x[3 * p + axis]);
+      const double delta = r - gap;
+      if (delta <= 0.0) {
+        xi[0] = xi[1] = xi[2] = 0.0;
+        continue;
+      }
+      double nv[3] = {0.0, 0.0, 0.0}, vrel[3] = {0.0, 0.0, 0.0}, rn[3], c[3];
+      nv[axis] = normal;
+      if (axis == 1) vrel[0] = w == 0 ? a.uw0 : a.uw1;
+      for (int d = 0; d < 3; d++) vrel[d] += -1.0 * a.v[3 * p + d];
+      for (int d = 0; d < 3; d++) rn[d] = nv[d] * r;
+      cross3(a.om + 3 * p, rn, c);
+      for (int d = 0; d < 3; d++) vrel[d] += -1.0 * c[d];
+      const double m_eff = a.motion[p] == MOTION_FREE ? mass3(a, p) : INFINITY;
+      double x3[3] = {xi[0], xi[1], xi[2]};
+      double fw[3], ft[3], mft[3], tw[3];
+      contact_force3(a, delta, vrel, nv, m_eff, x3, dt, fw, ft);
+      for (int d = 0; d < 3; d++) {
+        xi[d] = x3[d];
+        mft[d] = -ft[d];
+      }
+      for (int d = 0; d < 3; d++) cf[d] += -1.0 * fw[d];
+      cross3(rn, mft, tw);
+      for (int d = 0; d < 3; d++) ct[d] += 1.0 * tw[d];
+    }
+    for (int d = 0; d < 3; d++) {
+      a.cf[3 * p + d] = cf[d];
+      a.ct[3 * p + d] = ct[d];
+    }
+  }
+  t.sync();
+}
+
+/* Dem3::step: the motions, the list, the forces, then the sub-steps (half kick,
+ * drift, list, forces, half kick) */
+template <class Team>
+__device__ void dem3_body(const Dem3Args &a, Team &t, unsigned *shu, double *shd) {
+  const long long n = a.n;
+  const long long ns = a.substeps > 0 ? a.substeps : 1;
+  const double dt = 1.0 / double(ns);
+  for (long long i = t.rank(); i < n; i += t.size()) {
+    const long long mo = a.motion[i];
+    for (int k = 0; k < 3; k++) {
+      if (mo == MOTION_FIXED) {
+        a.v[3 * i + k] = 0.0;
+        a.om[3 * i + k] = 0.0;
+      } else if (mo == MOTION_PRESCRIBED) {
+        a.v[3 * i + k] = a.presc[6 * i + k];
+        a.om[3 * i + k] = a.presc[6 * i + 3 + k];
+      } else if (mo == MOTION_ROTATING) {
+        a.v[3 * i + k] = 0.0;
+      }
+    }
+  }
+  t.sync();
+  update3(a, t, shu, shd);
+  if (ctl3(a, 4) != 0) return;
+  forces3(a, t, 0.0);
+  for (long long s = 0; s < ns; s++) {
+    for (long long i = t.rank(); i < n; i += t.size()) {
+      kick3(a, i, 0.5 * dt);
+      drift3(a, i, dt);
+    }
+    t.sync();
+    update3(a, t, shu, shd);
+    if (ctl3(a, 4) != 0) return;
+    forces3(a, t, dt);
+    for (long long i = t.rank(); i < n; i += t.size()) kick3(a, i, 0.5 * dt);
+    t.sync();
+  }
+}
+
+/* One LBM step of sphere DEM in one block; the states for the PSC kernels at the end. */
+extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem3_step(const Dem3Args a) {
+  __shared__ unsigned shu[DEM_THREADS];
+  __shared__ double shd[DEM_THREADS];
+  BlockTeam t;
+  dem3_body(a, t, shu, shd);
+  __syncthreads();
+  for (long long i = threadIdx.x; i < a.n; i += blockDim.x) {
+    SphereState st;
+    st.x = a.x[3 * i];
+    st.y = a.x[3 * i + 1];
+    st.z = a.x[3 * i + 2];
+    st.vx = a.v[3 * i];
+    st.vy = a.v[3 * i + 1];
+    st.vz = a.v[3 * i + 2];
+    st.omega_x = a.om[3 * i];
+    st.omega_y = a.om[3 * i + 1];
+    st.omega_z = a.om[3 * i + 2];
+    st.radius = a.rad[i];
+    a.state[i] = st;
+  }
+}
