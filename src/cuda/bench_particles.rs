@@ -4,7 +4,8 @@
 //! fluid-only step of the same engine (bars: <= 1.1x for the paper case; 1.5x, 2x and
 //! 3x at 5, 10 and 20 %). The case text is embedded, so the bench needs no file.
 //! In 3D ([`spheres3`]): the sphere PSC stage (mapping, psc_collide3, reduction)
-//! on a duct at volume fractions of 1 and 10 %, against the fluid-only step.
+//! and the sphere DEM on a duct at volume fractions of 1 and 10 %, against the
+//! fluid-only step.
 use super::engine::{CudaEngine, CudaOptions};
 use crate::engine::{Engine, EngineInit};
 use anyhow::Result;
@@ -173,9 +174,9 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
 /// spheres of radius 2.5 (5 cells across, the paper's particle) placed by
 /// random sequential addition in a 192^3 duct at volume fractions of 1 and
 /// 10 %: each phase alone (events) and their sum against the fluid-only step
-/// (stream_collide3). The DEM of spheres is not on the GPU yet, so this is the
-/// PSC part of a four-way step (bars of #20: 1.3x at 1 %, 2.5x at 10 % for the
-/// whole step).
+/// (stream_collide3), and the sphere DEM's step (dem3_step, one block) of the
+/// same spheres; the phases serialised, without the overlap of the engine's two
+/// streams (bars: 1.3x at 1 %, 2.5x at 10 % for the whole four-way step).
 pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
     use super::launch::Launcher;
     use super::psc3::GpuSpheres;
@@ -243,13 +244,48 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
         }
         let us = acc.map(|t| t * 1e3 / reps as f64);
         let psc: f64 = us.iter().sum();
+        // the DEM of the same spheres (one block, 10 sub-steps, the paper's spring)
+        let mut sph = crate::particles::dem3::Spheres::default();
+        for c in &centres {
+            sph.push(
+                *c,
+                [0.0; 3],
+                r,
+                871.0,
+                crate::particles::dem3::Motion3::Free,
+            );
+        }
+        let d3 = crate::particles::dem3::Domain3 {
+            n: [n as f64; 3],
+            periodic: [true, false, false],
+        };
+        let prm = crate::particles::dem3::Dem3Params {
+            stiffness: 500.0,
+            restitution: None,
+            tangential_stiffness: 0.0,
+            friction: 0.0,
+            wall_velocity: [0.0; 2],
+            gravity: [0.0; 3],
+            buoyancy: false,
+            skin: 0.5,
+            substeps: 10,
+        };
+        let dem = super::dem3::GpuDem3::<super::Gpu>::new(&e.l, &sph, &d3, &prm)?;
+        dem.step(&e.l)?;
+        let dreps = 5;
+        let mut dem_ms = 0.0;
+        for _ in 0..dreps {
+            dem_ms += super::bench::time_ms(&part_stream, || dem.step(&e.l))?;
+        }
+        let dem_us = dem_ms * 1e3 / dreps as f64;
         println!(
-            "spheres3 PSC f32 duct {n}^3: {count} spheres of r = {r} (volume fraction {:.3}): map {:.1} us, psc_collide3 {:.1} us, reduce {:.1} us; fluid-only {fluid:.1} us/step; fluid + PSC = {:.2}x (no DEM)",
+            "spheres3 f32 duct {n}^3: {count} spheres of r = {r} (volume fraction {:.3}): map {:.1} us, psc_collide3 {:.1} us, reduce {:.1} us, dem3_step (one block) {dem_us:.1} us; fluid-only {fluid:.1} us/step; fluid + PSC = {:.2}x, + DEM = {:.2}x",
             count as f64 * vol / (n * n * n) as f64,
             us[0],
             us[1],
             us[2],
-            (fluid + psc) / fluid
+            (fluid + psc) / fluid,
+            (fluid + psc + dem_us) / fluid
         );
     }
     Ok(())
