@@ -275,8 +275,9 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
         let dreps = 5;
         let mut dem_ms = 0.0;
         for _ in 0..dreps {
-            dem_ms += super::bench::time_ms(&part_stream, || dem.step(&e.l))?;
+            dem_ms += super::bench::time_ms(&part_stream, || dem.launch(&e.l))?;
         }
+        dem.check(&e.l)?;
         let dem_us = dem_ms * 1e3 / dreps as f64;
         println!(
             "spheres3 f32 duct {n}^3: {count} spheres of r = {r} (volume fraction {:.3}): map {:.1} us, psc_collide3 {:.1} us, reduce {:.1} us, dem3_step (one block) {dem_us:.1} us; fluid-only {fluid:.1} us/step; fluid + PSC = {:.2}x, + DEM = {:.2}x",

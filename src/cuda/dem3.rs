@@ -196,8 +196,14 @@ impl<L: Launcher> GpuDem3<L> {
         )
     }
 
-    /// One LBM step of DEM sub-steps (particle lane).
+    /// One LBM step of DEM sub-steps (particle lane), then the overflow check.
     pub fn step(&self, l: &L) -> Result<()> {
+        self.launch(l)?;
+        self.check(l)
+    }
+
+    /// The kernel of one step alone (particle lane).
+    pub fn launch(&self, l: &L) -> Result<()> {
         if self.n == 0 {
             return Ok(());
         }
@@ -214,7 +220,15 @@ impl<L: Launcher> GpuDem3<L> {
                 cfg,
                 &mut [arg(&self.args)],
             )
-        }?;
+        }
+    }
+
+    /// Fails when a step's pair list overflowed (a read of the control words:
+    /// waits for the particle lane).
+    pub fn check(&self, l: &L) -> Result<()> {
+        if self.n == 0 {
+            return Ok(());
+        }
         let ctl = l.read(Lane::Particles, &self.ctl, "sphere DEM")?;
         if ctl[4] != 0 {
             bail!(

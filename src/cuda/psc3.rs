@@ -115,14 +115,14 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
     }
 
     /// Redoes the covered cells from `f` into `g` (which `stream_collide3`
-    /// filled) with the PSC operator, and stores the slot forces; `f`, `g` and
-    /// `inlet` are addresses of this launcher's buffers (19 n, 19 n, ny nz).
+    /// filled) with the PSC operator, and stores the slot forces (fluid lane;
+    /// the caller has ordered it after the mapping on the particle lane); `f`,
+    /// `g` and `inlet` are addresses of this launcher's buffers (19 n, 19 n,
+    /// ny nz).
     pub fn collide(&self, l: &L, p: &LbmParams, f: u64, g: u64, inlet: u64) -> Result<()> {
         if self.np == 0 {
             return Ok(());
         }
-        // the mapping (particle lane) before the collision (fluid lane)
-        l.synchronize()?;
         // SAFETY: (LbmParams, f and g of 19 n, inlet of ny nz, PscArgs)
         unsafe {
             l.launch(
@@ -134,18 +134,20 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         }
     }
 
-    /// Sums the slot forces per sphere: force and torque vectors.
+    /// Sums the slot forces per sphere (after the collision: both lanes are
+    /// synchronised first): force and torque vectors.
     pub fn reduce(&mut self, l: &L) -> Result<SphereForces> {
+        l.synchronize()?;
         self.reduce_kernel(l)?;
         self.forces(l)
     }
 
-    /// The reduction kernel (particle lane), after the collision.
+    /// The reduction kernel (particle lane; the caller has ordered it after
+    /// the collision on the fluid lane).
     pub fn reduce_kernel(&mut self, l: &L) -> Result<()> {
         if self.np == 0 {
             return Ok(());
         }
-        l.synchronize()?;
         // SAFETY: (PscArgs)
         unsafe {
             l.launch(

@@ -1918,6 +1918,8 @@ fn psc3_kernel_step<T: Real>(
         )
     }
     .unwrap();
+    // the mapping (particle lane) before the collision (fluid lane)
+    l.synchronize().unwrap();
     sp.collide(&l, p, fp, gp, ip).unwrap();
     let forces = sp.reduce(&l).unwrap();
     let slots = sp.slots(&l).unwrap();
