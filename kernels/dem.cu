@@ -240,25 +240,43 @@ __device__ __forceinline__ void for_neighbours(const DemArgs &a, long long i, F 
     }
 }
 
-/* Rebuilds the pair list into buffer `nb` from the positions; histories of pairs
- * that persist are carried over from buffer `ob` (merge by binary search). */
-template <class Team>
-__device__ void rebuild(const DemArgs &a, Team &t, int nb, int ob, unsigned *shu) {
-  const long long n = a.n, nbins = a.nbx * a.nby;
-  const long long np_old = ctl(a, 1);
-  const bool had_old = ctl(a, 2) != 0;
-  const long long r0 = t.rank(), rs = t.size();
+/* The index of pair (ki, kj) in the sorted list (pi, pj)[0, np), or -1. */
+__device__ __forceinline__ long long find_pair(const unsigned *pi, const unsigned *pj, long long np, unsigned ki,
+                                               unsigned kj) {
+  long long lo = 0, hi = np;
+  while (lo < hi) {
+    const long long mid = (lo + hi) / 2;
+    if (pi[mid] < ki || (pi[mid] == ki && pj[mid] < kj))
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return (lo < np && pi[lo] == ki && pj[lo] == kj) ? lo : -1;
+}
+
+/* Ascending insertion sort of v[s0, s1). */
+__device__ __forceinline__ void sort_range(unsigned *v, unsigned s0, unsigned s1) {
+  for (unsigned p = s0 + 1; p < s1; p++) {
+    const unsigned x = v[p];
+    unsigned q = p;
+    while (q > s0 && v[q - 1] > x) {
+      v[q] = v[q - 1];
+      q--;
+    }
+    v[q] = x;
+  }
+}
+
+/* The cell-linked list of a rebuild: each particle's bin (bin(i)) in bin_of,
+ * the bins' starts in bstart and their members in bitems. A: DemArgs or
+ * Dem3Args (dem3.cu), whose list fields have the same names. */
+template <class A, class Team, typename Bin>
+__device__ void fill_bins(const A &a, Team &t, long long nbins, Bin bin, unsigned *shu) {
+  const long long n = a.n, r0 = t.rank(), rs = t.size();
   for (long long b = r0; b < nbins; b += rs) a.bcount[b] = 0;
   t.sync();
   for (long long i = r0; i < n; i += rs) {
-    const double xw = dem_wrap_x(a.x[2 * i], a);
-    /* `as usize` saturates negative values and NaN to 0 */
-    double fx = floor(xw / a.wbx), fy = floor(a.x[2 * i + 1] / a.wby);
-    long long bx = (fx > 0.0) ? (long long)fmin(fx, 9.0e18) : 0;
-    long long by = (fy > 0.0) ? (long long)fmin(fy, 9.0e18) : 0;
-    if (bx > a.nbx - 1) bx = a.nbx - 1;
-    if (by > a.nby - 1) by = a.nby - 1;
-    const unsigned b = unsigned(by * a.nbx + bx);
+    const unsigned b = bin(i);
     a.bin_of[i] = b;
     atomicAdd(&a.bcount[b], 1u);
   }
@@ -272,6 +290,48 @@ __device__ void rebuild(const DemArgs &a, Team &t, int nb, int ob, unsigned *shu
     a.bitems[a.bstart[b] + k] = unsigned(i);
   }
   t.sync();
+}
+
+/* Per particle p, the indices of the pairs (i, p) of the list pj[0, total),
+ * ascending, in jlist[joff[p], joff[p + 1]) (A as fill_bins). */
+template <class A, class Team>
+__device__ void pairs_by_second(const A &a, Team &t, long long total, const unsigned *pj, unsigned *shu) {
+  const long long n = a.n, r0 = t.rank(), rs = t.size();
+  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
+  t.sync();
+  for (long long k = r0; k < total; k += rs) atomicAdd(&a.jcnt[pj[k]], 1u);
+  t.sync();
+  team_scan(t, a.jcnt, a.joff, n, shu);
+  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
+  t.sync();
+  for (long long k = r0; k < total; k += rs) {
+    const unsigned p = pj[k];
+    const unsigned w = atomicAdd(&a.jcnt[p], 1u);
+    a.jlist[a.joff[p] + w] = unsigned(k);
+  }
+  t.sync();
+  for (long long i = r0; i < n; i += rs) sort_range(a.jlist, a.joff[i], a.joff[i + 1]);
+  t.sync();
+}
+
+/* Rebuilds the pair list into buffer `nb` from the positions; histories of pairs
+ * that persist are carried over from buffer `ob` (merge by binary search). */
+template <class Team>
+__device__ void rebuild(const DemArgs &a, Team &t, int nb, int ob, unsigned *shu) {
+  const long long n = a.n, nbins = a.nbx * a.nby;
+  const long long np_old = ctl(a, 1);
+  const bool had_old = ctl(a, 2) != 0;
+  const long long r0 = t.rank(), rs = t.size();
+  fill_bins(a, t, nbins, [&](long long i) {
+    const double xw = dem_wrap_x(a.x[2 * i], a);
+    /* `as usize` saturates negative values and NaN to 0 */
+    double fx = floor(xw / a.wbx), fy = floor(a.x[2 * i + 1] / a.wby);
+    long long bx = (fx > 0.0) ? (long long)fmin(fx, 9.0e18) : 0;
+    long long by = (fy > 0.0) ? (long long)fmin(fy, 9.0e18) : 0;
+    if (bx > a.nbx - 1) bx = a.nbx - 1;
+    if (by > a.nby - 1) by = a.nby - 1;
+    return unsigned(by * a.nbx + bx);
+  }, shu);
   /* count, scan, write, sort per particle */
   for (long long i = r0; i < n; i += rs) {
     unsigned c = 0;
@@ -299,16 +359,7 @@ __device__ void rebuild(const DemArgs &a, Team &t, int nb, int ob, unsigned *shu
       pj[w] = unsigned(j);
       w++;
     });
-    const unsigned s0 = a.off[i], s1 = a.off[i + 1];
-    for (unsigned p = s0 + 1; p < s1; p++) {
-      const unsigned v = pj[p];
-      unsigned q = p;
-      while (q > s0 && pj[q - 1] > v) {
-        pj[q] = pj[q - 1];
-        q--;
-      }
-      pj[q] = v;
-    }
+    sort_range(pj, a.off[i], a.off[i + 1]);
   }
   t.sync();
   /* histories carried over */
@@ -317,45 +368,14 @@ __device__ void rebuild(const DemArgs &a, Team &t, int nb, int ob, unsigned *shu
   for (long long k = r0; k < total; k += rs) {
     double h = 0.0;
     if (had_old && np_old > 0) {
-      const unsigned ki = pi[k], kj = pj[k];
-      long long lo = 0, hi = np_old;
-      while (lo < hi) {
-        const long long mid = (lo + hi) / 2;
-        const bool less = opi[mid] < ki || (opi[mid] == ki && opj[mid] < kj);
-        if (less)
-          lo = mid + 1;
-        else
-          hi = mid;
-      }
-      if (lo < np_old && opi[lo] == ki && opj[lo] == kj) h = oh[lo];
+      const long long o = find_pair(opi, opj, np_old, pi[k], pj[k]);
+      if (o >= 0) h = oh[o];
     }
     hist[k] = h;
   }
-  /* per-particle lists of the pairs (i, p), ascending */
-  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
   t.sync();
-  for (long long k = r0; k < total; k += rs) atomicAdd(&a.jcnt[pj[k]], 1u);
-  t.sync();
-  team_scan(t, a.jcnt, a.joff, n, shu);
-  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
-  t.sync();
-  for (long long k = r0; k < total; k += rs) {
-    const unsigned p = pj[k];
-    const unsigned w = atomicAdd(&a.jcnt[p], 1u);
-    a.jlist[a.joff[p] + w] = unsigned(k);
-  }
-  t.sync();
+  pairs_by_second(a, t, total, pj, shu);
   for (long long i = r0; i < n; i += rs) {
-    const unsigned s0 = a.joff[i], s1 = a.joff[i + 1];
-    for (unsigned p = s0 + 1; p < s1; p++) {
-      const unsigned v = a.jlist[p];
-      unsigned q = p;
-      while (q > s0 && a.jlist[q - 1] > v) {
-        a.jlist[q] = a.jlist[q - 1];
-        q--;
-      }
-      a.jlist[q] = v;
-    }
     a.xb[2 * i] = a.x[2 * i];
     a.xb[2 * i + 1] = a.x[2 * i + 1];
   }
@@ -520,15 +540,8 @@ __device__ void apply_pending(const DemArgs &a, Team &t) {
   double *hist = a.hist[cur];
   for (long long q = t.rank(); q < np; q += t.size()) {
     const unsigned ki = unsigned(a.pending[3 * q]), kj = unsigned(a.pending[3 * q + 1]);
-    long long lo = 0, hi = npairs;
-    while (lo < hi) {
-      const long long mid = (lo + hi) / 2;
-      if (pi[mid] < ki || (pi[mid] == ki && pj[mid] < kj))
-        lo = mid + 1;
-      else
-        hi = mid;
-    }
-    if (lo < npairs && pi[lo] == ki && pj[lo] == kj) hist[lo] = a.pending[3 * q + 2];
+    const long long o = find_pair(pi, pj, npairs, ki, kj);
+    if (o >= 0) hist[o] = a.pending[3 * q + 2];
   }
   t.sync();
   if (t.leader()) a.ctl[5] = -1;

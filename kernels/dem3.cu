@@ -171,24 +171,8 @@ __device__ void rebuild3(const Dem3Args &a, Team &t, int nb, int ob, unsigned *s
   const long long np_old = ctl3(a, 1);
   const bool had_old = ctl3(a, 2) != 0;
   const long long r0 = t.rank(), rs = t.size();
-  for (long long b = r0; b < nbins; b += rs) a.bcount[b] = 0;
-  t.sync();
-  for (long long i = r0; i < n; i += rs) {
-    const unsigned b = bin3(a, i);
-    a.bin_of[i] = b;
-    atomicAdd(&a.bcount[b], 1u);
-  }
-  t.sync();
-  team_scan(t, a.bcount, a.bstart, nbins, shu);
-  for (long long b = r0; b < nbins; b += rs) a.bcount[b] = 0;
-  t.sync();
-  for (long long i = r0; i < n; i += rs) {
-    const unsigned b = a.bin_of[i];
-    const unsigned k = atomicAdd(&a.bcount[b], 1u);
-    a.bitems[a.bstart[b] + k] = unsigned(i);
-  }
-  t.sync();
-  /* count, scan, write, sort (and drop repeats) per sphere */
+  fill_bins(a, t, nbins, [&](long long i) { return bin3(a, i); }, shu);
+  /* count, scan, write, sort per sphere */
   for (long long i = r0; i < n; i += rs) {
     unsigned c = 0;
     for_neighbours3(a, i, [&](long long) { c++; });
@@ -215,16 +199,7 @@ __device__ void rebuild3(const Dem3Args &a, Team &t, int nb, int ob, unsigned *s
       pj[w] = unsigned(j);
       w++;
     });
-    const unsigned s0 = a.off[i], s1 = a.off[i + 1];
-    for (unsigned p = s0 + 1; p < s1; p++) {
-      const unsigned v = pj[p];
-      unsigned q = p;
-      while (q > s0 && pj[q - 1] > v) {
-        pj[q] = pj[q - 1];
-        q--;
-      }
-      pj[q] = v;
-    }
+    sort_range(pj, a.off[i], a.off[i + 1]);
   }
   t.sync();
   const unsigned *opi = a.pi[ob], *opj = a.pj[ob];
@@ -232,45 +207,15 @@ __device__ void rebuild3(const Dem3Args &a, Team &t, int nb, int ob, unsigned *s
   for (long long k = r0; k < total; k += rs) {
     double h[3] = {0.0, 0.0, 0.0};
     if (had_old && np_old > 0) {
-      const unsigned ki = pi[k], kj = pj[k];
-      long long lo = 0, hi = np_old;
-      while (lo < hi) {
-        const long long mid = (lo + hi) / 2;
-        if (opi[mid] < ki || (opi[mid] == ki && opj[mid] < kj))
-          lo = mid + 1;
-        else
-          hi = mid;
-      }
-      if (lo < np_old && opi[lo] == ki && opj[lo] == kj)
-        for (int d = 0; d < 3; d++) h[d] = oh[3 * lo + d];
+      const long long o = find_pair(opi, opj, np_old, pi[k], pj[k]);
+      if (o >= 0)
+        for (int d = 0; d < 3; d++) h[d] = oh[3 * o + d];
     }
     for (int d = 0; d < 3; d++) hist[3 * k + d] = h[d];
   }
-  /* per-sphere lists of the pairs (i, p), ascending */
-  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
   t.sync();
-  for (long long k = r0; k < total; k += rs) atomicAdd(&a.jcnt[pj[k]], 1u);
-  t.sync();
-  team_scan(t, a.jcnt, a.joff, n, shu);
-  for (long long i = r0; i < n; i += rs) a.jcnt[i] = 0;
-  t.sync();
-  for (long long k = r0; k < total; k += rs) {
-    const unsigned p = pj[k];
-    const unsigned w = atomicAdd(&a.jcnt[p], 1u);
-    a.jlist[a.joff[p] + w] = unsigned(k);
-  }
-  t.sync();
+  pairs_by_second(a, t, total, pj, shu);
   for (long long i = r0; i < n; i += rs) {
-    const unsigned s0 = a.joff[i], s1 = a.joff[i + 1];
-    for (unsigned p = s0 + 1; p < s1; p++) {
-      const unsigned v = a.jlist[p];
-      unsigned q = p;
-      while (q > s0 && a.jlist[q - 1] > v) {
-        a.jlist[q] = a.jlist[q - 1];
-        q--;
-      }
-      a.jlist[q] = v;
-    }
     for (int d = 0; d < 3; d++) a.xb[3 * i + d] = a.x[3 * i + d];
   }
   t.sync();
