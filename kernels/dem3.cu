@@ -383,6 +383,27 @@ __device__ void forces3(const Dem3Args &a, Team &t, double dt) {
   t.sync();
 }
 
+/* Dem3::apply_pending_history: a restart's pair histories into the list just
+ * built (the walls' were uploaded with the state) */
+template <class Team>
+__device__ void apply_pending3(const Dem3Args &a, Team &t) {
+  const long long np = ctl3(a, 5);
+  if (np < 0) return;
+  const int cur = int(ctl3(a, 0));
+  const long long npairs = ctl3(a, 1);
+  const unsigned *pi = a.pi[cur], *pj = a.pj[cur];
+  double *hist = a.hist[cur];
+  for (long long q = t.rank(); q < np; q += t.size()) {
+    const double *e = a.pending + 5 * q;
+    const long long o = find_pair(pi, pj, npairs, unsigned(e[0]), unsigned(e[1]));
+    if (o >= 0)
+      for (int d = 0; d < 3; d++) hist[3 * o + d] = e[2 + d];
+  }
+  t.sync();
+  if (t.leader()) a.ctl[5] = -1;
+  t.sync();
+}
+
 /* Dem3::step: the motions, the list, the forces, then the sub-steps (half kick,
  * drift, list, forces, half kick) */
 template <class Team>
@@ -407,6 +428,7 @@ __device__ void dem3_body(const Dem3Args &a, Team &t, unsigned *shu, double *shd
   t.sync();
   update3(a, t, shu, shd);
   if (ctl3(a, 4) != 0) return;
+  apply_pending3(a, t);
   forces3(a, t, 0.0);
   for (long long s = 0; s < ns; s++) {
     for (long long i = t.rank(); i < n; i += t.size()) {

@@ -240,7 +240,8 @@ typedef struct Dem3Args {
   PSC_PTR(unsigned) bcount; /* nbins */
   PSC_PTR(unsigned) bstart; /* nbins + 1 */
   PSC_PTR(unsigned) bitems; /* n */
-  PSC_PTR(long long) ctl;   /* as DemArgs::ctl */
+  PSC_PTR(long long) ctl;   /* as DemArgs::ctl; ctl[5]: entries of pending, or -1 */
+  PSC_PTR(const double) pending; /* a restart's pair histories, 5 each: i, j, xi (3) */
   double len[3];            /* the box: nx, ny, nz */
   double skin, stiffness, cg, kt, mu;
   double g[3];              /* gravity */

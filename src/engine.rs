@@ -3,8 +3,11 @@
 //! Two engines of the same shape implement it: `cpu::CpuEngine` (f64 reference)
 //! and `cuda::CudaEngine`. Every method that runs a kernel has the kernel's name.
 
+use crate::case::Coupling;
 use crate::params::LbmParams;
 use crate::particles::dem::{DemParams, Particles};
+use crate::particles::dem3::{Dem3Params, Domain3, Spheres};
+use crate::particles::sphere::SphereFractionMethod;
 use crate::particles::ParticleModel;
 use anyhow::Result;
 
@@ -15,7 +18,33 @@ pub struct EngineInit {
     pub params: LbmParams,
     /// 9 n post-collision populations, SoA (docs/DESIGN.md).
     pub f: Vec<f64>,
+    /// Disks on the 2D lattice.
     pub particles: Option<ParticleInit>,
+    /// Spheres on the 3D lattice.
+    pub spheres: Option<SphereInit>,
+}
+
+/// Spheres on the 3D lattice and how they are coupled, in lattice units: the
+/// 3D twin of [`ParticleInit`] (two- and four-way coupling; the one-way drag
+/// of spheres is `particles::drag`'s, not yet an engine stage).
+#[derive(Clone)]
+pub struct SphereInit {
+    pub spheres: Spheres,
+    pub coupling: Coupling,
+    pub method: SphereFractionMethod,
+    pub dem: Dem3Params,
+    /// DEM tangential history to restore (checkpoint, `Dem3::history`), else empty.
+    pub dem_history: Vec<f64>,
+}
+
+/// The spheres' box: the lattice's, each axis periodic as the fluid is (x
+/// periodic: the spheres' runs have no inlet yet).
+pub fn sphere_domain(p: &LbmParams) -> Domain3 {
+    let (dims, periodic) = crate::cpu::psc3::axes(p);
+    Domain3 {
+        n: dims.map(|v| v as f64),
+        periodic,
+    }
 }
 
 /// Particles and how they are coupled, in lattice units.
@@ -68,18 +97,33 @@ pub fn lattice_of(p: &LbmParams) -> (usize, usize) {
     }
 }
 
-/// The 3D lattice runs the fluid alone for now: particles, free-slip walls and
-/// the absorbing layer are refused with what is missing (docs/DESIGN.md, "3D").
+/// Disks belong to the 2D lattice and spheres to the 3D one; the 3D lattice
+/// has no one-way spheres, sphere inlet, free-slip walls or absorbing layer
+/// yet, refused with what is missing (docs/DESIGN.md, "3D").
 pub fn check_3d(init: &EngineInit) -> Result<()> {
     let p = &init.params;
     if !is_3d(p) {
+        anyhow::ensure!(
+            init.spheres.is_none(),
+            "spheres belong to the 3D lattice (nz > 1); this one is 2D"
+        );
         return Ok(());
     }
     anyhow::ensure!(
         init.particles.is_none(),
-        "the 3D lattice (nz = {}) has no particles yet",
+        "the 3D lattice (nz = {}) takes spheres, not disks",
         p.nz
     );
+    if let Some(si) = &init.spheres {
+        anyhow::ensure!(
+            si.coupling != Coupling::OneWay,
+            "the 3D lattice has no one-way coupling yet (two- and four-way only)"
+        );
+        anyhow::ensure!(
+            p.boundary_x == crate::params::BOUNDARY_X_PERIODIC,
+            "spheres on the 3D lattice need x periodic (no inlet, outlet or recycling for them yet)"
+        );
+    }
     anyhow::ensure!(
         p.absorb_cells == 0 && p.slip_bottom == 0 && p.slip_top == 0,
         "the 3D lattice has no absorbing layer and no free-slip walls yet"
@@ -102,7 +146,8 @@ pub trait Engine {
     fn reduce_particle_forces(&mut self) -> Result<()>;
     /// One-way coupling: the drag law from the frozen flow at each particle.
     fn drag_force(&mut self) -> Result<()>;
-    /// `substeps` DEM sub-steps (contacts if `contacts`), integrating the particles.
+    /// `substeps` DEM sub-steps (contacts if `contacts`), integrating the
+    /// particles. The stages above run on disks or spheres, whichever the engine holds.
     fn dem_step(&mut self, contacts: bool) -> Result<()>;
 
     /// rho and u (interleaved) of the last step that wrote them, lattice units.
@@ -117,6 +162,8 @@ pub trait Engine {
     fn solid_fraction(&mut self) -> Result<Vec<f64>>;
     /// The particles as they are now (positions, velocities, last forces).
     fn particles(&mut self) -> Result<Option<Particles>>;
+    /// The spheres of the 3D lattice as they are now, as `particles`.
+    fn spheres(&mut self) -> Result<Option<Spheres>>;
     /// DEM state beyond the particles (tangential spring history), flat, for checkpoints.
     fn dem_history(&mut self) -> Result<Vec<f64>>;
     /// The post-collision populations as f64 (for checkpoints and parity tests).

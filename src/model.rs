@@ -867,6 +867,7 @@ pub fn engine_init(case: &Case, u: &Units) -> Result<EngineInit> {
         }
     }
     Ok(EngineInit {
+        spheres: None,
         f: equilibrium(&p, &rho, &vel),
         params: p,
         particles: parts,

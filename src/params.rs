@@ -336,6 +336,7 @@ pub struct Dem3Args {
     pub bstart: u64,
     pub bitems: u64,
     pub ctl: u64,
+    pub pending: u64,
     pub len: [f64; 3usize],
     pub skin: f64,
     pub stiffness: f64,
@@ -355,7 +356,7 @@ pub struct Dem3Args {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of Dem3Args"][::std::mem::size_of::<Dem3Args>() - 440usize];
+    ["Size of Dem3Args"][::std::mem::size_of::<Dem3Args>() - 448usize];
     ["Alignment of Dem3Args"][::std::mem::align_of::<Dem3Args>() - 8usize];
     ["Offset of field: Dem3Args::x"][::std::mem::offset_of!(Dem3Args, x) - 0usize];
     ["Offset of field: Dem3Args::v"][::std::mem::offset_of!(Dem3Args, v) - 8usize];
@@ -385,23 +386,24 @@ const _: () = {
     ["Offset of field: Dem3Args::bstart"][::std::mem::offset_of!(Dem3Args, bstart) - 224usize];
     ["Offset of field: Dem3Args::bitems"][::std::mem::offset_of!(Dem3Args, bitems) - 232usize];
     ["Offset of field: Dem3Args::ctl"][::std::mem::offset_of!(Dem3Args, ctl) - 240usize];
-    ["Offset of field: Dem3Args::len"][::std::mem::offset_of!(Dem3Args, len) - 248usize];
-    ["Offset of field: Dem3Args::skin"][::std::mem::offset_of!(Dem3Args, skin) - 272usize];
+    ["Offset of field: Dem3Args::pending"][::std::mem::offset_of!(Dem3Args, pending) - 248usize];
+    ["Offset of field: Dem3Args::len"][::std::mem::offset_of!(Dem3Args, len) - 256usize];
+    ["Offset of field: Dem3Args::skin"][::std::mem::offset_of!(Dem3Args, skin) - 280usize];
     ["Offset of field: Dem3Args::stiffness"]
-        [::std::mem::offset_of!(Dem3Args, stiffness) - 280usize];
-    ["Offset of field: Dem3Args::cg"][::std::mem::offset_of!(Dem3Args, cg) - 288usize];
-    ["Offset of field: Dem3Args::kt"][::std::mem::offset_of!(Dem3Args, kt) - 296usize];
-    ["Offset of field: Dem3Args::mu"][::std::mem::offset_of!(Dem3Args, mu) - 304usize];
-    ["Offset of field: Dem3Args::g"][::std::mem::offset_of!(Dem3Args, g) - 312usize];
-    ["Offset of field: Dem3Args::uw0"][::std::mem::offset_of!(Dem3Args, uw0) - 336usize];
-    ["Offset of field: Dem3Args::uw1"][::std::mem::offset_of!(Dem3Args, uw1) - 344usize];
-    ["Offset of field: Dem3Args::n"][::std::mem::offset_of!(Dem3Args, n) - 352usize];
-    ["Offset of field: Dem3Args::cap"][::std::mem::offset_of!(Dem3Args, cap) - 360usize];
-    ["Offset of field: Dem3Args::substeps"][::std::mem::offset_of!(Dem3Args, substeps) - 368usize];
-    ["Offset of field: Dem3Args::contacts"][::std::mem::offset_of!(Dem3Args, contacts) - 376usize];
-    ["Offset of field: Dem3Args::buoyancy"][::std::mem::offset_of!(Dem3Args, buoyancy) - 384usize];
-    ["Offset of field: Dem3Args::nb"][::std::mem::offset_of!(Dem3Args, nb) - 392usize];
-    ["Offset of field: Dem3Args::periodic"][::std::mem::offset_of!(Dem3Args, periodic) - 416usize];
+        [::std::mem::offset_of!(Dem3Args, stiffness) - 288usize];
+    ["Offset of field: Dem3Args::cg"][::std::mem::offset_of!(Dem3Args, cg) - 296usize];
+    ["Offset of field: Dem3Args::kt"][::std::mem::offset_of!(Dem3Args, kt) - 304usize];
+    ["Offset of field: Dem3Args::mu"][::std::mem::offset_of!(Dem3Args, mu) - 312usize];
+    ["Offset of field: Dem3Args::g"][::std::mem::offset_of!(Dem3Args, g) - 320usize];
+    ["Offset of field: Dem3Args::uw0"][::std::mem::offset_of!(Dem3Args, uw0) - 344usize];
+    ["Offset of field: Dem3Args::uw1"][::std::mem::offset_of!(Dem3Args, uw1) - 352usize];
+    ["Offset of field: Dem3Args::n"][::std::mem::offset_of!(Dem3Args, n) - 360usize];
+    ["Offset of field: Dem3Args::cap"][::std::mem::offset_of!(Dem3Args, cap) - 368usize];
+    ["Offset of field: Dem3Args::substeps"][::std::mem::offset_of!(Dem3Args, substeps) - 376usize];
+    ["Offset of field: Dem3Args::contacts"][::std::mem::offset_of!(Dem3Args, contacts) - 384usize];
+    ["Offset of field: Dem3Args::buoyancy"][::std::mem::offset_of!(Dem3Args, buoyancy) - 392usize];
+    ["Offset of field: Dem3Args::nb"][::std::mem::offset_of!(Dem3Args, nb) - 400usize];
+    ["Offset of field: Dem3Args::periodic"][::std::mem::offset_of!(Dem3Args, periodic) - 424usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

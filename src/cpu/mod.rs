@@ -9,8 +9,12 @@ pub mod psc;
 pub mod psc3;
 
 use crate::engine::{Engine, EngineInit, Unstable};
-use crate::params::{LbmParams, ParticleState, BOUNDARY_X_INLET_OUTLET, BOUNDARY_X_PERIODIC};
+use crate::params::{
+    LbmParams, ParticleState, SphereState, BOUNDARY_X_INLET_OUTLET, BOUNDARY_X_PERIODIC,
+};
 use crate::particles::dem::{Dem, Domain, Particles};
+use crate::particles::dem3::{Dem3, Domain3, Spheres};
+use crate::particles::sphere::SphereFractionMethod;
 use crate::particles::{drag, ParticleModel};
 use anyhow::Result;
 use fluid::Macro;
@@ -28,6 +32,17 @@ struct CpuParticles {
     frozen_rho: Option<Vec<f64>>,
 }
 
+/// Sphere side of the CPU engine (the 3D lattice).
+struct CpuSpheres {
+    spheres: Spheres,
+    method: SphereFractionMethod,
+    dem: Dem3,
+    domain: Domain3,
+    map: psc3::PscMap3,
+    mapped: bool,
+    states: Vec<SphereState>,
+}
+
 pub struct CpuEngine {
     params: LbmParams,
     f: Vec<f64>,
@@ -35,6 +50,7 @@ pub struct CpuEngine {
     rho: Vec<f64>,
     u: Vec<f64>,
     parts: Option<CpuParticles>,
+    spheres: Option<CpuSpheres>,
     /// The 3D inlet's u_x(y, z) (`developed::inlet_profile`); empty otherwise.
     inlet3: Vec<f64>,
 }
@@ -67,8 +83,24 @@ impl CpuEngine {
                 frozen_rho: pi.frozen_rho,
             }
         });
+        let spheres = init.spheres.map(|si| {
+            let mut dem = Dem3::new(si.dem);
+            if !si.dem_history.is_empty() {
+                dem.set_history(&si.dem_history);
+            }
+            CpuSpheres {
+                states: si.spheres.states(),
+                spheres: si.spheres,
+                method: si.method,
+                dem,
+                domain: crate::engine::sphere_domain(&p),
+                map: psc3::PscMap3::new(n),
+                mapped: false,
+            }
+        });
         Ok(Self {
             params: p,
+            spheres,
             f_next: init.f.clone(),
             f: init.f,
             rho: vec![1.0; n],
@@ -119,6 +151,11 @@ impl Engine for CpuEngine {
             self.params.ny as usize,
             self.periodic_x(),
         );
+        if let Some(cs) = self.spheres.as_mut() {
+            cs.spheres.states_into(&mut cs.states);
+            psc3::map_solid_fraction3(&mut cs.map, &self.params, &cs.states, cs.method);
+            cs.mapped = true;
+        }
         if let Some(cp) = self.parts.as_mut() {
             particle_states(&cp.particles, &mut cp.state);
             psc::map_solid_fraction(&mut cp.map, &cp.state, cp.model.method, nx, ny, periodic);
@@ -136,6 +173,16 @@ impl Engine for CpuEngine {
                 u: &mut self.u,
             });
             fluid3::stream_collide3(&p, &self.f, &mut self.f_next, out, &self.inlet3);
+            if let Some(cs) = self.spheres.as_mut().filter(|cs| cs.mapped) {
+                psc3::psc_collide3(
+                    &p,
+                    &self.f,
+                    &mut self.f_next,
+                    &mut cs.map,
+                    &cs.states,
+                    &self.inlet3,
+                );
+            }
             std::mem::swap(&mut self.f, &mut self.f_next);
             return Ok(());
         }
@@ -177,6 +224,10 @@ impl Engine for CpuEngine {
     }
 
     fn reduce_particle_forces(&mut self) -> Result<()> {
+        if let Some(cs) = self.spheres.as_mut().filter(|cs| cs.mapped) {
+            let s = &mut cs.spheres;
+            psc3::reduce_particle_forces3(&cs.map, &mut s.force, &mut s.torque);
+        }
         if let Some(cp) = self.parts.as_mut().filter(|cp| cp.mapped) {
             psc::reduce_particle_forces(&cp.map, &mut cp.particles.force, &mut cp.particles.torque);
         }
@@ -203,6 +254,9 @@ impl Engine for CpuEngine {
         if let Some(cp) = self.parts.as_mut() {
             cp.dem.step_with(&mut cp.particles, &d, contacts);
         }
+        if let Some(cs) = self.spheres.as_mut() {
+            cs.dem.step_with(&mut cs.spheres, &cs.domain, contacts);
+        }
         Ok(())
     }
 
@@ -220,9 +274,10 @@ impl Engine for CpuEngine {
 
     fn solid_fraction(&mut self) -> Result<Vec<f64>> {
         let n = self.rho.len();
-        Ok(match &self.parts {
-            Some(cp) => (0..n).map(|c| cp.map.solid_fraction(c)).collect(),
-            None => vec![0.0; n],
+        Ok(match (&self.parts, &self.spheres) {
+            (Some(cp), _) => (0..n).map(|c| cp.map.solid_fraction(c)).collect(),
+            (_, Some(cs)) => (0..n).map(|c| cs.map.solid_fraction(c)).collect(),
+            _ => vec![0.0; n],
         })
     }
 
@@ -230,12 +285,16 @@ impl Engine for CpuEngine {
         Ok(self.parts.as_ref().map(|cp| cp.particles.clone()))
     }
 
+    fn spheres(&mut self) -> Result<Option<Spheres>> {
+        Ok(self.spheres.as_ref().map(|cs| cs.spheres.clone()))
+    }
+
     fn dem_history(&mut self) -> Result<Vec<f64>> {
-        Ok(self
-            .parts
-            .as_ref()
-            .map(|cp| cp.dem.history())
-            .unwrap_or_default())
+        Ok(match (&self.parts, &self.spheres) {
+            (Some(cp), _) => cp.dem.history(),
+            (_, Some(cs)) => cs.dem.history(),
+            _ => Vec::new(),
+        })
     }
 
     fn f(&mut self) -> Result<Vec<f64>> {

@@ -96,6 +96,7 @@ pub(super) fn duct3(n: usize) -> crate::engine::EngineInit {
         .map(|k| crate::lattice3::W3[k / cells])
         .collect();
     crate::engine::EngineInit {
+        spheres: None,
         params: p,
         f,
         particles: None,

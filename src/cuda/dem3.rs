@@ -29,17 +29,34 @@ pub struct GpuDem3<L: Launcher> {
     x: L::Buf<f64>,
     v: L::Buf<f64>,
     om: L::Buf<f64>,
+    rad: L::Buf<f64>,
+    dens: L::Buf<f64>,
+    motion: L::Buf<i64>,
+    presc: L::Buf<f64>,
     hforce: L::Buf<f64>,
     htorque: L::Buf<f64>,
     cf: L::Buf<f64>,
     ct: L::Buf<f64>,
-    ctl: L::Buf<i64>,
+    wall_hist: L::Buf<f64>,
     /// The states the sphere PSC kernels read (written by each step).
     pub state: L::Buf<SphereState>,
-    /// The rest (radii, densities, motions, the pair list), held for the addresses.
-    _held: Vec<L::Buf<f64>>,
-    _held_u: Vec<L::Buf<u32>>,
-    _held_i: Vec<L::Buf<i64>>,
+    /// The pair list: two generations of (i, j, history), and its build arrays.
+    pi: [L::Buf<u32>; 2],
+    pj: [L::Buf<u32>; 2],
+    hist: [L::Buf<f64>; 2],
+    pf: L::Buf<f64>,
+    cnt: L::Buf<u32>,
+    off: L::Buf<u32>,
+    jcnt: L::Buf<u32>,
+    joff: L::Buf<u32>,
+    jlist: L::Buf<u32>,
+    xb: L::Buf<f64>,
+    bin_of: L::Buf<u32>,
+    bcount: L::Buf<u32>,
+    bstart: L::Buf<u32>,
+    bitems: L::Buf<u32>,
+    ctl: L::Buf<i64>,
+    pending: L::Buf<f64>,
     args: Dem3Args,
     n: usize,
 }
@@ -47,6 +64,19 @@ pub struct GpuDem3<L: Launcher> {
 impl<L: Launcher> GpuDem3<L> {
     /// The launcher's copies of `s` and an empty pair list, for the box `d`.
     pub fn new(l: &L, s: &Spheres, d: &Domain3, prm: &Dem3Params) -> Result<Self> {
+        Self::with_history(l, s, d, prm, &[])
+    }
+
+    /// [`GpuDem3::new`] continuing from a checkpoint's tangential history
+    /// (`Dem3::history`'s form; empty: none): the walls' at once, the pairs'
+    /// after the first build, as the CPU does.
+    pub fn with_history(
+        l: &L,
+        s: &Spheres,
+        d: &Domain3,
+        prm: &Dem3Params,
+        history: &[f64],
+    ) -> Result<Self> {
         let n = s.len();
         let m = n.max(1);
         let up = Lane::Fluid;
@@ -71,79 +101,85 @@ impl<L: Launcher> GpuDem3<L> {
                 _ => [0.0; 6],
             })
             .collect();
+        let (pending, npending, wall) = split_history(history, m)?;
         let skin = prm.skin.max(0.0);
         let nb = pair_list_bins3(s, d, skin);
         let nbins = nb.iter().product::<usize>();
         let cap = 64 * m + 1024;
-        let f = |v: Vec<f64>| l.upload(up, &v, "sphere DEM");
-        let zf = |len: usize| l.zeros::<f64>(len.max(1), "sphere DEM");
-        let zu = |len: usize| l.zeros::<u32>(len.max(1), "sphere DEM");
-        let x = f(flat(&s.x))?;
-        let v = f(flat(&s.v))?;
-        let om = f(flat(&s.omega))?;
-        let hforce = f(flat(&s.force))?;
-        let htorque = f(flat(&s.torque))?;
-        let cf = zf(3 * m)?;
-        let ct = zf(3 * m)?;
-        let ctl = l.upload(up, &[0i64, 0, 0, 0, 0, -1, 0, 0], "sphere DEM")?;
-        let state = l.zeros::<SphereState>(m, "sphere states")?;
-        let held = vec![
-            f(pad(&s.radius, 1.0))?,
-            f(pad(&s.density, 1.0))?,
-            f(presc)?,
-            zf(12 * m)?,
-            zf(3 * cap)?,
-            zf(3 * cap)?,
-            zf(10 * cap)?,
-            zf(3 * m)?,
-        ];
-        let held_u = vec![
-            zu(cap)?,
-            zu(cap)?,
-            zu(cap)?,
-            zu(cap)?,
-            zu(m)?,
-            zu(m + 1)?,
-            zu(m)?,
-            zu(m + 1)?,
-            zu(cap)?,
-            zu(m)?,
-            zu(nbins)?,
-            zu(nbins + 1)?,
-            zu(m)?,
-        ];
-        let held_i = vec![l.upload(up, &motion, "sphere DEM")?];
+        let what = "sphere DEM";
+        let f = |v: &[f64]| l.upload(up, v, what);
+        let zf = |len: usize| l.zeros::<f64>(len.max(1), what);
+        let zu = |len: usize| l.zeros::<u32>(len.max(1), what);
+        let states = s.states();
+        let mut state = l.zeros::<SphereState>(m, "sphere states")?;
+        if n > 0 {
+            l.write(up, &states, &mut state, "sphere states")?;
+        }
+        let mut g = Self {
+            x: f(&flat(&s.x))?,
+            v: f(&flat(&s.v))?,
+            om: f(&flat(&s.omega))?,
+            rad: f(&pad(&s.radius, 1.0))?,
+            dens: f(&pad(&s.density, 1.0))?,
+            motion: l.upload(up, &motion, what)?,
+            presc: f(&presc)?,
+            hforce: f(&flat(&s.force))?,
+            htorque: f(&flat(&s.torque))?,
+            cf: zf(3 * m)?,
+            ct: zf(3 * m)?,
+            wall_hist: f(&wall)?,
+            state,
+            pi: [zu(cap)?, zu(cap)?],
+            pj: [zu(cap)?, zu(cap)?],
+            hist: [zf(3 * cap)?, zf(3 * cap)?],
+            pf: zf(10 * cap)?,
+            cnt: zu(m)?,
+            off: zu(m + 1)?,
+            jcnt: zu(m)?,
+            joff: zu(m + 1)?,
+            jlist: zu(cap)?,
+            xb: zf(3 * m)?,
+            bin_of: zu(m)?,
+            bcount: zu(nbins)?,
+            bstart: zu(nbins + 1)?,
+            bitems: zu(m)?,
+            ctl: l.upload(up, &[0i64, 0, 0, 0, 0, npending, 0, 0], what)?,
+            pending: f(&pending)?,
+            args: Dem3Args::default(),
+            n,
+        };
         let a = |b: &L::Buf<f64>| l.addr(b);
-        let u = |k: usize| l.addr(&held_u[k]);
-        let args = Dem3Args {
-            x: a(&x),
-            v: a(&v),
-            om: a(&om),
-            rad: a(&held[0]),
-            dens: a(&held[1]),
-            motion: l.addr(&held_i[0]),
-            presc: a(&held[2]),
-            hforce: a(&hforce),
-            htorque: a(&htorque),
-            cf: a(&cf),
-            ct: a(&ct),
-            wall_hist: a(&held[3]),
-            state: l.addr(&state),
-            pi: [u(0), u(1)],
-            pj: [u(2), u(3)],
-            hist: [a(&held[4]), a(&held[5])],
-            pf: a(&held[6]),
-            cnt: u(4),
-            off: u(5),
-            jcnt: u(6),
-            joff: u(7),
-            jlist: u(8),
-            xb: a(&held[7]),
-            bin_of: u(9),
-            bcount: u(10),
-            bstart: u(11),
-            bitems: u(12),
-            ctl: l.addr(&ctl),
+        let u = |b: &L::Buf<u32>| l.addr(b);
+        g.args = Dem3Args {
+            x: a(&g.x),
+            v: a(&g.v),
+            om: a(&g.om),
+            rad: a(&g.rad),
+            dens: a(&g.dens),
+            motion: l.addr(&g.motion),
+            presc: a(&g.presc),
+            hforce: a(&g.hforce),
+            htorque: a(&g.htorque),
+            cf: a(&g.cf),
+            ct: a(&g.ct),
+            wall_hist: a(&g.wall_hist),
+            state: l.addr(&g.state),
+            pi: [u(&g.pi[0]), u(&g.pi[1])],
+            pj: [u(&g.pj[0]), u(&g.pj[1])],
+            hist: [a(&g.hist[0]), a(&g.hist[1])],
+            pf: a(&g.pf),
+            cnt: u(&g.cnt),
+            off: u(&g.off),
+            jcnt: u(&g.jcnt),
+            joff: u(&g.joff),
+            jlist: u(&g.jlist),
+            xb: a(&g.xb),
+            bin_of: u(&g.bin_of),
+            bcount: u(&g.bcount),
+            bstart: u(&g.bstart),
+            bitems: u(&g.bitems),
+            ctl: l.addr(&g.ctl),
+            pending: a(&g.pending),
             len: d.n,
             skin,
             stiffness: prm.stiffness,
@@ -161,22 +197,50 @@ impl<L: Launcher> GpuDem3<L> {
             nb: nb.map(|v| v as i64),
             periodic: d.periodic.map(i64::from),
         };
-        Ok(Self {
-            x,
-            v,
-            om,
-            hforce,
-            htorque,
-            cf,
-            ct,
-            ctl,
-            state,
-            _held: held,
-            _held_u: held_u,
-            _held_i: held_i,
-            args,
-            n,
-        })
+        Ok(g)
+    }
+
+    /// Sphere-sphere contacts on (four-way) or off (two-way: walls only) from
+    /// the next step.
+    pub fn set_contacts(&mut self, on: bool) {
+        self.args.contacts = i64::from(on);
+    }
+
+    /// The steps read the hydrodynamic force and torque (3 per sphere, f64)
+    /// from these addresses of the launcher (the PSC reduction's output)
+    /// instead of the buffers [`GpuDem3::set_hydro`] fills.
+    pub fn read_hydro_from(&mut self, force: u64, torque: u64) {
+        self.args.hforce = force;
+        self.args.htorque = torque;
+    }
+
+    /// The tangential history in `Dem3::history`'s form (waits for the
+    /// particle lane).
+    pub fn history(&self, l: &L) -> Result<Vec<f64>> {
+        let what = "sphere DEM";
+        let c: Vec<i64> = l.read(Lane::Particles, &self.ctl, what)?;
+        let mut out = vec![0.0];
+        if c[2] != 0 {
+            let cur = c[0] as usize;
+            let pi = l.read(Lane::Particles, &self.pi[cur], what)?;
+            let pj = l.read(Lane::Particles, &self.pj[cur], what)?;
+            let h = l.read(Lane::Particles, &self.hist[cur], what)?;
+            for k in 0..c[1] as usize {
+                let xi = &h[3 * k..3 * k + 3];
+                if xi != [0.0; 3] {
+                    out.extend([f64::from(pi[k]), f64::from(pj[k]), xi[0], xi[1], xi[2]]);
+                }
+            }
+        }
+        out[0] = ((out.len() - 1) / 5) as f64;
+        if c[2] != 0 {
+            let w = l.read(Lane::Particles, &self.wall_hist, what)?;
+            out.push(self.n as f64);
+            out.extend(&w[..12 * self.n]);
+        } else {
+            out.push(0.0);
+        }
+        Ok(out)
     }
 
     /// The hydrodynamic force and torque the next step holds.
@@ -265,4 +329,29 @@ impl<L: Launcher> GpuDem3<L> {
         };
         Ok((get(&self.cf)?, get(&self.ct)?))
     }
+}
+
+/// A checkpoint's history (`Dem3::history`) as the kernel's pending pairs
+/// (5 values each; one unread 0 when none), their count (-1: none) and the
+/// wall history of `m` spheres (12 each).
+fn split_history(h: &[f64], m: usize) -> Result<(Vec<f64>, i64, Vec<f64>)> {
+    let mut wall = vec![0.0; 12 * m];
+    if h.is_empty() {
+        return Ok((vec![0.0], -1, wall));
+    }
+    let np = h[0] as usize;
+    let base = 1 + 5 * np;
+    if h.len() < base + 1 || h.len() < base + 1 + 12 * (h[base] as usize) {
+        bail!(
+            "the sphere DEM history has {} values, too few for its counts",
+            h.len()
+        );
+    }
+    let mut pending = h[1..base].to_vec();
+    if pending.is_empty() {
+        pending.push(0.0);
+    }
+    let nw = (h[base] as usize).min(m);
+    wall[..12 * nw].copy_from_slice(&h[base + 1..base + 1 + 12 * nw]);
+    Ok((pending, np as i64, wall))
 }

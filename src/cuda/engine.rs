@@ -16,6 +16,7 @@ use crate::engine::{is_3d, lattice_of, Engine, EngineInit, Unstable};
 use crate::lattice::Q;
 use crate::params::{LbmParams, BOUNDARY_X_PERIODIC, KERNEL_FILL_EQUILIBRIUM, KERNEL_SAMPLE_MACRO};
 use crate::particles::dem::{Domain, Particles};
+use crate::particles::dem3::Spheres;
 use anyhow::{ensure, Context, Result};
 use cudarc::driver::{CudaContext, CudaStream, LaunchConfig};
 use std::sync::Arc;
@@ -47,6 +48,8 @@ pub struct CudaEngine<T: Real, L: Launcher = Gpu> {
     /// Streaming (evict-first) stores in `stream_collide`.
     pub(crate) streaming: bool,
     pub(crate) parts: Option<GpuParticles<T, L>>,
+    /// The spheres of the 3D lattice.
+    pub(crate) spheres: Option<super::psc3::EngineSpheres<T, L>>,
     /// A one-way drag on the particle lane read rho and u since the last
     /// `stream_collide`, which must wait for it before rewriting them.
     pub(crate) drag_pending: bool,
@@ -232,7 +235,11 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             init.f.len(),
             q * n
         );
-        let np = init.particles.as_ref().map(|pi| pi.particles.len());
+        let np = match (&init.particles, &init.spheres) {
+            (Some(pi), _) => Some(pi.particles.len()),
+            (_, Some(si)) => Some(si.spheres.len()),
+            _ => None,
+        };
         let mut e = Self::allocate(l, p, np, opts)?;
         let host: Vec<T> = if is_3d(&p) {
             super::store3(&init.f)
@@ -244,12 +251,15 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
         if let Some(pi) = init.particles {
             e.parts = Some(GpuParticles::new(&e.l, pi, n, p, opts)?);
         }
+        if let Some(si) = init.spheres {
+            e.spheres = Some(super::psc3::EngineSpheres::new(&e.l, si, &p)?);
+        }
         e.l.synchronize().context("uploading the initial state")?;
         Ok(e)
     }
 
-    /// Bytes of device memory the engine needs for an `nx x ny` lattice and `np`
-    /// particles.
+    /// Bytes of device memory the engine needs for an `nx x ny (x nz)` lattice
+    /// and `np` particles (disks in 2D, spheres in 3D).
     pub fn bytes_needed(nx: usize, ny: usize, nz: usize, np: Option<usize>) -> usize {
         let lattice = if nz > 1 {
             (crate::lattice3::Q3, 3)
@@ -263,7 +273,14 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
     pub(crate) fn bytes_for(n: usize, (q, dims): (usize, usize), np: Option<usize>) -> usize {
         let t = std::mem::size_of::<T>();
         let fluid = 2 * q * n * t + (1 + dims) * n * t;
-        fluid + np.map_or(0, |np| GpuParticles::<T, L>::bytes_needed(n, np))
+        fluid
+            + np.map_or(0, |np| {
+                if dims == 3 {
+                    super::psc3::EngineSpheres::<T, L>::bytes_needed(n, np)
+                } else {
+                    GpuParticles::<T, L>::bytes_needed(n, np)
+                }
+            })
     }
 
     fn allocate(l: L, p: LbmParams, np: Option<usize>, opts: CudaOptions) -> Result<Self> {
@@ -319,6 +336,7 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             wide: (q * n) as u64 > u32::MAX as u64,
             streaming: opts.streaming,
             parts: None,
+            spheres: None,
             drag_pending: false,
             psc_unseen: false,
         })
@@ -406,12 +424,16 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
     }
 
     fn map_solid_fraction(&mut self) -> Result<()> {
+        if self.spheres.is_some() {
+            return self.map_spheres();
+        }
         self.map_solid_fraction_impl()
     }
 
     fn stream_collide(&mut self, write_macro: bool) -> Result<()> {
         if is_3d(&self.params) {
             self.launch_stream_collide3(write_macro)?;
+            self.collide_spheres()?;
             self.swap();
             return Ok(());
         }
@@ -425,6 +447,9 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
     }
 
     fn reduce_particle_forces(&mut self) -> Result<()> {
+        if self.spheres.is_some() {
+            return self.reduce_spheres();
+        }
         self.reduce_particle_forces_impl()
     }
 
@@ -433,6 +458,9 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
     }
 
     fn dem_step(&mut self, contacts: bool) -> Result<()> {
+        if self.spheres.is_some() {
+            return self.dem_spheres(contacts);
+        }
         self.dem_step_impl(contacts)
     }
 
@@ -479,6 +507,9 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
         if let Some(cp) = &self.parts {
             cp.check(&self.l)?;
         }
+        if let Some(cs) = &self.spheres {
+            cs.dem.check(&self.l)?;
+        }
         let Some(c) = self.check_stability_cell(range)? else {
             return Ok(None);
         };
@@ -492,6 +523,9 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
     }
 
     fn solid_fraction(&mut self) -> Result<Vec<f64>> {
+        if self.spheres.is_some() {
+            return self.sphere_fraction();
+        }
         self.solid_fraction_impl()
     }
 
@@ -499,7 +533,14 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
         self.particles_impl()
     }
 
+    fn spheres(&mut self) -> Result<Option<Spheres>> {
+        self.spheres_now()
+    }
+
     fn dem_history(&mut self) -> Result<Vec<f64>> {
+        if let Some(cs) = &self.spheres {
+            return cs.dem.history(&self.l);
+        }
         self.dem_history_impl()
     }
 

@@ -27,7 +27,7 @@ use crate::particles::ParticleModel;
 use anyhow::{bail, Result};
 use cudarc::driver::LaunchConfig;
 
-const SLOTS: usize = PSC_SLOTS as usize;
+pub(super) const SLOTS: usize = PSC_SLOTS as usize;
 /// Capacity of the list of third and further particles reaching a cell.
 pub(crate) const OVERFLOW_CAP: usize = 1 << 16;
 /// Largest polygon the kernels clip (kernels/psc.cu PSC_MAX_SIDES).
@@ -470,21 +470,7 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             }
             _ => return Ok(vec![0.0; n]),
         };
-        let entries = slots.overflow_entries;
-        if entries > OVERFLOW_CAP {
-            bail!(
-                "{entries} cells were reached by a third particle, more than the CUDA engine's list holds ({OVERFLOW_CAP}): \
-                 the mapping may differ from the CPU's"
-            );
-        }
-        Ok((0..n)
-            .map(|c| {
-                (0..slots.count[c] as usize)
-                    .map(|s| slots.eps[c * SLOTS + s])
-                    .sum::<f64>()
-                    .min(1.0)
-            })
-            .collect())
+        super::psc3::solid_fraction_of(&slots, n)
     }
 
     pub(crate) fn particles_impl(&mut self) -> Result<Option<Particles>> {

@@ -4,15 +4,19 @@
 //! reduction to force and torque vectors (`reduce_particle_forces3`), through a
 //! launcher, on the PSC buffers of the 2D stage ([`PscBuffers`] with six values
 //! a slot).
+use super::dem3::GpuDem3;
+use super::engine::CudaEngine;
 use super::launch::{arg, Kernel, Lane, Launcher};
-use super::psc::{per_particle, PscBuffers, PscSlots, OVERFLOW_CAP};
+use super::psc::{per_particle, PscBuffers, PscSlots, OVERFLOW_CAP, SLOTS};
 use super::Real;
 use crate::cpu::psc3::axes;
+use crate::engine::SphereInit;
 use crate::params::{
     LbmParams, PscArgs, SphereState, FRACTION_PLANE, FRACTION_SUPERSAMPLE,
     KERNEL_MAP_SOLID_FRACTION3, KERNEL_PSC_CLEAR, KERNEL_PSC_COLLIDE3, KERNEL_PSC_FINALIZE,
     KERNEL_REDUCE_PARTICLE_FORCES3,
 };
+use crate::particles::dem3::Spheres;
 use crate::particles::sphere::SphereFractionMethod;
 use anyhow::{bail, Result};
 
@@ -71,6 +75,39 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
             np,
             raw_clean: true,
         })
+    }
+
+    /// The mapping and the collision read the sphere states at this address of
+    /// the launcher (`GpuDem3::state`, which each DEM step writes) instead of
+    /// the buffer [`GpuSpheres::upload`] fills.
+    pub fn read_states_from(&mut self, states: u64) {
+        self.args.sphere = states;
+    }
+
+    /// The addresses of the reduction's force and torque vectors (3 f64 a sphere).
+    pub fn force_addrs(&self, l: &L) -> (u64, u64) {
+        (l.addr(&self.b.force), l.addr(&self.b.torque))
+    }
+
+    /// Sets the force and torque vectors (what [`GpuSpheres::forces`] reads
+    /// before the first reduction: a checkpoint's).
+    pub fn set_forces(&mut self, l: &L, force: &[[f64; 3]], torque: &[[f64; 3]]) -> Result<()> {
+        if self.np == 0 {
+            return Ok(());
+        }
+        let flat = |v: &[[f64; 3]]| -> Vec<f64> { v.iter().flatten().copied().collect() };
+        l.write(
+            Lane::Particles,
+            &flat(force),
+            &mut self.b.force,
+            "sphere forces",
+        )?;
+        l.write(
+            Lane::Particles,
+            &flat(torque),
+            &mut self.b.torque,
+            "sphere torques",
+        )
     }
 
     /// Uploads the spheres' states and maps them to cells.
@@ -193,4 +230,145 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
             overflow_entries: entries,
         })
     }
+}
+
+/// The sphere side of the CUDA engine: the PSC stage and the DEM on the
+/// launcher, chained without the host (the mapping and the collision read the
+/// states the DEM writes, the DEM the force the reduction writes); the host
+/// copy is refreshed when asked for.
+pub(crate) struct EngineSpheres<T: Real, L: Launcher> {
+    pub psc: GpuSpheres<T, L>,
+    pub dem: GpuDem3<L>,
+    /// Radii, densities and motions, and the state of the last download.
+    pub host: Spheres,
+    pub mapped: bool,
+}
+
+impl<T: Real, L: Launcher> EngineSpheres<T, L> {
+    /// Device bytes of `np` spheres (PSC buffers as for disks, with the
+    /// sphere DEM's per-sphere and per-pair arrays).
+    pub fn bytes_needed(n: usize, np: usize) -> usize {
+        let t = std::mem::size_of::<T>();
+        let m = np.max(1);
+        // per cell: raw and final slots (count, pid, eps) and six forces a slot;
+        // per sphere: the PSC's state, box, force and torque (160 B) and the
+        // DEM's arrays (464 B); per pair-list entry (64 m + 1024): 148 B
+        n * (5 + 8 * SLOTS + 8 * t * SLOTS)
+            + OVERFLOW_CAP * (8 + t)
+            + m * 624
+            + (64 * m + 1024) * 148
+    }
+
+    pub fn new(l: &L, si: SphereInit, p: &LbmParams) -> Result<Self> {
+        let s = si.spheres;
+        let d = crate::engine::sphere_domain(p);
+        let rmax = s.radius.iter().copied().fold(0.0, f64::max);
+        let mut psc = GpuSpheres::new(l, p, s.len(), rmax, si.method)?;
+        let mut dem = GpuDem3::with_history(l, &s, &d, &si.dem, &si.dem_history)?;
+        psc.read_states_from(l.addr(&dem.state));
+        psc.set_forces(l, &s.force, &s.torque)?;
+        let (f, t) = psc.force_addrs(l);
+        dem.read_hydro_from(f, t);
+        Ok(Self {
+            psc,
+            dem,
+            host: s,
+            mapped: false,
+        })
+    }
+}
+
+impl<T: Real, L: Launcher> CudaEngine<T, L> {
+    /// `psc_clear`, `map_solid_fraction3`, `psc_finalize` on the DEM's states.
+    pub(crate) fn map_spheres(&mut self) -> Result<()> {
+        // psc_collide3 (fluid lane) reads the mapping this rewrites
+        self.particles_wait_psc()?;
+        let Some(cs) = self.spheres.as_mut() else {
+            return Ok(());
+        };
+        cs.psc.map_uploaded(&self.l)?;
+        cs.mapped = true;
+        Ok(())
+    }
+
+    /// `psc_collide3` over the covered cells, after this step's mapping.
+    pub(crate) fn collide_spheres(&mut self) -> Result<()> {
+        if !self.spheres.as_ref().is_some_and(|cs| cs.mapped) {
+            return Ok(());
+        }
+        self.fluid_wait_particles()?;
+        let l = &self.l;
+        let (f, g, inlet) = (l.addr(&self.f), l.addr(&self.f_next), l.addr(&self.inlet3));
+        let cs = self.spheres.as_ref().expect("spheres");
+        cs.psc.collide(l, &self.params, f, g, inlet)?;
+        self.psc_unseen = true;
+        Ok(())
+    }
+
+    /// `reduce_particle_forces3`, after this step's `psc_collide3`.
+    pub(crate) fn reduce_spheres(&mut self) -> Result<()> {
+        if !self.spheres.as_ref().is_some_and(|cs| cs.mapped) {
+            return Ok(());
+        }
+        self.particles_wait_psc()?;
+        let cs = self.spheres.as_mut().expect("spheres");
+        cs.psc.reduce_kernel(&self.l)
+    }
+
+    /// `dem3_step`: one LBM step of sub-steps on the particle lane.
+    pub(crate) fn dem_spheres(&mut self, contacts: bool) -> Result<()> {
+        // the DEM rewrites the states psc_collide3 reads
+        self.particles_wait_psc()?;
+        let Some(cs) = self.spheres.as_mut() else {
+            return Ok(());
+        };
+        cs.dem.set_contacts(contacts);
+        cs.dem.launch(&self.l)
+    }
+
+    /// The spheres now: the DEM's state and the last reduction's force and torque.
+    pub(crate) fn spheres_now(&mut self) -> Result<Option<Spheres>> {
+        let Some(cs) = self.spheres.as_mut() else {
+            return Ok(None);
+        };
+        let l = &self.l;
+        cs.dem.download(l, &mut cs.host)?;
+        let (f, t) = cs.psc.forces(l)?;
+        cs.host.force = f;
+        cs.host.torque = t;
+        Ok(Some(cs.host.clone()))
+    }
+
+    /// Solid fraction per cell of the last sphere mapping.
+    pub(crate) fn sphere_fraction(&self) -> Result<Vec<f64>> {
+        let n = self.n;
+        let Some(cs) = self
+            .spheres
+            .as_ref()
+            .filter(|cs| cs.mapped && !cs.host.is_empty())
+        else {
+            return Ok(vec![0.0; n]);
+        };
+        solid_fraction_of(&cs.psc.slots(&self.l)?, n)
+    }
+}
+
+/// Total solid fraction per cell of a mapping's slots, clamped to 1 (the
+/// CPU's `PscMap::solid_fraction`).
+pub(crate) fn solid_fraction_of(slots: &PscSlots, n: usize) -> Result<Vec<f64>> {
+    let entries = slots.overflow_entries;
+    if entries > OVERFLOW_CAP {
+        bail!(
+            "{entries} cells were reached by a third particle, more than the CUDA engine's list holds ({OVERFLOW_CAP}): \
+             the mapping may differ from the CPU's"
+        );
+    }
+    Ok((0..n)
+        .map(|c| {
+            (0..slots.count[c] as usize)
+                .map(|s| slots.eps[c * SLOTS + s])
+                .sum::<f64>()
+                .min(1.0)
+        })
+        .collect())
 }

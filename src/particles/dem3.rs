@@ -100,20 +100,26 @@ impl Spheres {
 
     /// The states the PSC reads (`cpu::psc3`).
     pub fn states(&self) -> Vec<crate::params::SphereState> {
-        (0..self.len())
-            .map(|p| crate::params::SphereState {
-                x: self.x[p][0],
-                y: self.x[p][1],
-                z: self.x[p][2],
-                vx: self.v[p][0],
-                vy: self.v[p][1],
-                vz: self.v[p][2],
-                omega_x: self.omega[p][0],
-                omega_y: self.omega[p][1],
-                omega_z: self.omega[p][2],
-                radius: self.radius[p],
-            })
-            .collect()
+        let mut out = Vec::with_capacity(self.len());
+        self.states_into(&mut out);
+        out
+    }
+
+    /// [`Spheres::states`] into `out` (reusing its allocation).
+    pub fn states_into(&self, out: &mut Vec<crate::params::SphereState>) {
+        out.clear();
+        out.extend((0..self.len()).map(|p| crate::params::SphereState {
+            x: self.x[p][0],
+            y: self.x[p][1],
+            z: self.x[p][2],
+            vx: self.v[p][0],
+            vy: self.v[p][1],
+            vz: self.v[p][2],
+            omega_x: self.omega[p][0],
+            omega_y: self.omega[p][1],
+            omega_z: self.omega[p][2],
+            radius: self.radius[p],
+        }));
     }
 
     fn free(&self, p: usize) -> bool {
@@ -325,6 +331,10 @@ pub struct Dem3 {
     wall_history: Vec<[[f64; 3]; 4]>,
     contact_force: Vec<[f64; 3]>,
     contact_torque: Vec<[f64; 3]>,
+    /// Sphere-sphere contacts on (four-way) or off (two-way: walls only).
+    contacts: bool,
+    /// A restart's history ([`Dem3::history`]), applied after the next build.
+    pending_history: Option<Vec<f64>>,
 }
 
 /// The tangential spring of one contact: re-projects `xi` onto the plane
@@ -404,7 +414,61 @@ impl Dem3 {
             wall_history: Vec::new(),
             contact_force: Vec::new(),
             contact_torque: Vec::new(),
+            contacts: true,
+            pending_history: None,
         }
+    }
+
+    /// Tangential spring state, flat, for checkpoints (the 3D form of
+    /// `Dem::history`): `npairs, (i, j, xi_x, xi_y, xi_z)*` for the list pairs
+    /// with a non-zero history, then `n, (12 values: the walls y = 0, y = ny,
+    /// z = 0, z = nz)*` per sphere.
+    pub fn history(&self) -> Vec<f64> {
+        let mut out = vec![0.0];
+        for (&(i, j), xi) in self.pairs.pairs.iter().zip(&self.pairs.history) {
+            if *xi != [0.0; 3] {
+                out.extend([f64::from(i), f64::from(j), xi[0], xi[1], xi[2]]);
+            }
+        }
+        out[0] = ((out.len() - 1) / 5) as f64;
+        out.push(self.wall_history.len() as f64);
+        for w in &self.wall_history {
+            out.extend(w.iter().flatten());
+        }
+        out
+    }
+
+    /// Restores [`Dem3::history`]: applied right after the pair list of the
+    /// next step is built, so that a restarted run continues exactly.
+    pub fn set_history(&mut self, h: &[f64]) {
+        self.pending_history = Some(h.to_vec());
+    }
+
+    fn apply_pending_history(&mut self, n: usize) {
+        let Some(h) = self.pending_history.take() else {
+            return;
+        };
+        let np = h[0] as usize;
+        for q in h[1..1 + 5 * np].chunks(5) {
+            let pair = (q[0] as u32, q[1] as u32);
+            if let Ok(k) = self.pairs.pairs.binary_search(&pair) {
+                self.pairs.history[k] = [q[2], q[3], q[4]];
+            }
+        }
+        let base = 1 + 5 * np;
+        let nw = (h[base] as usize).min(n);
+        self.wall_history.resize(n, [[0.0; 3]; 4]);
+        for (p, w) in self.wall_history.iter_mut().enumerate().take(nw) {
+            let v = &h[base + 1 + 12 * p..base + 13 + 12 * p];
+            *w = std::array::from_fn(|k| [v[3 * k], v[3 * k + 1], v[3 * k + 2]]);
+        }
+    }
+
+    /// [`Dem3::step`] with sphere-sphere contacts on or off (two-way coupling
+    /// keeps only the wall contacts, so that spheres stay in the box).
+    pub fn step_with(&mut self, s: &mut Spheres, d: &Domain3, contacts: bool) {
+        self.contacts = contacts;
+        self.step(s, d);
     }
 
     /// Contact force and torque on each sphere from the last evaluation.
@@ -424,6 +488,9 @@ impl Dem3 {
         self.contact_torque.resize(n, [0.0; 3]);
         let m_of = |p: usize| if s.free(p) { s.mass(p) } else { f64::INFINITY };
         for (k, &(i, j)) in self.pairs.pairs.iter().enumerate() {
+            if !self.contacts {
+                break;
+            }
             let (i, j) = (i as usize, j as usize);
             let r = d.separation(s.x[i], s.x[j]);
             let dist = dot(r, r).sqrt();
@@ -567,6 +634,7 @@ impl Dem3 {
             }
         }
         self.pairs.update(s, d, self.params.skin);
+        self.apply_pending_history(s.len());
         self.forces(s, d, 0.0);
         for _ in 0..sub {
             // half kick, drift, forces, half kick
