@@ -441,14 +441,15 @@ pub enum PscOperator {
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlacedParticle {
-    /// Centre (m).
-    pub x: [f64; 2],
-    /// Velocity (m/s). Default at rest.
+    /// Centre (m): [x, y], or [x, y, z] on the 3D lattice (a sphere).
+    pub x: Vec<f64>,
+    /// Velocity (m/s), as many components as `x`. Default at rest.
     #[serde(default)]
-    pub v: [f64; 2],
-    /// Angular velocity (rad/s).
+    pub v: Vec<f64>,
+    /// Angular velocity (rad/s): a number (about z, counter-clockwise), or on
+    /// the 3D lattice [wx, wy, wz].
     #[serde(default)]
-    pub omega: f64,
+    pub omega: AngularVelocity,
     /// "free" (default), "fixed", "prescribed" (moves with v and omega) or
     /// "rotating" (centre held, free to spin from omega under the torques).
     #[serde(default = "default_motion")]
@@ -459,6 +460,44 @@ pub struct PlacedParticle {
     /// Density (kg/m^3). Default `particles.density`.
     #[serde(default)]
     pub density: Option<f64>,
+}
+
+impl PlacedParticle {
+    /// Velocity component `c` (0 where not given).
+    pub fn v_at(&self, c: usize) -> f64 {
+        self.v.get(c).copied().unwrap_or(0.0)
+    }
+}
+
+/// An angular velocity (rad/s) as the case gives it.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum AngularVelocity {
+    /// About z (the 2D lattice's only axis).
+    About(f64),
+    /// [wx, wy, wz] (the 3D lattice).
+    Vector([f64; 3]),
+}
+
+impl Default for AngularVelocity {
+    fn default() -> Self {
+        Self::About(0.0)
+    }
+}
+
+impl AngularVelocity {
+    /// The vector; a number is about z.
+    pub fn vector(&self) -> [f64; 3] {
+        match *self {
+            Self::About(w) => [0.0, 0.0, w],
+            Self::Vector(v) => v,
+        }
+    }
+
+    /// The z component (the 2D lattice's rate).
+    pub fn z(&self) -> f64 {
+        self.vector()[2]
+    }
 }
 
 /// A size class of drawn particles (`[[particles.classes]]`).
@@ -539,7 +578,8 @@ pub struct ParticlesSpec {
     /// How the drawn particles are placed: "lattice" (default: a jittered grid
     /// of sites, `randomness`) or "random" (random sequential addition:
     /// uniform random, non-overlapping, up to an area fraction of about 0.5 of
-    /// the region; 0.547 is its jamming limit).
+    /// the region; 0.547 is its jamming limit). Spheres (3D) are always
+    /// drawn by random sequential addition (jamming near 0.38).
     #[serde(default)]
     pub placement: Placement,
     /// Smallest distance (m) between the surfaces of two drawn disks. Default
@@ -562,7 +602,8 @@ pub struct ParticlesSpec {
     /// shear), or a number (rad/s, counter-clockwise).
     #[serde(default)]
     pub spin: Spin,
-    /// Solid-fraction method. Default "polygon" (the paper's).
+    /// Solid-fraction method. Default "polygon" (the paper's). Spheres (3D):
+    /// "supersample", or else the tangent-plane cut (`particles::sphere`).
     #[serde(default = "default_method")]
     pub fraction_method: FractionMethod,
     /// Polygon sides (method "polygon"). Default 32.
@@ -586,7 +627,8 @@ pub struct ParticlesSpec {
     /// DEM sub-steps per LBM step. Default 10.
     #[serde(default = "default_substeps")]
     pub substeps: u32,
-    /// Normal spring constant k (N/m per unit depth, i.e. N/m^2). Give this or
+    /// Normal spring constant k (N/m per unit depth, i.e. N/m^2; N/m for
+    /// spheres on the 3D lattice). Give this or
     /// `stiffness_lattice`.
     #[serde(default)]
     pub stiffness: Option<f64>,
@@ -843,8 +885,8 @@ impl Case {
                 format!("the 3D lattice (physical.depth given) has no {what} yet: remove physical.depth to run it in 2D"),
             ))
         };
-        if self.particles.is_some() {
-            return not_yet("particles", "given".into(), "particles");
+        if let Some(sp) = &self.particles {
+            self.validate_spheres(sp)?;
         }
         if nm.walls.contains(&WallKind::FreeSlip) {
             return not_yet(
@@ -858,6 +900,79 @@ impl Case {
                 "numerical.absorbing_layer",
                 nm.absorbing_layer.to_string(),
                 "absorbing layer",
+            );
+        }
+        Ok(())
+    }
+
+    /// What spheres on the 3D lattice do not run yet, each refused by its key
+    /// (docs/DESIGN.md, "3D").
+    fn validate_spheres(&self, sp: &ParticlesSpec) -> Result<(), CaseError> {
+        let not_yet = |key: &str, value: String, what: &str| {
+            Err(invalid(
+                key,
+                value,
+                format!("not yet for spheres (particles with physical.depth): {what}"),
+            ))
+        };
+        if sp.coupling == Coupling::OneWay {
+            return not_yet(
+                "particles.coupling",
+                "\"one-way\"".into(),
+                "one-way coupling; use \"two-way\" or \"four-way\"",
+            );
+        }
+        if self.numerical.boundary_x != BoundaryX::Periodic {
+            return not_yet(
+                "numerical.boundary_x",
+                "\"inlet-outlet\"".into(),
+                "an inlet, an outlet or recycling; use numerical.boundary_x = \"periodic\" (a body-force-driven channel)",
+            );
+        }
+        if !sp.classes.is_empty() || sp.size_distribution.is_some() {
+            return not_yet(
+                if sp.classes.is_empty() {
+                    "particles.size_distribution"
+                } else {
+                    "particles.classes"
+                },
+                "given".into(),
+                "drawn size classes or distributions; draw one size and place others with [[particles.placed]]",
+            );
+        }
+        if let Some(v) = sp.initial_velocity {
+            return not_yet(
+                "particles.initial_velocity",
+                format!("{v:?}"),
+                "an initial velocity of the drawn ones (they start at particles.velocity_fraction of the fluid's)",
+            );
+        }
+        if sp.spin != Spin::Named(SpinFrom::None) {
+            return not_yet(
+                "particles.spin",
+                format!("{:?}", sp.spin),
+                "an initial spin",
+            );
+        }
+        if !sp.wall_contacts {
+            return not_yet(
+                "particles.wall_contacts",
+                "false".into(),
+                "walls without contacts (the walls of y and, when closed, z always touch them)",
+            );
+        }
+        if self.output.budget_every > 0 {
+            return not_yet(
+                "output.budget_every",
+                self.output.budget_every.to_string(),
+                "the momentum budget",
+            );
+        }
+        if self.output.forces_every > 0 {
+            return not_yet(
+                "output.forces_every",
+                self.output.forces_every.to_string(),
+                "the force log",
             );
         }
         Ok(())
@@ -1202,7 +1317,7 @@ impl Case {
             }
         }
         if let Some(p) = &self.particles {
-            p.validate()?;
+            p.validate(if self.is_3d() { 3 } else { 2 })?;
             // One-way coupling freezes the initial flow field (model::engine_init):
             // a fluid at rest leaves nothing to carry the particles.
             if p.coupling == Coupling::OneWay && nm.initial == Initial::Rest {
@@ -1233,7 +1348,9 @@ impl Case {
 }
 
 impl ParticlesSpec {
-    fn validate(&self) -> Result<(), CaseError> {
+    /// `dims`: the lattice's (2, or 3 with `physical.depth`), the components
+    /// of a placed particle's centre and velocity.
+    fn validate(&self, dims: usize) -> Result<(), CaseError> {
         positive("particles.diameter", self.diameter)?;
         at_most("particles.density", self.density, MAX_DENSITY, "kg/m^3")?;
         if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
@@ -1432,13 +1549,46 @@ impl ParticlesSpec {
                     "must be \"free\", \"fixed\", \"prescribed\" or \"rotating\"",
                 ));
             }
+            let what = if dims == 3 {
+                "[x, y, z] on the 3D lattice"
+            } else {
+                "[x, y] on the 2D lattice (3 with physical.depth)"
+            };
+            if pp.x.len() != dims {
+                return Err(invalid(
+                    &format!("particles.placed[{k}].x"),
+                    format!("{:?}", pp.x),
+                    format!("must have {dims} components (m): {what}"),
+                ));
+            }
+            if !(pp.v.is_empty() || pp.v.len() == dims) {
+                return Err(invalid(
+                    &format!("particles.placed[{k}].v"),
+                    format!("{:?}", pp.v),
+                    format!("must have {dims} components (m/s), as x: {what}"),
+                ));
+            }
+            if dims == 2 && matches!(pp.omega, AngularVelocity::Vector(_)) {
+                return Err(invalid(
+                    &format!("particles.placed[{k}].omega"),
+                    format!("{:?}", pp.omega.vector()),
+                    "is a number (rad/s, about z) on the 2D lattice; a vector needs physical.depth",
+                ));
+            }
             for (c, &x) in pp.x.iter().enumerate() {
                 finite(&format!("particles.placed[{k}].x[{c}]"), x)?;
             }
             for (c, &v) in pp.v.iter().enumerate() {
                 finite(&format!("particles.placed[{k}].v[{c}]"), v)?;
             }
-            finite(&format!("particles.placed[{k}].omega"), pp.omega)?;
+            match pp.omega {
+                AngularVelocity::About(w) => finite(&format!("particles.placed[{k}].omega"), w)?,
+                AngularVelocity::Vector(v) => {
+                    for (c, &w) in v.iter().enumerate() {
+                        finite(&format!("particles.placed[{k}].omega[{c}]"), w)?;
+                    }
+                }
+            }
         }
         Ok(())
     }

@@ -27,7 +27,7 @@ pub struct EngineInit {
 /// Spheres on the 3D lattice and how they are coupled, in lattice units: the
 /// 3D twin of [`ParticleInit`] (two- and four-way coupling; the one-way drag
 /// of spheres is `particles::drag`'s, not yet an engine stage).
-#[derive(Clone)]
+#[derive(Debug, Clone)]
 pub struct SphereInit {
     pub spheres: Spheres,
     pub coupling: Coupling,

@@ -555,20 +555,9 @@ fn drawn_centres(
     }
 }
 
-/// Particles of a case, in lattice units, with velocities a fraction of the local
-/// fluid velocity. `vel` is the fluid velocity they are inserted into.
-/// Without `vel` (`check`, before anything large is allocated) the particles
-/// start at rest; everything else, the validation included, is the same.
-pub fn particles(
-    case: &Case,
-    u: &Units,
-    vel: Option<&[f64]>,
-) -> Result<Option<ParticleInit>, CaseError> {
-    let Some(spec) = &case.particles else {
-        return Ok(None);
-    };
-    let (nx, ny) = (u.nx, u.ny);
-    let r = 0.5 * spec.diameter / u.dx;
+/// Refuses a particle size PSC cannot resolve (a radius below 1 cell) and
+/// warns below 2 cells.
+fn resolved(spec: &crate::case::ParticlesSpec, u: &Units) -> Result<(), CaseError> {
     let mut sizes: Vec<(String, f64)> = vec![("particles.diameter".into(), spec.diameter)];
     for (k, c) in spec.classes.iter().enumerate() {
         sizes.push((format!("particles.classes[{k}].diameter"), c.diameter));
@@ -598,6 +587,24 @@ pub fn particles(
             );
         }
     }
+    Ok(())
+}
+
+/// Particles of a case, in lattice units, with velocities a fraction of the local
+/// fluid velocity. `vel` is the fluid velocity they are inserted into.
+/// Without `vel` (`check`, before anything large is allocated) the particles
+/// start at rest; everything else, the validation included, is the same.
+pub fn particles(
+    case: &Case,
+    u: &Units,
+    vel: Option<&[f64]>,
+) -> Result<Option<ParticleInit>, CaseError> {
+    let Some(spec) = case.particles.as_ref().filter(|_| !case.is_3d()) else {
+        return Ok(None);
+    };
+    let (nx, ny) = (u.nx, u.ny);
+    let r = 0.5 * spec.diameter / u.dx;
+    resolved(spec, u)?;
     if (!spec.classes.is_empty() || spec.size_distribution.is_some())
         && spec.count.is_none()
         && spec.volume_fraction.is_none()
@@ -663,8 +670,8 @@ pub fn particles(
                 "x must lie in [0, length)",
             ));
         }
-        let v = [u.velocity_lb(pp.v[0]), u.velocity_lb(pp.v[1])];
-        let omega = pp.omega * u.dt;
+        let v = [u.velocity_lb(pp.v_at(0)), u.velocity_lb(pp.v_at(1))];
+        let omega = pp.omega.z() * u.dt;
         let motion = match pp.motion.as_str() {
             "fixed" => Motion::Fixed,
             "prescribed" => Motion::Prescribed { v, omega },
@@ -730,7 +737,7 @@ pub fn particles(
             && spec
                 .placed
                 .get(k.wrapping_sub(count))
-                .is_none_or(|pp| pp.v == [0.0; 2])
+                .is_none_or(|pp| pp.v.iter().all(|v| *v == 0.0))
         {
             let mut uf = [0.0; 2];
             drag::interpolate(vel, 2, nx, ny, periodic_x, p.x[k][0], p.x[k][1], &mut uf);
@@ -745,7 +752,13 @@ pub fn particles(
         (_, Some(k)) => k,
         _ => 0.1,
     };
-    contact_resolved(spec, &p, k, spec.coupling == Coupling::FourWay)?;
+    contact_resolved(
+        spec,
+        (0..p.len()).map(|i| p.mass(i)),
+        3.0,
+        k,
+        spec.coupling == Coupling::FourWay,
+    )?;
     let dem = DemParams {
         stiffness: k,
         restitution: spec.restitution,
@@ -780,6 +793,250 @@ pub fn particles(
         frozen_rho: None,
         dem_history: vec![],
     }))
+}
+
+/// Spheres of a case on the 3D lattice (`physical.depth`), in lattice units:
+/// the 3D twin of [`particles`]. The drawn ones by random sequential addition
+/// (`particles.placement` is the 2D lattice's) in `region_x` x `region_y` x
+/// the depth, `wall_margin` from the walls of y and, when closed, z; their
+/// velocity `velocity_fraction` of the fluid's at their centre (`vel`, 3 a
+/// cell; at rest without it). The solid fraction by the tangent plane, or
+/// `particles.fraction_method = "supersample"`.
+pub fn spheres(
+    case: &Case,
+    u: &Units,
+    vel: Option<&[f64]>,
+) -> Result<Option<crate::engine::SphereInit>, CaseError> {
+    use crate::particles::dem3::{Dem3Params, Motion3, Spheres};
+    use crate::particles::sphere::SphereFractionMethod;
+    use std::f64::consts::PI;
+    let Some(spec) = case.particles.as_ref().filter(|_| case.is_3d()) else {
+        return Ok(None);
+    };
+    resolved(spec, u)?;
+    let n = [u.nx as f64, u.ny as f64, u.nz as f64];
+    let walls_z = case.numerical.boundary_z == BoundaryZ::Walls;
+    let closed = [
+        false,
+        case.numerical.boundary_y == BoundaryY::Walls,
+        walls_z,
+    ];
+    let r = 0.5 * spec.diameter / u.dx;
+    let density = spec.density / case.physical.density;
+    let width = u.ny as f64 * u.dx;
+    let rx = spec.region_x.unwrap_or([0.0, case.physical.length]);
+    let ry = spec.region_y.unwrap_or([0.0, width]);
+    if !(rx[0] >= 0.0 && rx[1] <= case.physical.length && rx[0] < rx[1]) {
+        return Err(invalid(
+            "particles.region_x",
+            format!("{rx:?}"),
+            format!(
+                "must satisfy 0 <= x0 < x1 <= physical.length = {}",
+                num(case.physical.length)
+            ),
+        ));
+    }
+    if !(ry[0] >= 0.0 && ry[1] <= width && ry[0] < ry[1]) {
+        return Err(invalid(
+            "particles.region_y",
+            format!("{ry:?}"),
+            format!(
+                "must satisfy 0 <= y0 < y1 <= the channel's width {}",
+                num(width)
+            ),
+        ));
+    }
+    let margin = spec.wall_margin.map_or(0.5, |m| m / u.dx);
+    let lo = [rx[0] / u.dx, ry[0] / u.dx, 0.0];
+    let hi = [rx[1] / u.dx, ry[1] / u.dx, n[2]];
+    let lo: [f64; 3] = std::array::from_fn(|a| if closed[a] { lo[a].max(margin) } else { lo[a] });
+    let hi: [f64; 3] = std::array::from_fn(|a| {
+        if closed[a] {
+            hi[a].min(n[a] - margin)
+        } else {
+            hi[a]
+        }
+    });
+    let volume = (hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
+    let ball = 4.0 / 3.0 * PI * r.powi(3);
+    let count = match (spec.count, spec.volume_fraction) {
+        (Some(c), _) => c,
+        (_, Some(phi)) => (phi * volume / ball).round() as usize,
+        _ => 0,
+    };
+    let (key, value) = match spec.count {
+        Some(c) => ("particles.count", c.to_string()),
+        None => (
+            "particles.volume_fraction",
+            num(spec.volume_fraction.unwrap_or(0.0)),
+        ),
+    };
+    if count > 0 && (0..3).any(|a| hi[a] - lo[a] < 2.0 * r) {
+        return Err(invalid(
+            key,
+            value,
+            format!(
+                "the region is {:.2} x {:.2} x {:.2} cells (after particles.wall_margin), narrower than a sphere ({:.2} cells)",
+                hi[0] - lo[0],
+                hi[1] - lo[1],
+                hi[2] - lo[2],
+                2.0 * r
+            ),
+        ));
+    }
+    let periodic_x = rx[0] <= 0.0 && rx[1] >= case.physical.length;
+    let reg = seed::Region3 {
+        lo,
+        hi,
+        gap: spec.gap.map_or(0.0, |g| g / u.dx),
+        periodic: [periodic_x, false, !walls_z],
+    };
+    let radii = vec![r; count];
+    let centres = seed::random_sequential3(&radii, reg, spec.seed).map_err(|(placed, attempts)| {
+        invalid(
+            key,
+            value.clone(),
+            format!(
+                "random sequential addition placed {placed} of {count} spheres (volume fraction {:.3} of the region, \
+                 target {:.3}) in {attempts} attempts: random packings of equal spheres jam near {} \
+                 (Cooper 1988), less with a gap or a margin; lower the fraction",
+                placed as f64 * ball / volume,
+                count as f64 * ball / volume,
+                seed::RSA_JAMMING_3D
+            ),
+        )
+    })?;
+    let mut s = Spheres::default();
+    for c in centres {
+        s.push(c, [0.0; 3], r, density, Motion3::Free);
+    }
+    for (k, pp) in spec.placed.iter().enumerate() {
+        let rk = 0.5 * pp.diameter.unwrap_or(spec.diameter) / u.dx;
+        let dk = pp.density.map_or(density, |d| d / case.physical.density);
+        let x: [f64; 3] = std::array::from_fn(|a| pp.x[a] / u.dx);
+        let inside = (0..3).all(|a| {
+            if closed[a] {
+                x[a] - rk >= 0.0 && x[a] + rk <= n[a]
+            } else {
+                x[a] >= 0.0 && x[a] < n[a]
+            }
+        });
+        if !inside {
+            return Err(invalid(
+                &format!("particles.placed[{k}].x"),
+                format!("{:?}", pp.x),
+                format!(
+                    "the sphere (radius {} m) must lie inside the box: its centre in [0, length) along the periodic axes, \
+                     at least a radius from the walls",
+                    num(rk * u.dx)
+                ),
+            ));
+        }
+        let v: [f64; 3] = std::array::from_fn(|a| u.velocity_lb(pp.v_at(a)));
+        let omega = pp.omega.vector().map(|w| w * u.dt);
+        let motion = match pp.motion.as_str() {
+            "fixed" => Motion3::Fixed,
+            "prescribed" => Motion3::Prescribed { v, omega },
+            "rotating" => Motion3::Rotating,
+            _ => Motion3::Free,
+        };
+        let v = if motion == Motion3::Rotating {
+            [0.0; 3]
+        } else {
+            v
+        };
+        s.push(x, v, rk, dk, motion);
+        let last = s.len() - 1;
+        s.omega[last] = omega;
+    }
+    let d = crate::engine::sphere_domain(&lbm_params(case, u));
+    for i in count..s.len() {
+        for j in 0..i {
+            let m = d.separation(s.x[j], s.x[i]);
+            if (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt() < s.radius[i] + s.radius[j] {
+                return Err(invalid(
+                    "particles.placed",
+                    format!(
+                        "spheres {j} and {i} at {:?} and {:?} (lattice units)",
+                        s.x[j], s.x[i]
+                    ),
+                    "must not overlap at insertion",
+                ));
+            }
+        }
+    }
+    // the drawn spheres and the placed ones given no velocity move with the fluid
+    if let Some(vel) = vel {
+        for k in 0..s.len() {
+            let given = k >= count && spec.placed[k - count].v.iter().any(|v| *v != 0.0);
+            if s.motion[k] == Motion3::Free && !given {
+                let uf = interpolate3(vel, [u.nx, u.ny, u.nz], s.x[k]);
+                s.v[k] = uf.map(|c| spec.velocity_fraction * c);
+            }
+        }
+    }
+    let k = match (spec.stiffness, spec.stiffness_lattice) {
+        (Some(k), _) => u.stiffness3_lb(k),
+        (_, Some(k)) => k,
+        _ => 0.1,
+    };
+    contact_resolved(
+        spec,
+        (0..s.len()).map(|i| s.mass(i)),
+        3.5,
+        k,
+        spec.coupling == Coupling::FourWay,
+    )?;
+    let g = case.physical.gravity;
+    Ok(Some(crate::engine::SphereInit {
+        spheres: s,
+        coupling: spec.coupling,
+        method: match spec.fraction_method {
+            FractionMethod::Supersample => SphereFractionMethod::Supersample { n: spec.subsamples },
+            _ => SphereFractionMethod::Plane,
+        },
+        dem: Dem3Params {
+            stiffness: k,
+            restitution: spec.restitution,
+            tangential_stiffness: spec.tangential_ratio * k,
+            friction: spec.friction,
+            wall_velocity: case.physical.wall_velocity.map(|w| u.velocity_lb(w)),
+            gravity: [u.acceleration_lb(g[0]), u.acceleration_lb(g[1]), 0.0],
+            buoyancy: spec.buoyancy,
+            skin: spec.skin * 2.0 * r,
+            substeps: spec.substeps,
+        },
+        dem_history: vec![],
+    }))
+}
+
+/// A cell-centred field of 3 components a cell (interleaved) at `x` (lattice
+/// units), trilinear between the centres, clamped to the outermost ones.
+fn interpolate3(vel: &[f64], dims: [usize; 3], x: [f64; 3]) -> [f64; 3] {
+    let idx = |c: [usize; 3]| (c[2] * dims[1] + c[1]) * dims[0] + c[0];
+    let mut lo = [0usize; 3];
+    let mut t = [0.0; 3];
+    for a in 0..3 {
+        let s = (x[a] - 0.5).clamp(0.0, (dims[a] - 1) as f64);
+        lo[a] = (s.floor() as usize).min(dims[a].saturating_sub(2));
+        t[a] = if dims[a] > 1 { s - lo[a] as f64 } else { 0.0 };
+    }
+    let mut out = [0.0; 3];
+    for corner in 0..8 {
+        let mut c = lo;
+        let mut w = 1.0;
+        for a in 0..3 {
+            let up = corner >> a & 1 == 1;
+            if up {
+                c[a] = (c[a] + 1).min(dims[a] - 1);
+            }
+            w *= if up { t[a] } else { 1.0 - t[a] };
+        }
+        for (k, o) in out.iter_mut().enumerate() {
+            *o += w * vel[3 * idx(c) + k];
+        }
+    }
+    out
 }
 
 /// The vorticity du_y/dx - du_x/dy of a cell-centred velocity field (`vel`, 2
@@ -821,19 +1078,21 @@ pub const MIN_CONTACT_SUBSTEPS: f64 = 5.0;
 
 /// Refuses a spring too stiff for the DEM sub-step: the shortest contact, of
 /// the lightest particle with a wall or (four-way) with its like (m_eff = m/2),
-/// normal or tangential (a disk's tangential spring acts on 3 k_t / m), must
-/// last `MIN_CONTACT_SUBSTEPS` sub-steps of 1 / `particles.substeps`.
+/// normal or tangential (a disk's tangential spring acts on 3 k_t / m, a
+/// sphere's on 7/2 k_t / m: `rolling`), must last `MIN_CONTACT_SUBSTEPS`
+/// sub-steps of 1 / `particles.substeps`.
 fn contact_resolved(
     spec: &crate::case::ParticlesSpec,
-    p: &Particles,
+    masses: impl Iterator<Item = f64>,
+    rolling: f64,
     k: f64,
     pairs: bool,
 ) -> Result<(), CaseError> {
-    let Some(m) = (0..p.len()).map(|i| p.mass(i)).reduce(f64::min) else {
+    let Some(m) = masses.reduce(f64::min) else {
         return Ok(());
     };
     let m_eff = if pairs { 0.5 * m } else { m };
-    let k_eff = k.max(3.0 * spec.tangential_ratio * k);
+    let k_eff = k.max(rolling * spec.tangential_ratio * k);
     let substeps = std::f64::consts::PI * (m_eff / k_eff).sqrt() * f64::from(spec.substeps);
     if substeps >= MIN_CONTACT_SUBSTEPS {
         return Ok(());
@@ -860,6 +1119,7 @@ pub fn engine_init(case: &Case, u: &Units) -> Result<EngineInit> {
     let p = lbm_params(case, u);
     let (rho, vel) = initial_fields(case, u, &p)?;
     let mut parts = particles(case, u, Some(&vel))?;
+    let spheres = spheres(case, u, Some(&vel))?;
     if let Some(pi) = parts.as_mut() {
         if pi.model.coupling == Coupling::OneWay {
             pi.frozen_u = Some(vel.clone());
@@ -867,7 +1127,7 @@ pub fn engine_init(case: &Case, u: &Units) -> Result<EngineInit> {
         }
     }
     Ok(EngineInit {
-        spheres: None,
+        spheres,
         f: equilibrium(&p, &rho, &vel),
         params: p,
         particles: parts,

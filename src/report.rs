@@ -30,6 +30,9 @@ struct ParticleNumbers {
 fn particle_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
     let (u, c) = (&prep.units, &prep.case);
     let p = c.particles.as_ref()?;
+    if c.is_3d() {
+        return sphere_numbers(prep);
+    }
     // (radius in cells, density / fluid density) of every particle, the drawn first
     let mut sizes = crate::model::drawn_sizes(p, c, u).unwrap_or_default();
     let drawn = sizes.len();
@@ -54,6 +57,37 @@ fn particle_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
         mass_loading: sizes.iter().map(|s| s.1 * disk(s.0)).sum::<f64>() / area,
         d_range,
         drawn: (drawn, drawn_area / crate::model::region_area(p, c, u)),
+        tau_p: p.density * p.diameter * p.diameter / (18.0 * mu),
+    })
+}
+
+/// [`particle_numbers`] of spheres (the 3D lattice): fractions of the volume.
+fn sphere_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
+    let (u, c) = (&prep.units, &prep.case);
+    let p = c.particles.as_ref()?;
+    let s = crate::model::spheres(c, u, None).ok().flatten()?.spheres;
+    let ball = |r: f64| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+    let volume = (u.nx * u.ny * u.nz) as f64;
+    let drawn = s.len() - p.placed.len();
+    let region = p.region_x.unwrap_or([0.0, c.physical.length]);
+    let region_y = p.region_y.unwrap_or([0.0, u.ny as f64 * u.dx]);
+    let region_volume =
+        (region[1] - region[0]) * (region_y[1] - region_y[0]) / (u.dx * u.dx) * u.nz as f64;
+    let mu = c.physical.density * u.nu;
+    let d_range = s.radius.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| {
+        (a.min(2.0 * r), b.max(2.0 * r))
+    });
+    Some(ParticleNumbers {
+        count: s.len(),
+        d: p.diameter / u.dx,
+        phi: s.radius.iter().map(|&r| ball(r)).sum::<f64>() / volume,
+        ratio: p.density / c.physical.density,
+        mass_loading: (0..s.len()).map(|k| s.mass(k)).sum::<f64>() / volume,
+        d_range,
+        drawn: (
+            drawn,
+            s.radius[..drawn].iter().map(|&r| ball(r)).sum::<f64>() / region_volume,
+        ),
         tau_p: p.density * p.diameter * p.diameter / (18.0 * mu),
     })
 }
@@ -296,7 +330,8 @@ pub fn check_table(prep: &Prepared) -> String {
         );
         let _ = writeln!(
             s,
-            "  loading        area fraction {:.1} ppm ({phi:.3e}), mass loading {:.4} (particle / fluid mass)",
+            "  loading        {} fraction {:.1} ppm ({phi:.3e}), mass loading {:.4} (particle / fluid mass)",
+            if c.is_3d() { "volume" } else { "area" },
             phi * 1e6,
             mass_loading
         );
@@ -305,8 +340,9 @@ pub fn check_table(prep: &Prepared) -> String {
             let ry = p.region_y.unwrap_or([0.0, width]);
             let _ = writeln!(
                 s,
-                "  placement      {drawn} drawn by {} in x [{:.4}, {:.4}] mm, y [{:.4}, {:.4}] mm: area fraction {achieved:.4} of that region{}",
+                "  placement      {drawn} drawn by {} in x [{:.4}, {:.4}] mm, y [{:.4}, {:.4}] mm: {} fraction {achieved:.4} of that region{}",
                 match p.placement {
+                    _ if c.is_3d() => "random sequential addition",
                     crate::case::Placement::Lattice => "a jittered lattice",
                     crate::case::Placement::Random => "random sequential addition",
                 },
@@ -314,6 +350,7 @@ pub fn check_table(prep: &Prepared) -> String {
                 rx[1] * 1e3,
                 ry[0] * 1e3,
                 ry[1] * 1e3,
+                if c.is_3d() { "volume" } else { "area" },
                 p.volume_fraction.map_or(String::new(), |t| format!(" (target {t})"))
             );
         }

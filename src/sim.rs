@@ -155,7 +155,9 @@ impl Prepared {
     pub fn preflight(&self, backend: Backend, restart: bool) -> Result<Preflight> {
         use crate::resources::{self, EngineKind, Footprint};
         let parts = crate::model::particles(&self.case, &self.units, None)?;
-        let np = parts.as_ref().map_or(0, |p| p.particles.len());
+        let spheres = crate::model::spheres(&self.case, &self.units, None)?;
+        let np = parts.as_ref().map_or(0, |p| p.particles.len())
+            + spheres.as_ref().map_or(0, |s| s.spheres.len());
         let coupling = self.case.particles.as_ref().map(|s| s.coupling);
         let u = &self.units;
         let cells = (u.nx as u64)
@@ -224,7 +226,11 @@ pub fn start_checked(
         Err(e) => vec![format!("the checkpoint's case does not parse here ({e})")],
     };
     let ck_np = ck.particle_count();
-    let np = init.particles.as_ref().map(|p| p.particles.len());
+    let np = match (&init.particles, &init.spheres) {
+        (Some(p), _) => Some(p.particles.len()),
+        (_, Some(s)) => Some(s.spheres.len()),
+        _ => None,
+    };
     match (ck_np, np) {
         (Some(a), None) => differs.push(format!(
             "the checkpoint holds {a} particles, the case has none (they would be dropped)"
@@ -263,6 +269,9 @@ pub fn start_checked(
     }
     if let Some(pi) = init.particles.as_mut() {
         ck.restore_particles(pi)?;
+    }
+    if let Some(si) = init.spheres.as_mut() {
+        ck.restore_spheres(si)?;
     }
     init.f = ck.f;
     Ok((init, ck.step, Some(ck.precision)))
@@ -426,6 +435,30 @@ pub fn run(
             }
         }
         if particles_on && (step % check_every == 0 || output_now) {
+            if let Some(s) = engine.spheres()? {
+                if let Some(bad) =
+                    first_bad_sphere(&s, &crate::engine::sphere_domain(engine.params()))
+                {
+                    save_logs(&mut probes, budget.as_mut(), forces.as_mut(), u)?;
+                    bail!(
+                        "particles unstable at step {step}: sphere {bad} {} (x = ({:e}, {:e}, {:e}) m, v = ({:e}, {:e}, {:e}) m/s); \
+                         raise particles.stiffness(_lattice) or particles.substeps, or check the forces (physical.gravity, densities). \
+                         Output up to the last good frame is kept in {}.",
+                        if s.x[bad].iter().chain(&s.v[bad]).all(|v| v.is_finite()) {
+                            "left the box through a wall"
+                        } else {
+                            "is no longer finite"
+                        },
+                        u.length(s.x[bad][0]),
+                        u.length(s.x[bad][1]),
+                        u.length(s.x[bad][2]),
+                        u.velocity(s.v[bad][0]),
+                        u.velocity(s.v[bad][1]),
+                        u.velocity(s.v[bad][2]),
+                        prep.out_dir.display()
+                    );
+                }
+            }
             if let Some(pc) = &particle_check {
                 if let Some(p) = engine.particles()? {
                     if let Some(bad) = crate::particles::check::first_bad(
@@ -557,6 +590,22 @@ fn save_logs(
     forces.map_or(Ok(()), |f| f.save(u))
 }
 
+/// The first sphere that is not finite or whose centre left the box along a
+/// closed axis (the DEM walls failed).
+fn first_bad_sphere(
+    s: &crate::particles::dem3::Spheres,
+    d: &crate::particles::dem3::Domain3,
+) -> Option<usize> {
+    (0..s.len()).find(|&k| {
+        let finite = s.x[k]
+            .iter()
+            .chain(&s.v[k])
+            .chain(&s.omega[k])
+            .all(|v| v.is_finite());
+        !finite || (0..3).any(|a| !d.periodic[a] && !(0.0..=d.n[a]).contains(&s.x[k][a]))
+    })
+}
+
 /// What the particle check needs of the case.
 struct ParticleCheck {
     domain: crate::particles::dem::Domain,
@@ -676,9 +725,10 @@ fn write_checkpoint(
     frozen: Option<&(Vec<f64>, Vec<f64>)>,
 ) -> Result<()> {
     let p = *engine.params();
-    let particles = match engine.particles()? {
-        Some(p) => output::checkpoint_particles(&p, engine.dem_history()?, frozen),
-        None => Vec::new(),
+    let particles = match (engine.particles()?, engine.spheres()?) {
+        (Some(p), _) => output::checkpoint_particles(&p, engine.dem_history()?, frozen),
+        (_, Some(s)) => output::checkpoint_spheres(&s, engine.dem_history()?),
+        _ => Vec::new(),
     };
     let desc = engine.describe();
     output::write_checkpoint(

@@ -272,6 +272,12 @@ impl Units {
     pub fn acceleration_lb(&self, a: f64) -> f64 {
         a * self.dt * self.dt / self.dx
     }
+    /// Spring constant on the 3D lattice: N/m -> lattice (force per overlap:
+    /// the force unit rho dx^4/dt^2 over the length unit dx).
+    pub fn stiffness3_lb(&self, k: f64) -> f64 {
+        k / (self.rho * self.dx.powi(3) / (self.dt * self.dt))
+    }
+
     /// Spring constant per unit depth: N/m^2 -> lattice (force per unit depth per
     /// length: the force unit rho dx^3/dt^2 over the length unit dx).
     pub fn stiffness_lb(&self, k: f64) -> f64 {

@@ -130,7 +130,7 @@ fn case_of(s: &Setup) -> Case {
     let l = s.l as f64 * dx;
     spec.fraction_method = s.method;
     spec.psc_weight = s.weight;
-    spec.placed[0].x = [
+    spec.placed[0].x = vec![
         (0.5 * s.l as f64 + s.offset[0]) * dx,
         (0.5 * s.l as f64 + s.offset[1]) * dx,
     ];

@@ -38,7 +38,7 @@ fn spin_ratio(h: usize, l: usize, r: f64) -> (f64, f64) {
     case.numerical.cells_across = h;
     let spec = case.particles.as_mut().unwrap();
     spec.diameter = 2.0 * r * dx;
-    spec.placed[0].x = [0.5 * l as f64 * dx, 0.5 * h as f64 * dx];
+    spec.placed[0].x = vec![0.5 * l as f64 * dx, 0.5 * h as f64 * dx];
     let mut sim = Sim::new(case);
     let p = sim.params();
     let gamma = (p.u_wall_top - p.u_wall_bottom) / h as f64;

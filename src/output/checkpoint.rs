@@ -11,8 +11,9 @@ use super::atomic::write_h5_atomic;
 use super::h5::{
     get_attr, get_f64_dataset, get_str_attr, put_attr, put_dataset, put_str_attr, to_varlen,
 };
-use crate::engine::ParticleInit;
+use crate::engine::{ParticleInit, SphereInit};
 use crate::particles::dem::{Motion, Particles};
+use crate::particles::dem3::{Motion3, Spheres};
 
 const CHECKPOINT_FORMAT: &str = "psc-lbm-checkpoint";
 
@@ -48,7 +49,19 @@ impl Checkpoint {
         self.particles
             .iter()
             .find(|(n, _)| n == "x")
-            .map(|(_, x)| x.len() / 2)
+            .map(|(_, x)| x.len() / if self.nz > 1 { 3 } else { 2 })
+    }
+
+    /// Its sphere arrays (the 3D lattice) into `si`: the state and the DEM's
+    /// tangential history.
+    pub(crate) fn restore_spheres(&self, si: &mut SphereInit) -> Result<()> {
+        if !self.particles.is_empty() {
+            si.spheres = spheres_from_arrays(&self.particles)?;
+        }
+        if let Some((_, h)) = self.particles.iter().find(|(n, _)| n == "dem_history") {
+            si.dem_history = h.clone();
+        }
+        Ok(())
     }
 
     /// Its particle arrays into `pi`: the particle state (when it holds one), the
@@ -278,6 +291,68 @@ pub(crate) fn checkpoint_particles(
         particles.push(("frozen_u".into(), u.clone()));
     }
     particles
+}
+
+/// The sphere arrays of a checkpoint: the state (3 values a vector), the
+/// motions (7 a sphere: code, prescribed v and omega) and the DEM's history.
+pub(crate) fn checkpoint_spheres(s: &Spheres, dem_history: Vec<f64>) -> Vec<(String, Vec<f64>)> {
+    let flat3 = |v: &[[f64; 3]]| v.iter().flatten().copied().collect::<Vec<f64>>();
+    let motion: Vec<f64> = s
+        .motion
+        .iter()
+        .flat_map(|m| {
+            let (code, v, w) = match *m {
+                Motion3::Free => (crate::params::MOTION_FREE, [0.0; 3], [0.0; 3]),
+                Motion3::Fixed => (crate::params::MOTION_FIXED, [0.0; 3], [0.0; 3]),
+                Motion3::Rotating => (crate::params::MOTION_ROTATING, [0.0; 3], [0.0; 3]),
+                Motion3::Prescribed { v, omega } => (crate::params::MOTION_PRESCRIBED, v, omega),
+            };
+            [f64::from(code), v[0], v[1], v[2], w[0], w[1], w[2]]
+        })
+        .collect();
+    vec![
+        ("x".into(), flat3(&s.x)),
+        ("v".into(), flat3(&s.v)),
+        ("omega".into(), flat3(&s.omega)),
+        ("radius".into(), s.radius.clone()),
+        ("density".into(), s.density.clone()),
+        ("force".into(), flat3(&s.force)),
+        ("torque".into(), flat3(&s.torque)),
+        ("motion".into(), motion),
+        ("dem_history".into(), dem_history),
+    ]
+}
+
+fn spheres_from_arrays(a: &[(String, Vec<f64>)]) -> Result<Spheres> {
+    let get = |k: &str| {
+        a.iter()
+            .find(|(n, _)| n == k)
+            .map(|(_, v)| v.clone())
+            .with_context(|| format!("checkpoint lacks particles/{k}"))
+    };
+    let vec3 = |v: Vec<f64>| v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<_>>();
+    let motion = get("motion")?
+        .chunks(7)
+        .map(|c| match c[0] as i32 {
+            crate::params::MOTION_FIXED => Motion3::Fixed,
+            crate::params::MOTION_ROTATING => Motion3::Rotating,
+            crate::params::MOTION_PRESCRIBED => Motion3::Prescribed {
+                v: [c[1], c[2], c[3]],
+                omega: [c[4], c[5], c[6]],
+            },
+            _ => Motion3::Free,
+        })
+        .collect();
+    Ok(Spheres {
+        x: vec3(get("x")?),
+        v: vec3(get("v")?),
+        omega: vec3(get("omega")?),
+        radius: get("radius")?,
+        density: get("density")?,
+        force: vec3(get("force")?),
+        torque: vec3(get("torque")?),
+        motion,
+    })
 }
 
 /// Flattens the particle state for a checkpoint.

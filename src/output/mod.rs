@@ -57,7 +57,7 @@ mod testing;
 mod xdmf;
 
 pub use atomic::write_atomic;
-pub(crate) use checkpoint::checkpoint_particles;
+pub(crate) use checkpoint::{checkpoint_particles, checkpoint_spheres};
 pub use checkpoint::{read_checkpoint, write_checkpoint, Checkpoint};
 pub use frames::{read_fields, read_fields3, FieldsRead, FrameOptions, FRAME_FIELDS};
 

@@ -112,7 +112,7 @@ pub fn body_force_adds_exactly_f_per_cell_to_fluid_plus_particles(backend: Backe
     let spec = case.particles.as_mut().unwrap();
     spec.coupling = psc_lbm::case::Coupling::TwoWay;
     spec.placed.truncate(2);
-    spec.placed[1].x = [0.065, 0.040]; // 23 cells from disk 0: no shared cell
+    spec.placed[1].x = vec![0.065, 0.040]; // 23 cells from disk 0: no shared cell
     let force = [2.0e-5, -1.0e-5];
     let mut sim = Sim::on(backend, case, |init| {
         init.params.force_x = force[0];
