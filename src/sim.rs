@@ -709,6 +709,7 @@ fn write_frame(
             force: &c.4,
             torque: &c.5,
         }),
+        spheres: None,
     })?;
     if !profiles_at.is_empty() {
         out.write_profiles(step, time, &vel, profiles_at)?;

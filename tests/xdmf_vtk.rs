@@ -1,11 +1,11 @@
 //! fields.xdmf as ParaView sees it: a run with particles (and a 3D run, whole
-//! and sliced) is read back with VTK's
+//! and sliced, and a 3D frame with spheres) is read back with VTK's
 //! own XDMF reader (vtkXdmfReader, PyPI `vtk`, installed by scripts/vtk-venv into
 //! target/vtk-venv; scripts/xdmf_read.py prints what it read). The fluid grid, its
 //! vectors and the particles must share the x-y plane: one grid point per lattice
 //! cell at its centre, bounds [dx/2, L - dx/2] x [dx/2, W - dx/2] x [0, 0],
 //! 3-component `u` with the values of the frame in the frame's cell order, and the
-//! particle centres at their (x, y, 0), inside the grid.
+//! particle centres at their (x, y, 0), inside the grid; spheres at their (x, y, z).
 //!
 //! Where VTK cannot be installed (no network, no wheel for this platform) the test
 //! is reported as ignored with the reason (tests/harness), unless
@@ -73,7 +73,6 @@ every = 100
 /// Runs `case` (CPU) into a fresh folder named after `name` and reads its
 /// fields.xdmf with VTK: (the folder, the output folder, what VTK read).
 fn run_and_read(name: &str, case: &str) -> (PathBuf, PathBuf, String) {
-    let py = vtk_python().expect("checked by main");
     let dir = std::env::temp_dir().join(format!("psc-lbm-xdmf-vtk-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -92,9 +91,16 @@ fn run_and_read(name: &str, case: &str) -> (PathBuf, PathBuf, String) {
         "{name}: {}",
         String::from_utf8_lossy(&run.stderr)
     );
+    let text = vtk_read(name, &out_dir.join("fields.xdmf"));
+    (dir, out_dir, text)
+}
+
+/// What VTK read of the XDMF file `xdmf` (scripts/xdmf_read.py's records).
+fn vtk_read(name: &str, xdmf: &Path) -> String {
+    let py = vtk_python().expect("checked by main");
     let read = Command::new(&py)
         .arg(root().join("scripts/xdmf_read.py"))
-        .arg(out_dir.join("fields.xdmf"))
+        .arg(xdmf)
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&read.stdout).to_string();
@@ -103,7 +109,7 @@ fn run_and_read(name: &str, case: &str) -> (PathBuf, PathBuf, String) {
         "{name}: xdmf_read.py failed:\n{text}\n{}",
         String::from_utf8_lossy(&read.stderr)
     );
-    (dir, out_dir, text)
+    text
 }
 
 fn xdmf_read_back() {
@@ -327,9 +333,108 @@ fn xdmf_3d_read_back() {
     }
 }
 
+/// Two spheres on a small 3D lattice (6 x 5 x 4 cells, dx = 0.1 mm), written
+/// through `Output` (cases do not run spheres yet): VTK reads the particle grid
+/// as two points at the spheres' (x, y, z), with `omega`, `torque`, `v` and
+/// `force` three-component vectors equal to the frame's.
+fn xdmf_spheres_read_back() {
+    use psc_lbm::output::{Frame, Grid, Output, SphereFrame};
+    let (nx, ny, nz, dx) = (6usize, 5usize, 4usize, 0.1e-3);
+    let grid = Grid::lattice(nx, ny, nz, dx);
+    let n = grid.points();
+    let rho = vec![1.2; n];
+    let u: Vec<f64> = (0..3 * n).map(|k| k as f64 * 1e-3).collect();
+    let flags = vec![0u8; n];
+    let x = [[0.15e-3, 0.25e-3, 0.35e-3], [0.45e-3, 0.3e-3, 0.12e-3]];
+    let v = [[0.1, 0.2, 0.3], [-0.1, -0.2, -0.3]];
+    let omega = [[1.0, -2.0, 3.0], [-4.0, 5.0, -6.0]];
+    let force = [[1e-9, 2e-9, 3e-9], [-1e-9, -2e-9, -3e-9]];
+    let torque = [[1e-15, -2e-15, 3e-15], [4e-15, 5e-15, -6e-15]];
+    let dir = std::env::temp_dir().join(format!("psc-lbm-xdmf-vtk-spheres-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut out = Output::create(&dir, grid, "title = \"spheres\"\n", &[]).unwrap();
+    out.write_frame(&Frame {
+        step: 10,
+        time: 1e-3,
+        rho: &rho,
+        u: &u,
+        flags: &flags,
+        solid_fraction: None,
+        particles: None,
+        spheres: Some(SphereFrame {
+            x: &x,
+            v: &v,
+            omega: &omega,
+            radius: &[0.05e-3, 0.04e-3],
+            density: &[1050.0, 2500.0],
+            force: &force,
+            torque: &torque,
+        }),
+    })
+    .unwrap();
+    let text = vtk_read("spheres", &dir.join("fields.xdmf"));
+    let recs: Vec<Vec<&str>> = text
+        .lines()
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    let num = |s: &str| -> f64 { s.parse().unwrap_or_else(|_| panic!("not a number: {s}")) };
+    let block = |b: &str| {
+        recs.iter()
+            .find(|r| r[0] == "block" && r[1] == b)
+            .unwrap_or_else(|| panic!("no block {b}:\n{text}"))
+    };
+    let parts = block("particles");
+    println!("  vtkXdmfReader: {}", parts.join(" "));
+    assert_eq!(
+        block("fluid")[3].parse::<usize>().unwrap(),
+        n,
+        "fluid points"
+    );
+    assert_eq!(parts[3].parse::<usize>().unwrap(), 2, "sphere points");
+    let points: Vec<&Vec<&str>> = recs
+        .iter()
+        .filter(|r| r[0] == "point" && r[1] == "particles")
+        .collect();
+    assert_eq!(points.len(), 2);
+    for p in points {
+        let i: usize = p[2].parse().unwrap();
+        for c in 0..3 {
+            assert!(
+                (num(p[3 + c]) - x[i][c]).abs() <= 1e-12 * dx,
+                "sphere {i}: {:?} vs {:?}",
+                &p[3..],
+                x[i]
+            );
+        }
+    }
+    for (name, want) in [
+        ("omega", omega),
+        ("torque", torque),
+        ("v", v),
+        ("force", force),
+    ] {
+        let a = recs
+            .iter()
+            .find(|r| r[0] == "array" && r[1] == "particles" && r[2] == "point" && r[3] == name)
+            .unwrap_or_else(|| panic!("no particle array {name}:\n{text}"));
+        assert_eq!((a[4], a[5]), ("3", "2"), "{name}: components, tuples");
+        let values: Vec<&Vec<&str>> = recs
+            .iter()
+            .filter(|r| r[0] == "value" && r[1] == "particles" && r[3] == name)
+            .collect();
+        assert_eq!(values.len(), 2, "{name} values");
+        for r in values {
+            let i: usize = r[4].parse().unwrap();
+            let got: Vec<f64> = r[5..].iter().map(|s| num(s)).collect();
+            assert_eq!(got, want[i], "{name} of sphere {i}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn main() {
     harness::run(
-        tests!["VTK" => [xdmf_read_back, xdmf_3d_read_back]],
+        tests!["VTK" => [xdmf_read_back, xdmf_3d_read_back, xdmf_spheres_read_back]],
         |_| vtk_python().err(),
         &[("VTK", "PSC_LBM_REQUIRE_VTK")],
     )

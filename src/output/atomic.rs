@@ -164,6 +164,7 @@ mod tests {
             flags: &fl.flags,
             solid_fraction: None,
             particles: None,
+            spheres: None,
         };
         let frame_path = out.write_frame(&frame).unwrap();
         let xdmf_before = fs::read(dir.join("fields.xdmf")).unwrap();

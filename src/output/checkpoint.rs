@@ -555,6 +555,7 @@ mod tests {
             flags: &fl.flags,
             solid_fraction: None,
             particles: None,
+            spheres: None,
         };
         let fields_path = out.write_frame(&frame).unwrap();
         let err = format!("{:#}", read_checkpoint(&fields_path).unwrap_err());

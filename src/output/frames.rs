@@ -82,6 +82,16 @@ fn units_of(name: &str) -> &'static str {
     }
 }
 
+/// Units of the datasets of the sphere group: those of [`units_of`], with force
+/// and torque whole, not per unit depth.
+fn sphere_units_of(name: &str) -> &'static str {
+    match name {
+        "force" | "force3" => "N",
+        "torque" => "N m",
+        _ => units_of(name),
+    }
+}
+
 /// The points of a frame kept by the options' stride and slice, owned.
 struct Reduced {
     rho: Vec<f64>,
@@ -193,8 +203,10 @@ impl Output {
             solid_fraction: frame.solid_fraction.is_some() && opts.has("solid_fraction"),
             particles: frame
                 .particles
-                .filter(|_| opts.has("particles"))
-                .map(|p| p.x.len()),
+                .map(|p| p.x.len())
+                .or(frame.spheres.map(|s| s.x.len()))
+                .filter(|_| opts.has("particles")),
+            spheres: frame.spheres.is_some() && opts.has("particles"),
         };
         self.frames.retain(|e| e.step < frame.step);
         self.frames.push(entry);
@@ -242,6 +254,26 @@ impl Output {
                 ensure!(
                     len == np,
                     "particles: {name} has {len} entries but x has {np}"
+                );
+            }
+        }
+        if let Some(s) = frame.spheres {
+            ensure!(
+                frame.particles.is_none(),
+                "the frame has both disks (particles) and spheres; it may hold one of them only"
+            );
+            let np = s.x.len();
+            for (name, len) in [
+                ("v", s.v.len()),
+                ("omega", s.omega.len()),
+                ("radius", s.radius.len()),
+                ("density", s.density.len()),
+                ("force", s.force.len()),
+                ("torque", s.torque.len()),
+            ] {
+                ensure!(
+                    len == np,
+                    "spheres: {name} has {len} entries but x has {np}"
                 );
             }
         }
@@ -384,6 +416,28 @@ fn write_frame_content(
             &[],
         )?;
     }
+    if let Some(s) = frame.spheres.filter(|_| opts.has("particles")) {
+        let np = s.x.len();
+        let g = h5.create_group("particles").context("group particles")?;
+        put_attr(&g, "dims", &3u64)?;
+        let vectors = [
+            ("x", s.x),
+            ("v", s.v),
+            ("omega", s.omega),
+            ("force", s.force),
+            ("torque", s.torque),
+            ("v3", s.v),
+            ("force3", s.force),
+        ];
+        for (name, data) in vectors {
+            let view = ArrayView::from_shape((np, 3), data.as_flattened())?;
+            put_field_with_units(&g, name, view, 0, &[], sphere_units_of(name))?;
+        }
+        for (name, data) in [("radius", s.radius), ("density", s.density)] {
+            let view = ArrayView::from_shape(np, data)?;
+            put_field_with_units(&g, name, view, 0, &[], sphere_units_of(name))?;
+        }
+    }
     Ok(())
 }
 
@@ -395,6 +449,18 @@ fn put_field<T: hdf5::H5Type, D: ndarray::Dimension>(
     level: u8,
     chunk: &[usize],
 ) -> Result<()> {
+    put_field_with_units(group, name, data, level, chunk, units_of(name))
+}
+
+/// [`put_field`] with the `units` given.
+fn put_field_with_units<T: hdf5::H5Type, D: ndarray::Dimension>(
+    group: &hdf5::Group,
+    name: &str,
+    data: ArrayView<T, D>,
+    level: u8,
+    chunk: &[usize],
+    units: &str,
+) -> Result<()> {
     let b = group.new_dataset_builder();
     let ds = if level > 0 && !data.is_empty() {
         b.chunk(chunk.to_vec())
@@ -405,7 +471,7 @@ fn put_field<T: hdf5::H5Type, D: ndarray::Dimension>(
         b.with_data(data).create(name)
     }
     .with_context(|| format!("dataset {name}"))?;
-    put_str_attr(&ds, "units", units_of(name))
+    put_str_attr(&ds, "units", units)
 }
 
 /// `[a, b]` pairs to a flat `[a, b, 0]` array, converted by `conv`.
@@ -483,7 +549,9 @@ pub fn read_fields3(path: &Path) -> Result<FieldsRead> {
 mod tests {
     use super::*;
     use crate::output::h5::get_str_attr;
-    use crate::output::testing::{attrs, fields, names_in, particles, pframe, scratch, CASE, GRID};
+    use crate::output::testing::{
+        attrs, fields, names_in, particles, pframe, scratch, sframe, spheres, CASE, GRID,
+    };
     use crate::output::xdmf::tests::check_xdmf;
     use std::fs;
 
@@ -508,6 +576,7 @@ mod tests {
             flags: &fl.flags,
             solid_fraction: Some(&fl.sf),
             particles: Some(pframe(&p)),
+            spheres: None,
         };
         let path = out.write_frame(&frame).unwrap();
         assert_eq!(path, dir.join("fields_000000007.h5"));
@@ -595,6 +664,7 @@ mod tests {
             flags: &fl.flags,
             solid_fraction: Some(&fl.sf),
             particles: Some(pframe(&p)),
+            spheres: None,
         };
         out.write_frame(&frame).unwrap();
         let h5 = crate::output::h5::open(dir.join("fields_000000001.h5")).unwrap();
@@ -681,6 +751,7 @@ mod tests {
             flags: &flags,
             solid_fraction: None,
             particles: None,
+            spheres: None,
         };
         let cell = |x: usize, y: usize, z: usize| (z * 3 + y) * 5 + x;
         type Case = (usize, Option<usize>, [usize; 3], [f64; 3], Vec<usize>);
@@ -773,6 +844,7 @@ mod tests {
             flags: &fl.flags,
             solid_fraction: None,
             particles: None,
+            spheres: None,
         };
         let err = format!("{:#}", out.write_frame(&frame).unwrap_err());
         assert!(
@@ -791,6 +863,132 @@ mod tests {
         assert!(names_in(&dir).is_empty());
     }
 
+    /// Spheres (the 3D lattice) go into the group `particles` marked `dims` = 3:
+    /// `[np, 3]` vectors in units of whole forces and torques, `v3` and `force3`
+    /// equal to `v` and `force`; the disks' group has no `dims`.
+    #[test]
+    fn sphere_frame_writes_vectors_with_units() {
+        let lattice = Grid::lattice(4, 3, 2, 1e-3);
+        let n = lattice.points();
+        let (rho, u, flags) = (vec![1000.0; n], vec![0.0; 3 * n], vec![0u8; n]);
+        let s = spheres(2);
+        let frame = Frame {
+            step: 3,
+            time: 0.25,
+            rho: &rho,
+            u: &u,
+            flags: &flags,
+            solid_fraction: None,
+            particles: None,
+            spheres: Some(sframe(&s)),
+        };
+        let dir = scratch("spheres");
+        let mut out = Output::create(&dir, lattice, CASE, &[]).unwrap();
+        let path = out.write_frame(&frame).unwrap();
+        let h5 = crate::output::h5::open(&path).unwrap();
+        let g = h5.group("particles").unwrap();
+        assert_eq!(get_attr::<u64>(&g, "dims").unwrap(), 3);
+        for (name, want, unit) in [
+            ("x", &s.x, "m"),
+            ("v", &s.v, "m/s"),
+            ("v3", &s.v, "m/s"),
+            ("omega", &s.omega, "rad/s"),
+            ("force", &s.force, "N"),
+            ("force3", &s.force, "N"),
+            ("torque", &s.torque, "N m"),
+        ] {
+            let want = (vec![2, 3], want.as_flattened().to_vec());
+            assert_eq!(read_f64(&g, name), want, "{name}");
+            let d = g.dataset(name).unwrap();
+            assert_eq!(get_str_attr(&d, "units").unwrap(), unit, "{name}");
+        }
+        for (name, want, unit) in [
+            ("radius", &s.radius, "m"),
+            ("density", &s.density, "kg/m^3"),
+        ] {
+            assert_eq!(read_f64(&g, name), (vec![2], want.clone()), "{name}");
+            let d = g.dataset(name).unwrap();
+            assert_eq!(get_str_attr(&d, "units").unwrap(), unit, "{name}");
+        }
+        let mut names = g.member_names().unwrap();
+        names.sort();
+        assert_eq!(
+            names,
+            ["density", "force", "force3", "omega", "radius", "torque", "v", "v3", "x"]
+        );
+        check_xdmf(&dir);
+
+        // the fields option "particles" selects the spheres as it does the disks
+        out.set_frame_options(FrameOptions {
+            fields: vec!["rho".into()],
+            ..FrameOptions::default()
+        })
+        .unwrap();
+        let path = out.write_frame(&Frame { step: 4, ..frame }).unwrap();
+        assert!(!crate::output::h5::open(&path)
+            .unwrap()
+            .link_exists("particles"));
+
+        let dir = scratch("disks-dims");
+        let mut out = Output::create(&dir, GRID, CASE, &[]).unwrap();
+        let (fl, p) = (fields(GRID, 0.0), particles(2));
+        let path = out
+            .write_frame(&Frame {
+                step: 1,
+                time: 0.0,
+                rho: &fl.rho,
+                u: &fl.u,
+                flags: &fl.flags,
+                solid_fraction: None,
+                particles: Some(pframe(&p)),
+                spheres: None,
+            })
+            .unwrap();
+        let h5 = crate::output::h5::open(&path).unwrap();
+        assert!(h5
+            .group("particles")
+            .unwrap()
+            .attr_names()
+            .unwrap()
+            .is_empty());
+    }
+
+    /// A frame holds disks or spheres, not both; sphere arrays of another
+    /// length than x are named. Nothing is written.
+    #[test]
+    fn frame_with_disks_and_spheres_is_refused() {
+        let dir = scratch("both");
+        let mut out = Output::create(&dir, GRID, CASE, &[]).unwrap();
+        let fl = fields(GRID, 0.0);
+        let (p, s) = (particles(1), spheres(1));
+        let frame = Frame {
+            step: 1,
+            time: 0.0,
+            rho: &fl.rho,
+            u: &fl.u,
+            flags: &fl.flags,
+            solid_fraction: None,
+            particles: Some(pframe(&p)),
+            spheres: Some(sframe(&s)),
+        };
+        let err = format!("{:#}", out.write_frame(&frame).unwrap_err());
+        assert!(
+            err.contains("fields_000000001.h5")
+                && err.contains("both disks (particles) and spheres"),
+            "{err}"
+        );
+        let mut s2 = spheres(2);
+        s2.omega.pop();
+        let frame = Frame {
+            particles: None,
+            spheres: Some(sframe(&s2)),
+            ..frame
+        };
+        let err = format!("{:#}", out.write_frame(&frame).unwrap_err());
+        assert!(err.contains("spheres: omega has 1 entries"), "{err}");
+        assert!(names_in(&dir).is_empty());
+    }
+
     #[test]
     fn read_fields_round_trip() {
         let dir = scratch("read-fields");
@@ -805,6 +1003,7 @@ mod tests {
             flags: &fl.flags,
             solid_fraction: None,
             particles: None,
+            spheres: None,
         };
         let path = out.write_frame(&frame).unwrap();
         let (nx, ny, rho, u) = read_fields(&path).unwrap();

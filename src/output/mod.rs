@@ -15,8 +15,12 @@
 //!     reader, and as f32 the copy takes 3/4 of the bytes of `u`.
 //!     `u` stays the exact f64 data (what [`read_fields`] reads);
 //!   - group `particles` (only when given): `x` `[np, 2]`, `v` `[np, 2]`, `omega` `[np]`,
-//!     `radius` `[np]`, `force` `[np, 2]`, `torque` `[np]` (f64, SI, per unit depth),
-//!     plus `v3` and `force3` `[np, 3]` (zero z) for ParaView;
+//!     `radius` `[np]`, `density` `[np]`, `force` `[np, 2]`, `torque` `[np]` (f64, SI,
+//!     per unit depth), plus `v3` and `force3` `[np, 3]` (zero z) for ParaView;
+//!     of spheres (the 3D lattice, [`SphereFrame`]) the same group with the group
+//!     attribute `dims` = 3 (u64; absent for disks): `x`, `v`, `omega`, `force`,
+//!     `torque` `[np, 3]`, `radius`, `density` `[np]` (f64, SI: N and N m), and `v3`,
+//!     `force3` equal to `v`, `force`, so that readers of `v3` serve both;
 //!   - file attributes `step` (u64), `time` (s), `nx`, `ny` (u64), `dx` (m), every derived
 //!     unit number given to [`Output::create`] (f64), and `case` (the TOML text).
 //! * `fields.xdmf`: rewritten after every frame; a temporal collection with, per frame, a
@@ -25,12 +29,14 @@
 //!   0), spacing dx; node-centred `rho`, `u` (from `u3`), `flags`, `solid_fraction`, each
 //!   seen as `[1, ny, nx, ..]` through a `Function` item) and, when the frame
 //!   has at least one particle, a `Polyvertex` grid of the particle centres with node
-//!   attributes `radius`, `v`, `force`, `omega`, `torque`. Paths in it are relative to the
-//!   output folder. [`Output::create`] indexes frames already in the folder (e.g. written
-//!   before a restart); writing step `s` drops index entries with step >= `s` first, so
-//!   the index always shows one consistent history. Grid, vectors and particles lie in
-//!   the x-y plane (z = 0) as VTK's `vtkXdmfReader` (ParaView's XDMF reader) reads them:
-//!   tests/xdmf_vtk.rs reads the file back with it.
+//!   attributes `radius`, `density`, `v`, `force`, `omega`, `torque` (disks: geometry
+//!   `XY`, `omega` and `torque` scalars; spheres: `XYZ`, all four vectors). Paths in
+//!   it are relative to the output folder. [`Output::create`] indexes frames already
+//!   in the folder (e.g. written before a restart); writing step `s` drops index
+//!   entries with step >= `s` first, so the index always shows one consistent
+//!   history. Grid, vectors and particles of the 2D lattice lie in the x-y plane
+//!   (z = 0), spheres at their x, y, z, as VTK's `vtkXdmfReader` (ParaView's XDMF
+//!   reader) reads them: tests/xdmf_vtk.rs reads the file back with it.
 //! * `profiles.csv`: header `step,time_s,x_m,y_m,ux_m_per_s,uy_m_per_s`, then per call of
 //!   [`Output::write_profiles`] one row per y cell for every requested x. The whole file
 //!   is kept in memory and rewritten atomically on each call (loaded back by
@@ -86,11 +92,14 @@ pub struct Frame<'a> {
     pub flags: &'a [u8],
     /// n, 0..1
     pub solid_fraction: Option<&'a [f64]>,
+    /// disks (the 2D lattice)
     pub particles: Option<ParticleFrame<'a>>,
+    /// spheres (the 3D lattice); a frame holds disks or spheres, not both
+    pub spheres: Option<SphereFrame<'a>>,
 }
 
-/// Particle state of a frame, SI units; x in m, v in m/s, omega rad/s, force N/m,
-/// torque N (per unit depth). All slices have the same length np.
+/// Particle (disk) state of a frame (the 2D lattice), SI units; x in m, v in m/s,
+/// omega rad/s, force N/m, torque N (per unit depth). All slices have the same length np.
 #[derive(Debug, Clone, Copy)]
 pub struct ParticleFrame<'a> {
     pub x: &'a [[f64; 2]],
@@ -101,6 +110,20 @@ pub struct ParticleFrame<'a> {
     pub density: &'a [f64],
     pub force: &'a [[f64; 2]],
     pub torque: &'a [f64],
+}
+
+/// Sphere state of a frame (the 3D lattice), SI units: x m, v m/s, omega rad/s,
+/// force N, torque N m. All slices have the same length np.
+#[derive(Debug, Clone, Copy)]
+pub struct SphereFrame<'a> {
+    pub x: &'a [[f64; 3]],
+    pub v: &'a [[f64; 3]],
+    pub omega: &'a [[f64; 3]],
+    pub radius: &'a [f64],
+    /// kg/m^3
+    pub density: &'a [f64],
+    pub force: &'a [[f64; 3]],
+    pub torque: &'a [[f64; 3]],
 }
 
 /// Points of a frame, one at each cell centre it holds: `nx` along x, `ny`

@@ -1,11 +1,11 @@
 //! What the tests of the output files share: scratch folders, a small grid with
-//! distinct values in every cell, and sample particles.
+//! distinct values in every cell, and sample particles (disks and spheres).
 
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use super::{Grid, ParticleFrame};
+use super::{Grid, ParticleFrame, SphereFrame};
 
 /// A fresh, empty folder under the system temp dir, unique per test and process,
 /// removed again when the test ends.
@@ -113,5 +113,46 @@ pub(super) fn pframe(p: &Particles) -> ParticleFrame<'_> {
         density: &p.density,
         force: &p.force,
         torque: &p.torque,
+    }
+}
+
+pub(super) struct Spheres {
+    pub(super) x: Vec<[f64; 3]>,
+    pub(super) v: Vec<[f64; 3]>,
+    pub(super) omega: Vec<[f64; 3]>,
+    pub(super) radius: Vec<f64>,
+    pub(super) density: Vec<f64>,
+    pub(super) force: Vec<[f64; 3]>,
+    pub(super) torque: Vec<[f64; 3]>,
+}
+
+/// `np` spheres with distinct values in every component.
+pub(super) fn spheres(np: usize) -> Spheres {
+    let k = |i: usize, a: f64| i as f64 + a;
+    let vec3 = |a: f64, b: f64, c: f64, scale: f64| -> Vec<[f64; 3]> {
+        (0..np)
+            .map(|i| [k(i, a) * scale, k(i, b) * scale, k(i, c) * scale])
+            .collect()
+    };
+    Spheres {
+        x: vec3(1.5, 2.25, 3.125, 1e-6),
+        v: vec3(0.1, -0.2, 0.3, 1.0),
+        omega: vec3(10.0, -11.0, 12.0, 1.0),
+        radius: (0..np).map(|i| k(i, 1.0) * 1e-7).collect(),
+        density: (0..np).map(|i| k(i, 1000.0)).collect(),
+        force: vec3(3.0, 4.0, -5.0, 1e-9),
+        torque: vec3(-5.0, 6.0, 7.0, 1e-15),
+    }
+}
+
+pub(super) fn sframe(s: &Spheres) -> SphereFrame<'_> {
+    SphereFrame {
+        x: &s.x,
+        v: &s.v,
+        omega: &s.omega,
+        radius: &s.radius,
+        density: &s.density,
+        force: &s.force,
+        torque: &s.torque,
     }
 }

@@ -25,6 +25,8 @@ pub(super) struct FrameEntry {
     pub(super) solid_fraction: bool,
     /// `Some(np)` when the file has a `particles` group
     pub(super) particles: Option<usize>,
+    /// the particles are spheres (the 3D lattice: `x` `[np, 3]`), not disks
+    pub(super) spheres: bool,
 }
 
 /// Indexes the `fields_*.h5` frames already in `dir` that match `grid`, sorted by step.
@@ -76,17 +78,14 @@ fn frame_entry(path: &Path, name: &str, grid: Grid) -> Result<Option<FrameEntry>
         .into_iter()
         .filter(|ds| h5.link_exists(ds))
         .collect();
-    let particles = if h5.link_exists("particles") {
-        Some(
-            h5.dataset("particles/x")?
-                .shape()
-                .first()
-                .copied()
-                .unwrap_or(0),
-        )
+    // disks have `x` [np, 2], spheres [np, 3]
+    let x_shape = if h5.link_exists("particles") {
+        Some(h5.dataset("particles/x")?.shape())
     } else {
         None
     };
+    let particles = x_shape.as_ref().map(|s| s.first().copied().unwrap_or(0));
+    let spheres = x_shape.is_some_and(|s| s.get(1) == Some(&3));
     Ok(Some(FrameEntry {
         step: get_attr(&h5, "step")?,
         time: get_attr(&h5, "time")?,
@@ -94,6 +93,7 @@ fn frame_entry(path: &Path, name: &str, grid: Grid) -> Result<Option<FrameEntry>
         fields,
         solid_fraction: h5.link_exists("solid_fraction"),
         particles,
+        spheres,
     }))
 }
 
@@ -201,11 +201,13 @@ pub(super) fn xdmf_text(grid: Grid, frames: &[FrameEntry]) -> String {
                 w,
                 "          <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{np}\" NodesPerElement=\"1\"/>"
             );
-            let _ = writeln!(w, "          <Geometry GeometryType=\"XY\">");
+            // disks in the plane z = 0, spheres at their x, y, z
+            let (geometry, d) = if e.spheres { ("XYZ", 3) } else { ("XY", 2) };
+            let _ = writeln!(w, "          <Geometry GeometryType=\"{geometry}\">");
             xdmf_data_item(
                 w,
                 "            ",
-                &format!("{np} 2"),
+                &format!("{np} {d}"),
                 "Float",
                 8,
                 f,
@@ -214,6 +216,12 @@ pub(super) fn xdmf_text(grid: Grid, frames: &[FrameEntry]) -> String {
             let _ = writeln!(w, "          </Geometry>");
             let np_dims = np.to_string();
             let np3 = format!("{np} 3");
+            // omega and torque: scalars of disks, vectors of spheres
+            let (spin_kind, spin_dims) = if e.spheres {
+                ("Vector", &np3)
+            } else {
+                ("Scalar", &np_dims)
+            };
             xdmf_attr(
                 w,
                 "radius",
@@ -261,9 +269,9 @@ pub(super) fn xdmf_text(grid: Grid, frames: &[FrameEntry]) -> String {
             xdmf_attr(
                 w,
                 "omega",
-                "Scalar",
+                spin_kind,
                 "Node",
-                &np_dims,
+                spin_dims,
                 "Float",
                 8,
                 f,
@@ -272,9 +280,9 @@ pub(super) fn xdmf_text(grid: Grid, frames: &[FrameEntry]) -> String {
             xdmf_attr(
                 w,
                 "torque",
-                "Scalar",
+                spin_kind,
                 "Node",
-                &np_dims,
+                spin_dims,
                 "Float",
                 8,
                 f,
@@ -395,7 +403,9 @@ fn xdmf_data_item(
 #[cfg(test)]
 pub(super) mod tests {
     use super::*;
-    use crate::output::testing::{attrs, fields, particles, pframe, scratch, CASE, GRID};
+    use crate::output::testing::{
+        attrs, fields, particles, pframe, scratch, sframe, spheres, CASE, GRID,
+    };
     use crate::output::{Frame, Output};
 
     /// One `<DataItem>` of an XDMF file: (Dimensions, Format, text).
@@ -491,6 +501,7 @@ pub(super) mod tests {
             flags: &fl.flags,
             solid_fraction: None,
             particles: None,
+            spheres: None,
         };
         out.write_frame(&base).unwrap();
         let with_p = Frame {
@@ -555,5 +566,66 @@ pub(super) mod tests {
         // frames of another grid in the folder are not indexed
         let out = Output::create(&dir, Grid { dx: 1e-6, ..GRID }, CASE, &[]).unwrap();
         assert!(out.frames.is_empty());
+    }
+
+    /// Spheres: an `XYZ` geometry of the `[np, 3]` centres, `omega` and `torque`
+    /// vectors from their `[np, 3]` datasets (`v`, `force` from `v3`, `force3`
+    /// as for disks); a restart reads them back from the files, same text.
+    #[test]
+    fn xdmf_of_spheres_has_xyz_geometry_and_vector_spin() {
+        let dir = scratch("xdmf-spheres");
+        let lattice = Grid::lattice(4, 3, 2, 1e-3);
+        let n = lattice.points();
+        let (rho, u, flags) = (vec![1000.0; n], vec![0.0; 3 * n], vec![0u8; n]);
+        let (s2, s0) = (spheres(2), spheres(0));
+        let frame = Frame {
+            step: 5,
+            time: 0.5,
+            rho: &rho,
+            u: &u,
+            flags: &flags,
+            solid_fraction: None,
+            particles: None,
+            spheres: Some(sframe(&s2)),
+        };
+        let mut out = Output::create(&dir, lattice, CASE, &[]).unwrap();
+        out.write_frame(&frame).unwrap();
+        out.write_frame(&Frame {
+            step: 6,
+            spheres: Some(sframe(&s0)),
+            ..frame
+        })
+        .unwrap();
+        assert_eq!(check_xdmf(&dir).len(), 2);
+        let xml = fs::read_to_string(dir.join(XDMF_NAME)).unwrap();
+        assert_eq!(xml.matches("TopologyType=\"Polyvertex\"").count(), 1);
+        assert_eq!(xml.matches("<Geometry GeometryType=\"XYZ\">").count(), 1);
+        assert!(!xml.contains("GeometryType=\"XY\""));
+        let item = |dims: &str, ds: &str| {
+            format!(
+                "<DataItem Dimensions=\"{dims}\" NumberType=\"Float\" Precision=\"8\" \
+                 Format=\"HDF\">fields_000000005.h5:/particles/{ds}</DataItem>"
+            )
+        };
+        assert!(xml.contains(&item("2 3", "x")), "{xml}");
+        for (name, kind, dims, ds) in [
+            ("radius", "Scalar", "2", "radius"),
+            ("density", "Scalar", "2", "density"),
+            ("v", "Vector", "2 3", "v3"),
+            ("force", "Vector", "2 3", "force3"),
+            ("omega", "Vector", "2 3", "omega"),
+            ("torque", "Vector", "2 3", "torque"),
+        ] {
+            let want = format!(
+                "<Attribute Name=\"{name}\" AttributeType=\"{kind}\" Center=\"Node\">\n            {}",
+                item(dims, ds)
+            );
+            assert!(xml.contains(&want), "{name}:\n{xml}");
+        }
+
+        let again = Output::create(&dir, lattice, CASE, &[]).unwrap();
+        assert_eq!(again.frames, out.frames);
+        assert!(again.frames[0].spheres && again.frames[0].particles == Some(2));
+        assert_eq!(xdmf_text(lattice, &again.frames), xml);
     }
 }
