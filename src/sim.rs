@@ -11,7 +11,7 @@
 use crate::case::{BoundaryY, Case, Coupling};
 use crate::engine::{Engine, EngineInit};
 pub use crate::folder::OtherCase;
-use crate::output::{self, Checkpoint, Frame, Grid, Output, ParticleFrame};
+use crate::output::{self, Checkpoint, Frame, Grid, Output, ParticleFrame, SphereFrame};
 use crate::particles::dem::Particles;
 use crate::probes::{Budget, Forces, ParticleBody, Probes};
 use crate::units::Units;
@@ -691,6 +691,20 @@ fn write_frame(
             p.density.iter().map(|&d| u.density(d)).collect::<Vec<_>>(),
         )
     });
+    let spheres = engine.spheres()?;
+    let conv3 = spheres.as_ref().map(|s| {
+        let l3 =
+            |v: &[[f64; 3]], f: &dyn Fn(f64) -> f64| v.iter().map(|a| a.map(f)).collect::<Vec<_>>();
+        (
+            l3(&s.x, &|a| u.length(a)),
+            l3(&s.v, &|a| u.velocity(a)),
+            l3(&s.omega, &|w| u.angular(w)),
+            s.radius.iter().map(|&r| u.length(r)).collect::<Vec<_>>(),
+            l3(&s.force, &|f| u.force3(f)),
+            l3(&s.torque, &|t| u.torque3(t)),
+            s.density.iter().map(|&d| u.density(d)).collect::<Vec<_>>(),
+        )
+    });
     debug_assert_eq!(rho.len(), n);
     let time = step as f64 * u.dt;
     let path = out.write_frame(&Frame {
@@ -699,7 +713,7 @@ fn write_frame(
         rho: &rho,
         u: &vel,
         flags,
-        solid_fraction: parts.as_ref().map(|_| sf.as_slice()),
+        solid_fraction: (parts.is_some() || spheres.is_some()).then_some(sf.as_slice()),
         particles: conv.as_ref().map(|c| ParticleFrame {
             x: &c.0,
             v: &c.1,
@@ -709,7 +723,15 @@ fn write_frame(
             force: &c.4,
             torque: &c.5,
         }),
-        spheres: None,
+        spheres: conv3.as_ref().map(|c| SphereFrame {
+            x: &c.0,
+            v: &c.1,
+            omega: &c.2,
+            radius: &c.3,
+            density: &c.6,
+            force: &c.4,
+            torque: &c.5,
+        }),
     })?;
     if !profiles_at.is_empty() {
         out.write_profiles(step, time, &vel, profiles_at)?;

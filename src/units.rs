@@ -264,6 +264,14 @@ impl Units {
     pub fn torque(&self, t_lb: f64) -> f64 {
         self.force(t_lb) * self.dx
     }
+    /// Force on the 3D lattice: lattice -> N (the mass unit rho dx^3 times dx / dt^2).
+    pub fn force3(&self, f_lb: f64) -> f64 {
+        self.force(f_lb) * self.dx
+    }
+    /// Torque on the 3D lattice: lattice -> N m.
+    pub fn torque3(&self, t_lb: f64) -> f64 {
+        self.force3(t_lb) * self.dx
+    }
     /// Angular velocity: lattice -> rad/s.
     pub fn angular(&self, w_lb: f64) -> f64 {
         w_lb / self.dt

@@ -116,6 +116,12 @@ fn sphere_channel_restarts_bit_for_bit() {
         "the spheres differ after the restart"
     );
     assert!(moved > 0.1, "the spheres barely moved: {moved}");
+    // the frames carry the spheres: an XYZ point grid of 100 in the index
+    let xdmf = std::fs::read_to_string(a_dir.join("fields.xdmf")).unwrap();
+    assert!(
+        xdmf.contains("GeometryType=\"XYZ\"") && xdmf.contains("Dimensions=\"100 3\""),
+        "no sphere grid in fields.xdmf"
+    );
     let _ = std::fs::remove_dir_all(&a_dir);
     let _ = std::fs::remove_dir_all(&b_dir);
 }
