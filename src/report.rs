@@ -413,6 +413,23 @@ pub fn written_files(dir: &Path, frames: &[PathBuf], since: std::time::SystemTim
             "probes.csv",
             "pressure drop and centre velocity against time",
         ),
+        (
+            "budget.csv",
+            "momentum budget of fluid and particles (output.budget_every)",
+        ),
+        (
+            "across.csv",
+            "particles and slip across the channel (output.budget_every)",
+        ),
+        (
+            "forces.csv",
+            "wall and particle forces (output.forces_every)",
+        ),
+        ("particles.csv", "each particle at the forces steps"),
+        (
+            "profiles_mean.csv",
+            "u(y) averaged after output.average_after",
+        ),
         ("checkpoint.h5", "restart with --restart"),
     ] {
         let fresh = std::fs::metadata(dir.join(file))
