@@ -411,6 +411,7 @@ __device__ void dem3_body(const Dem3Args &a, Team &t, unsigned *shu, double *shd
   const long long n = a.n;
   const long long ns = a.substeps > 0 ? a.substeps : 1;
   const double dt = 1.0 / double(ns);
+  if (t.leader() && a.red) a.red[0] = 0ull;
   for (long long i = t.rank(); i < n; i += t.size()) {
     const long long mo = a.motion[i];
     for (int k = 0; k < 3; k++) {
@@ -444,14 +445,9 @@ __device__ void dem3_body(const Dem3Args &a, Team &t, unsigned *shu, double *shd
   }
 }
 
-/* One LBM step of sphere DEM in one block; the states for the PSC kernels at the end. */
-extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem3_step(const Dem3Args a) {
-  __shared__ unsigned shu[DEM_THREADS];
-  __shared__ double shd[DEM_THREADS];
-  BlockTeam t;
-  dem3_body(a, t, shu, shd);
-  __syncthreads();
-  for (long long i = threadIdx.x; i < a.n; i += blockDim.x) {
+/* The states the sphere PSC kernels read (spheres r0, r0 + rs, ...). */
+__device__ void write_states3(const Dem3Args &a, long long r0, long long rs) {
+  for (long long i = r0; i < a.n; i += rs) {
     SphereState st;
     st.x = a.x[3 * i];
     st.y = a.x[3 * i + 1];
@@ -465,4 +461,25 @@ extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem3_step(const Dem
     st.radius = a.rad[i];
     a.state[i] = st;
   }
+}
+
+/* One LBM step of sphere DEM in one block; the states for the PSC kernels at the end. */
+extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem3_step(const Dem3Args a) {
+  __shared__ unsigned shu[DEM_THREADS];
+  __shared__ double shd[DEM_THREADS];
+  BlockTeam t;
+  dem3_body(a, t, shu, shd);
+  __syncthreads();
+  write_states3(a, threadIdx.x, blockDim.x);
+}
+
+/* The same on a cooperative grid (every block resident, dem.cu's grid team) for
+ * thousands of spheres: the same operations in the same order, the same bits. */
+extern "C" __global__ void __launch_bounds__(DEM_GRID_THREADS) dem3_step_grid(const Dem3Args a) {
+  __shared__ unsigned shu[DEM_GRID_THREADS];
+  __shared__ double shd[DEM_GRID_THREADS];
+  GridTeam t{a.red, a.part, a.bar, 0};
+  dem3_body(a, t, shu, shd);
+  t.sync();
+  write_states3(a, t.rank(), t.size());
 }

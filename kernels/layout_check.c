@@ -90,6 +90,7 @@ size_t psc_layout_dem3_args(size_t *out, size_t cap) {
   PUT(offsetof(Dem3Args, hist));
   PUT(offsetof(Dem3Args, ctl));
   PUT(offsetof(Dem3Args, pending));
+  PUT(offsetof(Dem3Args, bar));
   PUT(offsetof(Dem3Args, len));
   PUT(offsetof(Dem3Args, skin));
   PUT(offsetof(Dem3Args, g));

@@ -95,7 +95,8 @@ typedef unsigned long long uint64_t;
 #define KERNEL_PSC_COLLIDE3 19
 #define KERNEL_REDUCE_PARTICLE_FORCES3 20
 #define KERNEL_DEM3_STEP 21             /* one form (dem3.cu) */
-#define KERNEL_COUNT 22
+#define KERNEL_DEM3_STEP_GRID 22        /* one form (dem3.cu) */
+#define KERNEL_COUNT 23
 
 /* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {
@@ -242,6 +243,9 @@ typedef struct Dem3Args {
   PSC_PTR(unsigned) bitems; /* n */
   PSC_PTR(long long) ctl;   /* as DemArgs::ctl; ctl[5]: entries of pending, or -1 */
   PSC_PTR(const double) pending; /* a restart's pair histories, 5 each: i, j, xi (3) */
+  PSC_PTR(unsigned long long) red; /* grid team (dem3_step_grid): as DemArgs::red; 0 for one block */
+  PSC_PTR(unsigned) part;          /* grid team: as DemArgs::part */
+  PSC_PTR(unsigned) bar;           /* grid team: as DemArgs::bar */
   double len[3];            /* the box: nx, ny, nz */
   double skin, stiffness, cg, kt, mu;
   double g[3];              /* gravity */

@@ -54,7 +54,8 @@ pub const KERNEL_MAP_SOLID_FRACTION3: i32 = 18;
 pub const KERNEL_PSC_COLLIDE3: i32 = 19;
 pub const KERNEL_REDUCE_PARTICLE_FORCES3: i32 = 20;
 pub const KERNEL_DEM3_STEP: i32 = 21;
-pub const KERNEL_COUNT: i32 = 22;
+pub const KERNEL_DEM3_STEP_GRID: i32 = 22;
+pub const KERNEL_COUNT: i32 = 23;
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct LbmParams {
@@ -337,6 +338,9 @@ pub struct Dem3Args {
     pub bitems: u64,
     pub ctl: u64,
     pub pending: u64,
+    pub red: u64,
+    pub part: u64,
+    pub bar: u64,
     pub len: [f64; 3usize],
     pub skin: f64,
     pub stiffness: f64,
@@ -356,7 +360,7 @@ pub struct Dem3Args {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of Dem3Args"][::std::mem::size_of::<Dem3Args>() - 448usize];
+    ["Size of Dem3Args"][::std::mem::size_of::<Dem3Args>() - 472usize];
     ["Alignment of Dem3Args"][::std::mem::align_of::<Dem3Args>() - 8usize];
     ["Offset of field: Dem3Args::x"][::std::mem::offset_of!(Dem3Args, x) - 0usize];
     ["Offset of field: Dem3Args::v"][::std::mem::offset_of!(Dem3Args, v) - 8usize];
@@ -387,23 +391,26 @@ const _: () = {
     ["Offset of field: Dem3Args::bitems"][::std::mem::offset_of!(Dem3Args, bitems) - 232usize];
     ["Offset of field: Dem3Args::ctl"][::std::mem::offset_of!(Dem3Args, ctl) - 240usize];
     ["Offset of field: Dem3Args::pending"][::std::mem::offset_of!(Dem3Args, pending) - 248usize];
-    ["Offset of field: Dem3Args::len"][::std::mem::offset_of!(Dem3Args, len) - 256usize];
-    ["Offset of field: Dem3Args::skin"][::std::mem::offset_of!(Dem3Args, skin) - 280usize];
+    ["Offset of field: Dem3Args::red"][::std::mem::offset_of!(Dem3Args, red) - 256usize];
+    ["Offset of field: Dem3Args::part"][::std::mem::offset_of!(Dem3Args, part) - 264usize];
+    ["Offset of field: Dem3Args::bar"][::std::mem::offset_of!(Dem3Args, bar) - 272usize];
+    ["Offset of field: Dem3Args::len"][::std::mem::offset_of!(Dem3Args, len) - 280usize];
+    ["Offset of field: Dem3Args::skin"][::std::mem::offset_of!(Dem3Args, skin) - 304usize];
     ["Offset of field: Dem3Args::stiffness"]
-        [::std::mem::offset_of!(Dem3Args, stiffness) - 288usize];
-    ["Offset of field: Dem3Args::cg"][::std::mem::offset_of!(Dem3Args, cg) - 296usize];
-    ["Offset of field: Dem3Args::kt"][::std::mem::offset_of!(Dem3Args, kt) - 304usize];
-    ["Offset of field: Dem3Args::mu"][::std::mem::offset_of!(Dem3Args, mu) - 312usize];
-    ["Offset of field: Dem3Args::g"][::std::mem::offset_of!(Dem3Args, g) - 320usize];
-    ["Offset of field: Dem3Args::uw0"][::std::mem::offset_of!(Dem3Args, uw0) - 344usize];
-    ["Offset of field: Dem3Args::uw1"][::std::mem::offset_of!(Dem3Args, uw1) - 352usize];
-    ["Offset of field: Dem3Args::n"][::std::mem::offset_of!(Dem3Args, n) - 360usize];
-    ["Offset of field: Dem3Args::cap"][::std::mem::offset_of!(Dem3Args, cap) - 368usize];
-    ["Offset of field: Dem3Args::substeps"][::std::mem::offset_of!(Dem3Args, substeps) - 376usize];
-    ["Offset of field: Dem3Args::contacts"][::std::mem::offset_of!(Dem3Args, contacts) - 384usize];
-    ["Offset of field: Dem3Args::buoyancy"][::std::mem::offset_of!(Dem3Args, buoyancy) - 392usize];
-    ["Offset of field: Dem3Args::nb"][::std::mem::offset_of!(Dem3Args, nb) - 400usize];
-    ["Offset of field: Dem3Args::periodic"][::std::mem::offset_of!(Dem3Args, periodic) - 424usize];
+        [::std::mem::offset_of!(Dem3Args, stiffness) - 312usize];
+    ["Offset of field: Dem3Args::cg"][::std::mem::offset_of!(Dem3Args, cg) - 320usize];
+    ["Offset of field: Dem3Args::kt"][::std::mem::offset_of!(Dem3Args, kt) - 328usize];
+    ["Offset of field: Dem3Args::mu"][::std::mem::offset_of!(Dem3Args, mu) - 336usize];
+    ["Offset of field: Dem3Args::g"][::std::mem::offset_of!(Dem3Args, g) - 344usize];
+    ["Offset of field: Dem3Args::uw0"][::std::mem::offset_of!(Dem3Args, uw0) - 368usize];
+    ["Offset of field: Dem3Args::uw1"][::std::mem::offset_of!(Dem3Args, uw1) - 376usize];
+    ["Offset of field: Dem3Args::n"][::std::mem::offset_of!(Dem3Args, n) - 384usize];
+    ["Offset of field: Dem3Args::cap"][::std::mem::offset_of!(Dem3Args, cap) - 392usize];
+    ["Offset of field: Dem3Args::substeps"][::std::mem::offset_of!(Dem3Args, substeps) - 400usize];
+    ["Offset of field: Dem3Args::contacts"][::std::mem::offset_of!(Dem3Args, contacts) - 408usize];
+    ["Offset of field: Dem3Args::buoyancy"][::std::mem::offset_of!(Dem3Args, buoyancy) - 416usize];
+    ["Offset of field: Dem3Args::nb"][::std::mem::offset_of!(Dem3Args, nb) - 424usize];
+    ["Offset of field: Dem3Args::periodic"][::std::mem::offset_of!(Dem3Args, periodic) - 448usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

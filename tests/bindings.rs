@@ -163,6 +163,7 @@ fn layout_matches_c_compiler() {
         offset_of!(Dem3Args, hist),
         offset_of!(Dem3Args, ctl),
         offset_of!(Dem3Args, pending),
+        offset_of!(Dem3Args, bar),
         offset_of!(Dem3Args, len),
         offset_of!(Dem3Args, skin),
         offset_of!(Dem3Args, g),

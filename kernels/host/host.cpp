@@ -92,6 +92,7 @@ extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned
     case KERNEL_PSC_COLLIDE3: TYPED(RUN_PSC_COLLIDE3) break;
     case KERNEL_REDUCE_PARTICLE_FORCES3: TYPED(RUN_REDUCE_PARTICLE_FORCES3) break;
     case KERNEL_DEM3_STEP: launch(one, one, dem3_step, A(0, Dem3Args)); break;
+    case KERNEL_DEM3_STEP_GRID: launch(one, one, dem3_step_grid, A(0, Dem3Args)); break;
     default: return -1;
   }
   return 0;

@@ -270,23 +270,30 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
             skin: 0.5,
             substeps: 10,
         };
-        let dem = super::dem3::GpuDem3::<super::Gpu>::new(&e.l, &sph, &d3, &prm)?;
-        dem.step(&e.l)?;
-        let dreps = 5;
-        let mut dem_ms = 0.0;
-        for _ in 0..dreps {
-            dem_ms += super::bench::time_ms(&part_stream, || dem.launch(&e.l))?;
+        // one block (dem3_step) and the cooperative grid (dem3_step_grid)
+        let mut dem_us = [0.0; 2];
+        for (k, grid) in [false, true].into_iter().enumerate() {
+            let mut dem = super::dem3::GpuDem3::<super::Gpu>::new(&e.l, &sph, &d3, &prm)?;
+            dem.set_grid(&e.l, grid)?;
+            dem.step(&e.l)?;
+            let dreps = 5;
+            let mut dem_ms = 0.0;
+            for _ in 0..dreps {
+                dem_ms += super::bench::time_ms(&part_stream, || dem.launch(&e.l))?;
+            }
+            dem.check(&e.l)?;
+            dem_us[k] = dem_ms * 1e3 / dreps as f64;
         }
-        dem.check(&e.l)?;
-        let dem_us = dem_ms * 1e3 / dreps as f64;
         println!(
-            "spheres3 f32 duct {n}^3: {count} spheres of r = {r} (volume fraction {:.3}): map {:.1} us, psc_collide3 {:.1} us, reduce {:.1} us, dem3_step (one block) {dem_us:.1} us; fluid-only {fluid:.1} us/step; fluid + PSC = {:.2}x, + DEM = {:.2}x",
+            "spheres3 f32 duct {n}^3: {count} spheres of r = {r} (volume fraction {:.3}): map {:.1} us, psc_collide3 {:.1} us, reduce {:.1} us, dem3_step one block {:.1} us, grid {:.1} us; fluid-only {fluid:.1} us/step; fluid + PSC = {:.2}x, + DEM (grid) = {:.2}x",
             count as f64 * vol / (n * n * n) as f64,
             us[0],
             us[1],
             us[2],
+            dem_us[0],
+            dem_us[1],
             (fluid + psc) / fluid,
-            (fluid + psc + dem_us) / fluid
+            (fluid + psc + dem_us[1]) / fluid
         );
     }
     Ok(())

@@ -4,8 +4,8 @@
 //! states the sphere PSC kernels read written at its end.
 use super::launch::{arg, Kernel, Lane, Launcher};
 use crate::params::{
-    Dem3Args, SphereState, KERNEL_DEM3_STEP, MOTION_FIXED, MOTION_FREE, MOTION_PRESCRIBED,
-    MOTION_ROTATING,
+    Dem3Args, SphereState, KERNEL_DEM3_STEP, KERNEL_DEM3_STEP_GRID, MOTION_FIXED, MOTION_FREE,
+    MOTION_PRESCRIBED, MOTION_ROTATING,
 };
 use crate::particles::dem::dashpot_gamma;
 use crate::particles::dem3::{pair_list_bins3, Dem3Params, Domain3, Motion3, Spheres};
@@ -14,6 +14,13 @@ use cudarc::driver::LaunchConfig;
 
 /// kernels/dem.cu DEM_THREADS (the one block of `dem3_step`).
 const THREADS: u32 = 512;
+/// kernels/dem.cu DEM_GRID_THREADS (the blocks of `dem3_step_grid`).
+const GRID_THREADS: u32 = 256;
+/// Most blocks of the cooperative grid (size of the scan's partial sums).
+const GRID_MAX_BLOCKS: usize = 4096;
+/// From this many spheres the DEM runs on a cooperative grid, unless
+/// `CudaOptions::dem_grid` says otherwise (as for disks).
+pub const GRID_MIN_SPHERES: usize = 1024;
 
 fn motion_code(m: &Motion3) -> i64 {
     i64::from(match m {
@@ -57,8 +64,14 @@ pub struct GpuDem3<L: Launcher> {
     bitems: L::Buf<u32>,
     ctl: L::Buf<i64>,
     pending: L::Buf<f64>,
+    /// The grid team's reductions, scan partial sums and barrier.
+    red: L::Buf<u64>,
+    part: L::Buf<u32>,
+    bar: L::Buf<u32>,
     args: Dem3Args,
     n: usize,
+    /// Blocks of `dem3_step_grid`; 0: one block (`dem3_step`).
+    grid_blocks: u32,
 }
 
 impl<L: Launcher> GpuDem3<L> {
@@ -145,8 +158,12 @@ impl<L: Launcher> GpuDem3<L> {
             bitems: zu(m)?,
             ctl: l.upload(up, &[0i64, 0, 0, 0, 0, npending, 0, 0], what)?,
             pending: f(&pending)?,
+            red: l.zeros::<u64>(3, what)?,
+            part: zu(GRID_MAX_BLOCKS + 1)?,
+            bar: zu(2)?,
             args: Dem3Args::default(),
             n,
+            grid_blocks: 0,
         };
         let a = |b: &L::Buf<f64>| l.addr(b);
         let u = |b: &L::Buf<u32>| l.addr(b);
@@ -180,6 +197,9 @@ impl<L: Launcher> GpuDem3<L> {
             bitems: u(&g.bitems),
             ctl: l.addr(&g.ctl),
             pending: a(&g.pending),
+            red: 0,
+            part: 0,
+            bar: 0,
             len: d.n,
             skin,
             stiffness: prm.stiffness,
@@ -198,6 +218,24 @@ impl<L: Launcher> GpuDem3<L> {
             periodic: d.periodic.map(i64::from),
         };
         Ok(g)
+    }
+
+    /// Steps on a cooperative grid (`dem3_step_grid`, as many blocks of
+    /// GRID_THREADS as the spheres fill and the card keeps resident) or in one
+    /// block (`dem3_step`); the same bits either way.
+    pub fn set_grid(&mut self, l: &L, on: bool) -> Result<()> {
+        if !on {
+            self.grid_blocks = 0;
+            self.args.red = 0;
+            return Ok(());
+        }
+        let k = Kernel::f64(KERNEL_DEM3_STEP_GRID);
+        let resident = (l.resident_blocks(k, GRID_THREADS)? as usize).clamp(1, GRID_MAX_BLOCKS);
+        self.grid_blocks = self.n.div_ceil(GRID_THREADS as usize).clamp(1, resident) as u32;
+        self.args.red = l.addr(&self.red);
+        self.args.part = l.addr(&self.part);
+        self.args.bar = l.addr(&self.bar);
+        Ok(())
     }
 
     /// Sphere-sphere contacts on (four-way) or off (two-way: walls only) from
@@ -270,6 +308,22 @@ impl<L: Launcher> GpuDem3<L> {
     pub fn launch(&self, l: &L) -> Result<()> {
         if self.n == 0 {
             return Ok(());
+        }
+        if self.grid_blocks > 0 {
+            let cfg = LaunchConfig {
+                grid_dim: (self.grid_blocks, 1, 1),
+                block_dim: (GRID_THREADS, 1, 1),
+                shared_mem_bytes: 0,
+            };
+            // SAFETY: (Dem3Args), the addresses of self's buffers; the grid is resident
+            return unsafe {
+                l.launch_cooperative(
+                    Lane::Particles,
+                    Kernel::f64(KERNEL_DEM3_STEP_GRID),
+                    cfg,
+                    &mut [arg(&self.args)],
+                )
+            };
         }
         let cfg = LaunchConfig {
             grid_dim: (1, 1, 1),

@@ -252,7 +252,7 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             e.parts = Some(GpuParticles::new(&e.l, pi, n, p, opts)?);
         }
         if let Some(si) = init.spheres {
-            e.spheres = Some(super::psc3::EngineSpheres::new(&e.l, si, &p)?);
+            e.spheres = Some(super::psc3::EngineSpheres::new(&e.l, si, &p, opts)?);
         }
         e.l.synchronize().context("uploading the initial state")?;
         Ok(e)
@@ -577,7 +577,7 @@ mod tests {
                 assert_eq!(image_for(90, true).unwrap(), Image::Ptx61);
                 assert!(ptx.contains(".target sm_61"));
                 let names = crate::cuda::launch::kernel_symbols();
-                assert_eq!(names.len(), 40, "{names:?}");
+                assert_eq!(names.len(), 41, "{names:?}");
                 for name in names {
                     assert!(
                         ptx.contains(&format!(".entry {name}(")),

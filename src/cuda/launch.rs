@@ -57,6 +57,7 @@ pub const KERNEL_NAMES: [(&str, bool); KERNEL_COUNT as usize] = [
     ("psc_collide3", true),
     ("reduce_particle_forces3", true),
     ("dem3_step", false),
+    ("dem3_step_grid", false),
 ];
 
 /// Every kernel symbol of the fatbin (and of the compute_61 PTX).
@@ -693,6 +694,7 @@ mod tests {
                 "reduce_particle_forces3_f32",
             ),
             (KERNEL_DEM3_STEP, "dem3_step"),
+            (KERNEL_DEM3_STEP_GRID, "dem3_step_grid"),
         ];
         assert_eq!(by_number.len(), KERNEL_COUNT as usize);
         for (id, name) in by_number {

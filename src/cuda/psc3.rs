@@ -259,12 +259,17 @@ impl<T: Real, L: Launcher> EngineSpheres<T, L> {
             + (64 * m + 1024) * 148
     }
 
-    pub fn new(l: &L, si: SphereInit, p: &LbmParams) -> Result<Self> {
+    pub fn new(l: &L, si: SphereInit, p: &LbmParams, opts: super::CudaOptions) -> Result<Self> {
         let s = si.spheres;
         let d = crate::engine::sphere_domain(p);
         let rmax = s.radius.iter().copied().fold(0.0, f64::max);
         let mut psc = GpuSpheres::new(l, p, s.len(), rmax, si.method)?;
         let mut dem = GpuDem3::with_history(l, &s, &d, &si.dem, &si.dem_history)?;
+        dem.set_grid(
+            l,
+            opts.dem_grid
+                .unwrap_or(s.len() >= super::dem3::GRID_MIN_SPHERES),
+        )?;
         psc.read_states_from(l.addr(&dem.state));
         psc.set_forces(l, &s.force, &s.torque)?;
         let (f, t) = psc.force_addrs(l);

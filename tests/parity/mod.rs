@@ -1946,7 +1946,9 @@ fn psc3_kernel_step<T: Real>(
 /// FMA contraction's differences, ~1e-16 at first, grow 2 to 26 times every
 /// 20 steps through the collisions (on an H100: 2.4e-14 in v at step 20,
 /// 9.7e-12 at 100, 1.3e-8 in omega at 160), the chaos of a granular pile, not
-/// an error.
+/// an error. The cooperative-grid form (`dem3_step_grid`) against the one
+/// block: the same rebuilds, positions to 1e-12 (the same operations; on the
+/// host launcher a grid of one block).
 pub fn dem3_matches_cpu() {
     use psc_lbm::cuda::dem3::GpuDem3;
     use psc_lbm::cuda::launch::Launcher;
@@ -2019,15 +2021,25 @@ pub fn dem3_matches_cpu() {
     let mut dem = Dem3::new(prm);
     let mut touching = 0;
     let gd = GpuDem3::<L>::new(&l, &s, &d, &prm).unwrap();
+    // the cooperative grid (dem3_step_grid): the one block's operations
+    let mut gg = GpuDem3::<L>::new(&l, &s, &d, &prm).unwrap();
+    gg.set_grid(&l, true).unwrap();
     let mut sg = s.clone();
+    let mut sgg = s.clone();
     let mut worst = 0.0f64;
+    let (mut team, mut identical) = (0.0f64, true);
     for step in 1..=200 {
         dem.step(&mut s, &d);
         gd.step(&l).unwrap();
+        gg.step(&l).unwrap();
         if step % 20 != 0 {
             continue;
         }
         let rebuilds = gd.download(&l, &mut sg).unwrap();
+        let rebuilds_grid = gg.download(&l, &mut sgg).unwrap();
+        identical &= sg.x == sgg.x && sg.v == sgg.v && sg.omega == sgg.omega;
+        team = team.max(rel_l2(&flat3(&sgg.x), &flat3(&sg.x)));
+        assert_eq!(rebuilds_grid, rebuilds, "grid rebuilds at step {step}");
         let (cf, _) = dem.contact_force();
         touching += cf.iter().filter(|f| f.iter().any(|v| *v != 0.0)).count();
         let flat = |v: &[[f64; 3]]| -> Vec<f64> { v.iter().flatten().copied().collect() };
@@ -2045,7 +2057,12 @@ pub fn dem3_matches_cpu() {
         }
     }
     eprintln!(
-        "dem3 worst relative L2 {worst:.2e}; {touching} spheres in contact summed over the ten samples"
+        "dem3 worst relative L2 {worst:.2e}; {touching} spheres in contact summed over the ten samples; \
+         grid against one block: positions {team:.1e} (identical {identical})"
+    );
+    assert!(
+        team <= 1e-12,
+        "grid and block sphere DEM differ by {team:e}"
     );
     assert!(touching > 500, "too few contacts to test them: {touching}");
 }
