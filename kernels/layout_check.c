@@ -141,6 +141,9 @@ size_t psc_layout_psc_args(size_t *out, size_t cap) {
   PUT(offsetof(PscArgs, slot_force));
   PUT(offsetof(PscArgs, force));
   PUT(offsetof(PscArgs, torque));
+  PUT(offsetof(PscArgs, covered));
+  PUT(offsetof(PscArgs, poly));
+  PUT(offsetof(PscArgs, poly_inner));
   PUT(offsetof(PscArgs, np));
   PUT(offsetof(PscArgs, nx));
   PUT(offsetof(PscArgs, ny));
@@ -151,5 +154,6 @@ size_t psc_layout_psc_args(size_t *out, size_t cap) {
   PUT(offsetof(PscArgs, method));
   PUT(offsetof(PscArgs, method_arg));
   PUT(offsetof(PscArgs, ovf_cap));
+  PUT(offsetof(PscArgs, list_covered));
   return k;
 }

@@ -271,7 +271,7 @@ typedef struct PscArgs {
   PSC_PTR(unsigned) raw_count; /* n: candidates per cell (map_solid_fraction's atomics) */
   PSC_PTR(unsigned) raw_pid;   /* PSC_SLOTS n */
   PSC_PTR(void) raw_eps;       /* PSC_SLOTS n, T */
-  PSC_PTR(unsigned) ovf_n;     /* 2: [0] entries of the mapping being built, [1] of the last finished one */
+  PSC_PTR(unsigned) ovf_n;     /* 3: [0] entries of the mapping being built, [1] of the last finished one, [2] its covered cells */
   PSC_PTR(unsigned) ovf_cell;  /* ovf_cap: third and further candidates of a cell */
   PSC_PTR(unsigned) ovf_pid;   /* ovf_cap */
   PSC_PTR(void) ovf_eps;       /* ovf_cap, T */
@@ -281,6 +281,9 @@ typedef struct PscArgs {
   PSC_PTR(void) slot_force;     /* K PSC_SLOTS n, T: fx, fy, torque per cell slot (K = 3), 3D force and torque vectors (K = 6) */
   PSC_PTR(double) force;        /* 2 np (3D: 3 np): per-particle sums */
   PSC_PTR(double) torque;       /* np (3D: 3 np) */
+  PSC_PTR(unsigned) covered;    /* spheres, n: the cells the mapping covered (ovf_n[2] of them), psc_collide3's */
+  PSC_PTR(const double) poly;   /* 2 method_arg: (cos, sin) of the polygon's vertex angles (the CPU's values) */
+  double poly_inner;            /* cos(pi / sides): a polygon's inscribed radius over r */
   int32_t np;         /* particles (one block each) */
   int32_t nx;
   int32_t ny;
@@ -291,6 +294,7 @@ typedef struct PscArgs {
   int32_t method;     /* FRACTION_* */
   uint32_t method_arg; /* polygon sides or sub-samples per side */
   uint32_t ovf_cap;
+  int32_t list_covered; /* 1 (spheres): psc_finalize lists the covered cells in `covered` */
 } PscArgs;
 
 /* The one-way drag (kernels/drag.cu drag_force): the fluid's fields, of the

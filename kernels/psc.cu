@@ -15,7 +15,8 @@
  *                       PSC_SLOTS, a further one replaces the smallest fraction if
  *                       larger), so the final slots do not depend on arrival order;
  * then, each step, psc_collide (the cell's slot-0 particle's block redoes the cell
- * from f with the PSC operator, writing f_next and per-slot force and torque) and
+ * from f with the PSC operator, writing f_next and per-slot force and torque;
+ * spheres: psc_collide3, a thread per covered cell of psc_finalize's list) and
  * reduce_particle_forces (box cells in row-major order, a fixed assignment to
  * threads and a fixed shared-memory tree: no float atomics, bit-reproducible).
  *
@@ -27,6 +28,8 @@
 #define PSC_MIN_FRACTION 1e-14
 #define PSC_MAX_SIDES 128
 #define PSC_CAND 8
+/* most threads of a per-particle block (src/cuda/psc.rs PART_THREADS) */
+#define REDUCE_THREADS 256
 
 /* ---- geometry (double precision, as src/particles/geometry.rs) ---- */
 
@@ -411,13 +414,10 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
   double inner = 0.0;
   if (a.method == FRACTION_POLYGON || a.method == FRACTION_POLYGON_SECTORS) {
     nv = int(a.method_arg < 3 ? 3 : a.method_arg);
-    const double dphi = 2.0 * M_PI / double(nv);
-    for (int k = threadIdx.x; k < nv; k += blockDim.x) {
-      double sn, cs;
-      sincos(dphi * double(k), &sn, &cs);
-      verts[k] = make_double2(s.radius * cs, s.radius * sn);
-    }
-    inner = s.radius * cos(M_PI / double(nv));
+    /* r times the host's (cos, sin): geometry::polygon_vertices to the bit */
+    for (int k = threadIdx.x; k < nv; k += blockDim.x)
+      verts[k] = make_double2(s.radius * a.poly[2 * k], s.radius * a.poly[2 * k + 1]);
+    inner = s.radius * a.poly_inner;
     __syncthreads();
     if (a.method == FRACTION_POLYGON_SECTORS) {
       for (int k = threadIdx.x; k < nv; k += blockDim.x) {
@@ -441,10 +441,86 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
   }
 }
 
+/* The final slots of cell c (raw_count rc > 0) if particle p is its lowest-id
+ * candidate: the candidates sorted by id, inserted with
+ * cpu::psc::map_solid_fraction's rule. Whether p wrote them. */
+template <typename T>
+__device__ bool finalize_cell(const PscArgs &a, const PscReal<T> &r, size_t c, unsigned rc, int p, unsigned no) {
+  unsigned cp[PSC_CAND];
+  T ce[PSC_CAND];
+  int nc = 0;
+  for (unsigned s = 0; s < min(rc, unsigned(PSC_SLOTS)); s++) {
+    cp[nc] = a.raw_pid[PSC_SLOTS * c + s];
+    ce[nc] = r.raw_eps[PSC_SLOTS * c + s];
+    nc++;
+  }
+  if (rc > PSC_SLOTS) {
+    for (unsigned o = 0; o < no && nc < PSC_CAND; o++) {
+      if (a.ovf_cell[o] == unsigned(c)) {
+        cp[nc] = a.ovf_pid[o];
+        ce[nc] = r.ovf_eps[o];
+        nc++;
+      }
+    }
+  }
+  unsigned lowest = 0xffffffffu;
+  for (int i = 0; i < nc; i++) lowest = min(lowest, cp[i]);
+  if (lowest != unsigned(p)) return false;
+  /* sort by id */
+  for (int i = 1; i < nc; i++) {
+    const unsigned vp = cp[i];
+    const T ve = ce[i];
+    int q = i - 1;
+    while (q >= 0 && cp[q] > vp) {
+      cp[q + 1] = cp[q];
+      ce[q + 1] = ce[q];
+      q--;
+    }
+    cp[q + 1] = vp;
+    ce[q + 1] = ve;
+  }
+  unsigned sp[PSC_SLOTS];
+  T se[PSC_SLOTS];
+  int ns = 0;
+  for (int i = 0; i < nc; i++) {
+    if (ns < PSC_SLOTS) {
+      sp[ns] = cp[i];
+      se[ns] = ce[i];
+      ns++;
+    } else {
+      int smin = 0;
+      T emin = se[0];
+      for (int s = 1; s < PSC_SLOTS; s++)
+        if (se[s] < emin) {
+          smin = s;
+          emin = se[s];
+        }
+      if (ce[i] > emin) {
+        for (int s = smin; s < PSC_SLOTS - 1; s++) {
+          sp[s] = sp[s + 1];
+          se[s] = se[s + 1];
+        }
+        sp[PSC_SLOTS - 1] = cp[i];
+        se[PSC_SLOTS - 1] = ce[i];
+      }
+    }
+  }
+  a.count[c] = (unsigned char)ns;
+  for (int s = 0; s < PSC_SLOTS; s++) {
+    a.pid[PSC_SLOTS * c + s] = s < ns ? sp[s] : 0xffffffffu;
+    r.eps[PSC_SLOTS * c + s] = s < ns ? se[s] : T(0);
+  }
+  return true;
+}
+
 /* Final slots of each covered cell, written by the block of the cell's lowest-id
- * candidate: candidates sorted by id, inserted with cpu::psc::map_solid_fraction's rule. */
+ * candidate (finalize_cell); with list_covered (spheres) the block also appends
+ * the cell to psc_collide3's list: in rounds of blockDim.x cells, a block's
+ * covered cells get their places by one integer atomicAdd (the order of the
+ * list decides nothing). */
 template <typename T>
 __device__ void psc_finalize_impl(const PscArgs &a) {
+  __shared__ unsigned cov[REDUCE_THREADS], ncov, cov_base;
   const PscReal<T> r(a);
   const int p = blockIdx.x;
   if (p >= a.np) return;
@@ -454,74 +530,22 @@ __device__ void psc_finalize_impl(const PscArgs &a) {
   /* the entry count of this mapping, for the host's overflow check (ovf_n[0] is
    * zeroed by the reduction or psc_clear before the next mapping) */
   if (p == 0 && threadIdx.x == 0) a.ovf_n[1] = a.ovf_n[0];
-  for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-    const size_t c = box_cell(b, a, k);
-    const unsigned rc = a.raw_count[c];
-    if (rc == 0) continue;
-    unsigned cp[PSC_CAND];
-    T ce[PSC_CAND];
-    int nc = 0;
-    for (unsigned s = 0; s < min(rc, unsigned(PSC_SLOTS)); s++) {
-      cp[nc] = a.raw_pid[PSC_SLOTS * c + s];
-      ce[nc] = r.raw_eps[PSC_SLOTS * c + s];
-      nc++;
+  for (int k0 = 0; k0 < cells; k0 += blockDim.x) {
+    if (threadIdx.x == 0) ncov = 0;
+    __syncthreads();
+    const int k = k0 + int(threadIdx.x);
+    if (k < cells) {
+      const size_t c = box_cell(b, a, k);
+      const unsigned rc = a.raw_count[c];
+      if (rc > 0 && finalize_cell<T>(a, r, c, rc, p, no) && a.list_covered)
+        cov[atomicAdd(&ncov, 1u)] = unsigned(c);
     }
-    if (rc > PSC_SLOTS) {
-      for (unsigned o = 0; o < no && nc < PSC_CAND; o++) {
-        if (a.ovf_cell[o] == unsigned(c)) {
-          cp[nc] = a.ovf_pid[o];
-          ce[nc] = r.ovf_eps[o];
-          nc++;
-        }
-      }
-    }
-    unsigned lowest = cp[0];
-    for (int i = 1; i < nc; i++) lowest = min(lowest, cp[i]);
-    if (lowest != unsigned(p)) continue;
-    /* sort by id */
-    for (int i = 1; i < nc; i++) {
-      const unsigned vp = cp[i];
-      const T ve = ce[i];
-      int q = i - 1;
-      while (q >= 0 && cp[q] > vp) {
-        cp[q + 1] = cp[q];
-        ce[q + 1] = ce[q];
-        q--;
-      }
-      cp[q + 1] = vp;
-      ce[q + 1] = ve;
-    }
-    unsigned sp[PSC_SLOTS];
-    T se[PSC_SLOTS];
-    int ns = 0;
-    for (int i = 0; i < nc; i++) {
-      if (ns < PSC_SLOTS) {
-        sp[ns] = cp[i];
-        se[ns] = ce[i];
-        ns++;
-      } else {
-        int smin = 0;
-        T emin = se[0];
-        for (int s = 1; s < PSC_SLOTS; s++)
-          if (se[s] < emin) {
-            smin = s;
-            emin = se[s];
-          }
-        if (ce[i] > emin) {
-          for (int s = smin; s < PSC_SLOTS - 1; s++) {
-            sp[s] = sp[s + 1];
-            se[s] = se[s + 1];
-          }
-          sp[PSC_SLOTS - 1] = cp[i];
-          se[PSC_SLOTS - 1] = ce[i];
-        }
-      }
-    }
-    a.count[c] = (unsigned char)ns;
-    for (int s = 0; s < PSC_SLOTS; s++) {
-      a.pid[PSC_SLOTS * c + s] = s < ns ? sp[s] : 0xffffffffu;
-      r.eps[PSC_SLOTS * c + s] = s < ns ? se[s] : T(0);
-    }
+    __syncthreads();
+    if (!a.list_covered) continue;
+    if (threadIdx.x == 0 && ncov > 0) cov_base = atomicAdd(&a.ovf_n[2], ncov);
+    __syncthreads();
+    for (unsigned q = threadIdx.x; q < ncov; q += blockDim.x) a.covered[cov_base + q] = cov[q];
+    __syncthreads();
   }
 }
 
@@ -615,6 +639,8 @@ __device__ __forceinline__ void psc_cell(const Lp<T> &p, const LbmParams &prm, c
     for (int d = 0; d < 3; d++) r.slot_force[(PSC_SLOTS * c + I(s)) * 3 + d] = forces[s][d];
 }
 
+/* The block of a cell's slot-0 particle redoes the cell from f with the PSC
+ * operator into g, with its slot forces (a block per particle over its box). */
 template <typename T>
 __device__ void psc_collide_impl(const LbmParams &prm, const T *__restrict__ f, T *__restrict__ g,
                                  const PscArgs &a) {
@@ -679,7 +705,6 @@ __device__ void stream_collide_psc_impl(const LbmParams &prm, const T *__restric
 /* ---- per-particle sums ---- */
 
 /* at most REDUCE_THREADS threads per block, a power of two (the tree below) */
-#define REDUCE_THREADS 256
 /* K values a slot: (fx, fy, torque) in 2D, force and torque vectors in 3D
  * (psc3.cu); the sums go to force (2 or 3 per particle) and torque (1 or 3). */
 template <typename T, int K>

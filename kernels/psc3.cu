@@ -10,8 +10,8 @@
  *                        (sphere::sphere_cell_fraction: the curvature-corrected
  *                        plane cut, or supersampling) into the raw slots, as the
  *                        2D mapping does;
- *   psc_collide3         the sphere's block redoes each covered cell whose slot 0
- *                        it holds from f with the PSC operator on D3Q19
+ *   psc_collide3         a thread per covered cell of psc_finalize's list redoes
+ *                        the cell from f with the PSC operator on D3Q19
  *                        (cpu::psc3::psc_node3), writing f_next and per-slot force
  *                        and torque vectors (6 values a slot).
  * Then reduce_particle_forces3 (psc.cu, K = 6): force and torque vectors. */
@@ -130,6 +130,9 @@ __device__ void map_solid_fraction3_impl(const PscArgs &a) {
   const PscReal<T> r(a);
   const int p = blockIdx.x;
   if (p >= a.np) return;
+  /* psc_finalize, next, lists the covered cells (psc_collide3 of the last
+   * mapping is done: the engine waits for it) */
+  if (p == 0 && threadIdx.x == 0) a.ovf_n[2] = 0;
   /* the final counts of the previous box (only psc_finalize, next, writes them) */
   const PscBox ob = load_box(a, p);
   for (int k = threadIdx.x; k < box_cells(ob); k += blockDim.x) a.count[box_cell(ob, a, k)] = 0;
@@ -215,20 +218,18 @@ __device__ void psc_node3(const LbmParams &prm, const T fi[Q3], int x, int y, in
   }
 }
 
+/* A thread per covered cell of the last mapping (psc_finalize's list,
+ * PscArgs::covered; grid-stride), as psc_collide. */
 template <typename T>
 __device__ void psc_collide3_impl(const LbmParams &prm, const T *__restrict__ f, T *__restrict__ g,
                                   const T *__restrict__ inlet, const PscArgs &a) {
   const PscReal<T> r(a);
-  const int q = blockIdx.x;
-  if (q >= a.np) return;
-  const PscBox b = load_box(a, q);
-  const int cells = box_cells(b);
   const int nx = prm.nx, ny = prm.ny, nz = prm.nz > 1 ? prm.nz : 1;
   const uint64_t n = uint64_t(nx) * uint64_t(ny) * uint64_t(nz);
-  for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-    const uint64_t c = box_cell(b, a, k);
+  const unsigned ncov = a.ovf_n[2];
+  for (unsigned i = blockIdx.x * blockDim.x + threadIdx.x; i < ncov; i += gridDim.x * blockDim.x) {
+    const uint64_t c = a.covered[i];
     const int kc = a.count[c];
-    if (kc == 0 || a.pid[PSC_SLOTS * c] != unsigned(q)) continue;
     const int x = int(c % uint64_t(nx)), y = int((c / uint64_t(nx)) % uint64_t(ny)), z = int(c / (uint64_t(nx) * ny));
     T fi[Q3];
     pull3_node<T, uint64_t>(prm, f, inlet, n, c, x, y, z, fi);

@@ -431,6 +431,9 @@ pub struct PscArgs {
     pub slot_force: u64,
     pub force: u64,
     pub torque: u64,
+    pub covered: u64,
+    pub poly: u64,
+    pub poly_inner: f64,
     pub np: i32,
     pub nx: i32,
     pub ny: i32,
@@ -441,10 +444,11 @@ pub struct PscArgs {
     pub method: i32,
     pub method_arg: u32,
     pub ovf_cap: u32,
+    pub list_covered: i32,
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of PscArgs"][::std::mem::size_of::<PscArgs>() - 168usize];
+    ["Size of PscArgs"][::std::mem::size_of::<PscArgs>() - 200usize];
     ["Alignment of PscArgs"][::std::mem::align_of::<PscArgs>() - 8usize];
     ["Offset of field: PscArgs::state"][::std::mem::offset_of!(PscArgs, state) - 0usize];
     ["Offset of field: PscArgs::sphere"][::std::mem::offset_of!(PscArgs, sphere) - 8usize];
@@ -463,19 +467,25 @@ const _: () = {
         [::std::mem::offset_of!(PscArgs, slot_force) - 104usize];
     ["Offset of field: PscArgs::force"][::std::mem::offset_of!(PscArgs, force) - 112usize];
     ["Offset of field: PscArgs::torque"][::std::mem::offset_of!(PscArgs, torque) - 120usize];
-    ["Offset of field: PscArgs::np"][::std::mem::offset_of!(PscArgs, np) - 128usize];
-    ["Offset of field: PscArgs::nx"][::std::mem::offset_of!(PscArgs, nx) - 132usize];
-    ["Offset of field: PscArgs::ny"][::std::mem::offset_of!(PscArgs, ny) - 136usize];
-    ["Offset of field: PscArgs::nz"][::std::mem::offset_of!(PscArgs, nz) - 140usize];
-    ["Offset of field: PscArgs::periodic"][::std::mem::offset_of!(PscArgs, periodic) - 144usize];
+    ["Offset of field: PscArgs::covered"][::std::mem::offset_of!(PscArgs, covered) - 128usize];
+    ["Offset of field: PscArgs::poly"][::std::mem::offset_of!(PscArgs, poly) - 136usize];
+    ["Offset of field: PscArgs::poly_inner"]
+        [::std::mem::offset_of!(PscArgs, poly_inner) - 144usize];
+    ["Offset of field: PscArgs::np"][::std::mem::offset_of!(PscArgs, np) - 152usize];
+    ["Offset of field: PscArgs::nx"][::std::mem::offset_of!(PscArgs, nx) - 156usize];
+    ["Offset of field: PscArgs::ny"][::std::mem::offset_of!(PscArgs, ny) - 160usize];
+    ["Offset of field: PscArgs::nz"][::std::mem::offset_of!(PscArgs, nz) - 164usize];
+    ["Offset of field: PscArgs::periodic"][::std::mem::offset_of!(PscArgs, periodic) - 168usize];
     ["Offset of field: PscArgs::periodic_y"]
-        [::std::mem::offset_of!(PscArgs, periodic_y) - 148usize];
+        [::std::mem::offset_of!(PscArgs, periodic_y) - 172usize];
     ["Offset of field: PscArgs::periodic_z"]
-        [::std::mem::offset_of!(PscArgs, periodic_z) - 152usize];
-    ["Offset of field: PscArgs::method"][::std::mem::offset_of!(PscArgs, method) - 156usize];
+        [::std::mem::offset_of!(PscArgs, periodic_z) - 176usize];
+    ["Offset of field: PscArgs::method"][::std::mem::offset_of!(PscArgs, method) - 180usize];
     ["Offset of field: PscArgs::method_arg"]
-        [::std::mem::offset_of!(PscArgs, method_arg) - 160usize];
-    ["Offset of field: PscArgs::ovf_cap"][::std::mem::offset_of!(PscArgs, ovf_cap) - 164usize];
+        [::std::mem::offset_of!(PscArgs, method_arg) - 184usize];
+    ["Offset of field: PscArgs::ovf_cap"][::std::mem::offset_of!(PscArgs, ovf_cap) - 188usize];
+    ["Offset of field: PscArgs::list_covered"]
+        [::std::mem::offset_of!(PscArgs, list_covered) - 192usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

@@ -194,6 +194,9 @@ fn layout_matches_c_compiler() {
         offset_of!(PscArgs, slot_force),
         offset_of!(PscArgs, force),
         offset_of!(PscArgs, torque),
+        offset_of!(PscArgs, covered),
+        offset_of!(PscArgs, poly),
+        offset_of!(PscArgs, poly_inner),
         offset_of!(PscArgs, np),
         offset_of!(PscArgs, nx),
         offset_of!(PscArgs, ny),
@@ -204,6 +207,7 @@ fn layout_matches_c_compiler() {
         offset_of!(PscArgs, method),
         offset_of!(PscArgs, method_arg),
         offset_of!(PscArgs, ovf_cap),
+        offset_of!(PscArgs, list_covered),
     ];
     assert_eq!(rust, c_layout(psc_layout_psc_args));
     // DragArgs: every field

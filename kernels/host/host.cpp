@@ -59,7 +59,7 @@
 #define RUN_DRAG_FORCE(S) launch(g, b, drag_force_##S, A(0, DragArgs));
 #define RUN_MAP_SOLID_FRACTION3(S) launch(g, one, map_solid_fraction3_##S, A(0, PscArgs));
 #define RUN_PSC_COLLIDE3(S) \
-  launch(g, one, psc_collide3_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, const T *), A(4, PscArgs));
+  launch(g, b, psc_collide3_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, const T *), A(4, PscArgs));
 #define RUN_REDUCE_PARTICLE_FORCES3(S) launch(g, one, reduce_particle_forces3_##S, A(0, PscArgs));
 #define RUN_STREAM_COLLIDE3(S) \
   launch(g, b, stream_collide3_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *), A(5, const T *));

@@ -41,8 +41,24 @@ const PART_THREADS: u32 = 256;
 /// most 7 x 7 cells: 64 threads, not 256 idle ones.
 fn part_threads(p: &Particles) -> u32 {
     let rmax = p.radius.iter().copied().fold(0.0f64, f64::max);
-    let side = (2.0 * rmax).ceil().min(1e4) as u32 + 2;
+    let side = box_side(rmax) as u32;
     (side * side).next_power_of_two().clamp(32, PART_THREADS)
+}
+
+/// Cells along a side of the largest box of a disk of radius `r`
+/// (kernels/psc.cu disk_box: at most floor(2 r) + 2).
+fn box_side(r: f64) -> usize {
+    (2.0 * r).ceil().clamp(0.0, 1e4) as usize + 2
+}
+
+/// A thread per covered cell (psc_collide3: grid-stride over the mapping's
+/// list of at most `cells`).
+pub(super) fn per_covered_cell(cells: usize) -> LaunchConfig {
+    LaunchConfig {
+        grid_dim: (cells.div_ceil(256).clamp(1, 4096) as u32, 1, 1),
+        block_dim: (256, 1, 1),
+        shared_mem_bytes: 0,
+    }
 }
 
 /// The kernels' (method, argument) of a solid-fraction method. Polygons:
@@ -87,7 +103,8 @@ pub struct PscBuffers<L: Launcher, T: Real> {
     pub raw_count: L::Buf<u32>,
     pub raw_pid: L::Buf<u32>,
     pub raw_eps: L::Buf<T>,
-    /// [0]: entries of the mapping being built; [1]: of the last finished one.
+    /// [0]: entries of the mapping being built; [1]: of the last finished one;
+    /// [2]: the cells it covered (spheres: `covered`).
     pub ovf_n: L::Buf<u32>,
     pub ovf_cell: L::Buf<u32>,
     pub ovf_pid: L::Buf<u32>,
@@ -101,12 +118,34 @@ pub struct PscBuffers<L: Launcher, T: Real> {
     /// after the reduction.
     pub force: L::Buf<f64>,
     pub torque: L::Buf<f64>,
+    /// Spheres: the cells the last mapping covered (psc_finalize's list,
+    /// psc_collide3's cells); disks: one word, unused.
+    pub covered: L::Buf<u32>,
+    /// (cos, sin) of the polygon's vertex angles (2 sides; else 2, unused).
+    pub poly: L::Buf<f64>,
+    poly_inner: f64,
+    spheres: bool,
 }
 
 impl<L: Launcher, T: Real> PscBuffers<L, T> {
-    /// Zeros for `np` disks (or `spheres`) on a lattice of `n` cells.
-    pub fn new(s: &L, n: usize, np: usize, spheres: bool) -> Result<Self> {
+    /// Zeros for `np` disks (or `spheres`) on a lattice of `n` cells, with the
+    /// kernels' solid-fraction `method` ([`kernel_method`]).
+    pub fn new(s: &L, n: usize, np: usize, spheres: bool, method: (i32, u32)) -> Result<Self> {
         let m = "PSC map";
+        let sides = match method.0 {
+            FRACTION_POLYGON | FRACTION_POLYGON_SECTORS => method.1.max(3),
+            _ => 1,
+        };
+        // geometry::polygon_vertices' angles: the kernels' vertices are the CPU's
+        let dphi = 2.0 * std::f64::consts::PI / f64::from(sides);
+        let poly: Vec<f64> = (0..sides)
+            .flat_map(|k| {
+                let (sn, cs) = (dphi * f64::from(k)).sin_cos();
+                [cs, sn]
+            })
+            .collect();
+        let mut pb = s.zeros(poly.len(), m)?;
+        s.write(Lane::Fluid, &poly, &mut pb, m)?;
         // values per slot and per particle's force and torque
         let (k, nf, nt) = if spheres { (6, 3, 3) } else { (3, 2, 1) };
         let (nd, ns) = if spheres { (1, np) } else { (np, 1) };
@@ -117,7 +156,7 @@ impl<L: Launcher, T: Real> PscBuffers<L, T> {
             raw_count: s.zeros(n, m)?,
             raw_pid: s.zeros(SLOTS * n, m)?,
             raw_eps: s.zeros(SLOTS * n, m)?,
-            ovf_n: s.zeros(2, m)?,
+            ovf_n: s.zeros(3, m)?,
             ovf_cell: s.zeros(OVERFLOW_CAP, m)?,
             ovf_pid: s.zeros(OVERFLOW_CAP, m)?,
             ovf_eps: s.zeros(OVERFLOW_CAP, m)?,
@@ -127,6 +166,10 @@ impl<L: Launcher, T: Real> PscBuffers<L, T> {
             slot_force: s.zeros(k * SLOTS * n, "PSC forces")?,
             force: s.zeros(nf * np, "particle forces")?,
             torque: s.zeros(nt * np, "particle forces")?,
+            covered: s.zeros(if spheres { n } else { 1 }, m)?,
+            poly: pb,
+            poly_inner: (std::f64::consts::PI / f64::from(sides.max(3))).cos(),
+            spheres,
         })
     }
 
@@ -162,6 +205,9 @@ impl<L: Launcher, T: Real> PscBuffers<L, T> {
             slot_force: s.addr(&self.slot_force),
             force,
             torque,
+            covered: s.addr(&self.covered),
+            poly: s.addr(&self.poly),
+            poly_inner: self.poly_inner,
             np: np as i32,
             nx: p.nx,
             ny: p.ny,
@@ -172,6 +218,7 @@ impl<L: Launcher, T: Real> PscBuffers<L, T> {
             method: method.0,
             method_arg: method.1,
             ovf_cap: OVERFLOW_CAP as u32,
+            list_covered: i32::from(self.spheres),
         }
     }
 }
@@ -243,7 +290,7 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
         let mut states = Vec::with_capacity(np);
         particle_states(&pi.particles, &mut states);
         states.resize(np, ParticleState::default());
-        let mut b = PscBuffers::new(l, n, np, false)?;
+        let mut b = PscBuffers::new(l, n, np, false, method)?;
         l.write(Lane::Fluid, &states, &mut b.state, "particles")?;
         // the kernels' DEM holds the hydrodynamic force the reduction writes
         let sums = gpu

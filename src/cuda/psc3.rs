@@ -7,7 +7,7 @@
 use super::dem3::GpuDem3;
 use super::engine::CudaEngine;
 use super::launch::{arg, Kernel, Lane, Launcher};
-use super::psc::{per_particle, PscBuffers, PscSlots, OVERFLOW_CAP, SLOTS};
+use super::psc::{per_covered_cell, per_particle, PscBuffers, PscSlots, OVERFLOW_CAP, SLOTS};
 use super::Real;
 use crate::cpu::psc3::axes;
 use crate::engine::SphereInit;
@@ -50,6 +50,8 @@ pub struct GpuSpheres<T: Real, L: Launcher> {
     pub b: PscBuffers<L, T>,
     args: PscArgs,
     threads: u32,
+    /// The most cells a mapping covers: every sphere's box, at most the lattice's.
+    covered_max: usize,
     np: usize,
     /// The raw slots are clear (a reduction since the last mapping, or none yet).
     raw_clean: bool,
@@ -66,12 +68,16 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
     ) -> Result<Self> {
         let (dims, periodic) = axes(p);
         let n = dims.iter().product();
-        let b = PscBuffers::new(l, n, np.max(1), true)?;
+        let b = PscBuffers::new(l, n, np.max(1), true, kernel_method3(method))?;
         let args = b.args(l, p, np, kernel_method3(method), periodic, None);
         Ok(Self {
             b,
             args,
             threads: sphere_threads(rmax),
+            covered_max: ((2.0 * rmax).ceil().clamp(0.0, 1e3) as usize + 3)
+                .pow(3)
+                .saturating_mul(np)
+                .min(n),
             np,
             raw_clean: true,
         })
@@ -165,7 +171,7 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
             l.launch(
                 Lane::Fluid,
                 Kernel::of::<T>(KERNEL_PSC_COLLIDE3),
-                per_particle(self.np, self.threads),
+                per_covered_cell(self.covered_max),
                 &mut [arg(p), arg(&f), arg(&g), arg(&inlet), arg(&self.args)],
             )
         }
