@@ -212,7 +212,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 return Ok(());
             }
             let pf = prep.preflight(backend.into(), false)?;
-            out(&psc_lbm::report::check_table(&prep));
+            out(&psc_lbm::report::check_table(&prep, Some(&pf)));
             out(&pf.describe());
             Ok(())
         }
@@ -297,7 +297,7 @@ fn real_main(cli: Cli) -> Result<()> {
             let prep = Prepared::new(c, text, &case, out)?;
             let pf = prep.preflight(backend.into(), restart.is_some())?;
             if !quiet {
-                print!("{}", psc_lbm::report::check_table(&prep));
+                print!("{}", psc_lbm::report::check_table(&prep, Some(&pf)));
             }
             let (init, start, ck_precision) =
                 sim::start_checked(&prep, restart.as_deref(), restart_into_changed_case)?;

@@ -470,6 +470,42 @@ pub fn region_area(spec: &crate::case::ParticlesSpec, case: &Case, u: &Units) ->
     (rx[1] - rx[0]) * (ry[1] - ry[0]) / (u.dx * u.dx)
 }
 
+/// `particles.region_x` (m), by default the channel's length: refused unless
+/// 0 <= x0 < x1 <= `physical.length`.
+fn drawn_region_x(spec: &crate::case::ParticlesSpec, case: &Case) -> Result<[f64; 2], CaseError> {
+    let length = case.physical.length;
+    let rx = spec.region_x.unwrap_or([0.0, length]);
+    if !(rx[0] >= 0.0 && rx[1] <= length && rx[0] < rx[1]) {
+        return Err(invalid(
+            "particles.region_x",
+            format!("{rx:?}"),
+            format!(
+                "must satisfy 0 <= x0 < x1 <= physical.length = {}",
+                num(length)
+            ),
+        ));
+    }
+    Ok(rx)
+}
+
+/// `particles.region_y` (m), by default the channel's width: refused unless
+/// 0 <= y0 < y1 <= the width.
+fn drawn_region_y(spec: &crate::case::ParticlesSpec, u: &Units) -> Result<[f64; 2], CaseError> {
+    let width = u.ny as f64 * u.dx;
+    let ry = spec.region_y.unwrap_or([0.0, width]);
+    if !(ry[0] >= 0.0 && ry[1] <= width && ry[0] < ry[1]) {
+        return Err(invalid(
+            "particles.region_y",
+            format!("{ry:?}"),
+            format!(
+                "must satisfy 0 <= y0 < y1 <= the channel's width {}",
+                num(width)
+            ),
+        ));
+    }
+    Ok(ry)
+}
+
 /// The centres (lattice units) of the drawn particles of radii `radii`: the
 /// region of `region_x`, `region_y` and `wall_margin`, placed by `placement`.
 fn drawn_centres(
@@ -481,16 +517,8 @@ fn drawn_centres(
     let count = radii.len();
     let r = radii.iter().copied().fold(0.0, f64::max);
     let (nx, ny) = (u.nx as f64, u.ny as f64);
-    let width = ny * u.dx;
     let rx = spec.region_x.unwrap_or([0.0, case.physical.length]);
-    let ry = spec.region_y.unwrap_or([0.0, width]);
-    if !(ry[0] >= 0.0 && ry[1] <= width && ry[0] < ry[1]) {
-        return Err(invalid(
-            "particles.region_y",
-            format!("{ry:?}"),
-            format!("must satisfy 0 <= y0 < y1 <= the channel's width {width}"),
-        ));
-    }
+    let ry = drawn_region_y(spec, u)?;
     let margin = spec.wall_margin.map_or(0.5, |m| m / u.dx);
     let (y0, y1) = (ry[0] / u.dx, ry[1] / u.dx);
     let (y0, y1) = (y0.max(margin), y1.min(ny - margin));
@@ -622,17 +650,7 @@ pub fn particles(
     let density = spec.density / case.physical.density;
     let periodic_x = case.numerical.boundary_x == BoundaryX::Periodic;
     let mut p = Particles::default();
-    let region = spec.region_x.unwrap_or([0.0, case.physical.length]);
-    if !(region[0] >= 0.0 && region[1] <= case.physical.length && region[0] < region[1]) {
-        return Err(invalid(
-            "particles.region_x",
-            format!("{region:?}"),
-            format!(
-                "must satisfy 0 <= x0 < x1 <= physical.length = {}",
-                case.physical.length
-            ),
-        ));
-    }
+    drawn_region_x(spec, case)?;
     let drawn = drawn_sizes(spec, case, u)?;
     let count = drawn.len();
     if count > 0 {
@@ -823,29 +841,8 @@ pub fn spheres(
     ];
     let r = 0.5 * spec.diameter / u.dx;
     let density = spec.density / case.physical.density;
-    let width = u.ny as f64 * u.dx;
-    let rx = spec.region_x.unwrap_or([0.0, case.physical.length]);
-    let ry = spec.region_y.unwrap_or([0.0, width]);
-    if !(rx[0] >= 0.0 && rx[1] <= case.physical.length && rx[0] < rx[1]) {
-        return Err(invalid(
-            "particles.region_x",
-            format!("{rx:?}"),
-            format!(
-                "must satisfy 0 <= x0 < x1 <= physical.length = {}",
-                num(case.physical.length)
-            ),
-        ));
-    }
-    if !(ry[0] >= 0.0 && ry[1] <= width && ry[0] < ry[1]) {
-        return Err(invalid(
-            "particles.region_y",
-            format!("{ry:?}"),
-            format!(
-                "must satisfy 0 <= y0 < y1 <= the channel's width {}",
-                num(width)
-            ),
-        ));
-    }
+    let rx = drawn_region_x(spec, case)?;
+    let ry = drawn_region_y(spec, u)?;
     let margin = spec.wall_margin.map_or(0.5, |m| m / u.dx);
     let lo = [rx[0] / u.dx, ry[0] / u.dx, 0.0];
     let hi = [rx[1] / u.dx, ry[1] / u.dx, n[2]];

@@ -3,7 +3,8 @@
 use crate::case::{
     BoundaryX, BoundaryY, BoundaryZ, Collision, Coupling, Drive, VelocityKind, WallKind,
 };
-use crate::sim::Prepared;
+use crate::particles::dem3::Spheres;
+use crate::sim::{Preflight, Prepared};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
@@ -27,11 +28,19 @@ struct ParticleNumbers {
     tau_p: f64,
 }
 
-fn particle_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
+/// The numbers of the case's particles; on the 3D lattice of the `spheres`
+/// already placed (the preflight's), or placed here without them.
+fn particle_numbers(prep: &Prepared, spheres: Option<&Spheres>) -> Option<ParticleNumbers> {
     let (u, c) = (&prep.units, &prep.case);
     let p = c.particles.as_ref()?;
     if c.is_3d() {
-        return sphere_numbers(prep);
+        return match spheres {
+            Some(s) => sphere_numbers(prep, s),
+            None => sphere_numbers(
+                prep,
+                &crate::model::spheres(c, u, None).ok().flatten()?.spheres,
+            ),
+        };
     }
     // (radius in cells, density / fluid density) of every particle, the drawn first
     let mut sizes = crate::model::drawn_sizes(p, c, u).unwrap_or_default();
@@ -61,11 +70,11 @@ fn particle_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
     })
 }
 
-/// [`particle_numbers`] of spheres (the 3D lattice): fractions of the volume.
-fn sphere_numbers(prep: &Prepared) -> Option<ParticleNumbers> {
+/// [`particle_numbers`] of the spheres `s` (the 3D lattice): fractions of the
+/// volume.
+fn sphere_numbers(prep: &Prepared, s: &Spheres) -> Option<ParticleNumbers> {
     let (u, c) = (&prep.units, &prep.case);
     let p = c.particles.as_ref()?;
-    let s = crate::model::spheres(c, u, None).ok().flatten()?.spheres;
     let ball = |r: f64| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
     let volume = (u.nx * u.ny * u.nz) as f64;
     let drawn = s.len() - p.placed.len();
@@ -122,7 +131,7 @@ pub fn check_json(prep: &Prepared) -> String {
         ("force_y_lb", json_num(u.force_y)),
         ("force_z_lb", json_num(u.force_z)),
     ];
-    if let Some(n) = particle_numbers(prep) {
+    if let Some(n) = particle_numbers(prep, None) {
         let p = c.particles.as_ref().expect("particles");
         kv.extend([
             ("particles", n.count.to_string()),
@@ -148,8 +157,9 @@ fn json_num(v: f64) -> String {
     }
 }
 
-/// The table `psc-lbm check` prints and `run` prints at start.
-pub fn check_table(prep: &Prepared) -> String {
+/// The table `psc-lbm check` prints and `run` prints at start, after the
+/// preflight `pf` (its spheres are reported; without it they are placed here).
+pub fn check_table(prep: &Prepared, pf: Option<&Preflight>) -> String {
     let u = &prep.units;
     let c = &prep.case;
     let mut s = String::new();
@@ -304,7 +314,7 @@ pub fn check_table(prep: &Prepared) -> String {
             d_range,
             drawn: (drawn, achieved),
             tau_p,
-        } = particle_numbers(prep).expect("particles");
+        } = particle_numbers(prep, pf.and_then(|pf| pf.spheres.as_ref())).expect("particles");
         let _ = writeln!(
             s,
             "  particles      {}, {count} of diameter {:.3e} m = {:.3} cells, density ratio {ratio:.1}",

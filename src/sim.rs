@@ -104,6 +104,9 @@ pub enum Backend {
 pub struct Preflight {
     /// Particles the case inserts (0 without particles).
     pub particles: usize,
+    /// The spheres placed (the 3D lattice), at rest: what `check`'s table
+    /// reports, so that they are drawn once.
+    pub spheres: Option<crate::particles::dem3::Spheres>,
     /// Host bytes with the CPU engine, and host and device bytes with the CUDA
     /// engine in the case's precision.
     pub cpu_host: u64,
@@ -182,6 +185,7 @@ impl Prepared {
         } as u64;
         let pf = Preflight {
             particles: np,
+            spheres: spheres.map(|s| s.spheres),
             cpu_host,
             cuda_host,
             cuda_device,

@@ -120,7 +120,7 @@ fn shipped_cases_are_valid() {
             .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
         // check only: building the 1000 x 4000 initial state is not needed here
         assert!(prep.units.tau > 0.5);
-        let table = psc_lbm::report::check_table(&prep);
+        let table = psc_lbm::report::check_table(&prep, None);
         assert!(table.contains("tau"));
     }
 }

@@ -2,30 +2,16 @@
 //! uninterrupted run bit for bit; an unstable run stops with the step and cell
 //! and keeps the earlier output.
 
-use psc_lbm::case::Case;
 use psc_lbm::cpu::CpuEngine;
 use psc_lbm::engine::Engine;
 use psc_lbm::sim::{self, Ending, Prepared, RunOptions};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("psc-lbm-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn prepare(text: &str, out: &Path) -> Prepared {
-    let case = Case::parse(text).unwrap();
-    Prepared::new(
-        case,
-        text.to_string(),
-        Path::new("t.toml"),
-        Some(out.to_path_buf()),
-    )
-    .unwrap()
-}
+#[allow(dead_code)]
+mod run_common;
+use run_common::{out_dir as tmp, prepare, run_engine};
 
 /// Runs `prep` to `steps` (or its end) from `restart`; returns the final engine state.
 fn run(
@@ -33,26 +19,8 @@ fn run(
     steps: Option<u64>,
     restart: Option<&Path>,
 ) -> (Vec<f64>, Option<psc_lbm::particles::dem::Particles>, Ending) {
-    let (init, start) = sim::start(prep, restart).unwrap();
-    let frozen = init
-        .particles
-        .as_ref()
-        .and_then(|p| p.frozen_rho.clone().zip(p.frozen_u.clone()));
-    let mut e = CpuEngine::new(init).unwrap();
-    let opts = RunOptions {
-        steps,
-        ..Default::default()
-    };
-    let rep = sim::run(
-        prep,
-        &mut e,
-        start,
-        &opts,
-        frozen,
-        Arc::new(AtomicBool::new(false)),
-    )
-    .unwrap();
-    (e.f().unwrap(), e.particles().unwrap(), rep.ending)
+    let (mut e, ending) = run_engine(prep, steps, restart);
+    (e.f().unwrap(), e.particles().unwrap(), ending)
 }
 
 const FLUID: &str = r#"

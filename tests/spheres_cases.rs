@@ -4,49 +4,19 @@
 //! sphere side does not run yet is refused by its key.
 
 use psc_lbm::case::Case;
-use psc_lbm::cpu::CpuEngine;
 use psc_lbm::engine::Engine;
 use psc_lbm::particles::dem3::{Motion3, Spheres};
-use psc_lbm::sim::{self, Ending, Prepared, RunOptions};
-use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
+use psc_lbm::sim::{Ending, Prepared};
+use std::path::Path;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("psc-lbm-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn prepare(text: &str, out: &Path) -> Prepared {
-    let case = Case::parse(text).unwrap();
-    Prepared::new(
-        case,
-        text.to_string(),
-        Path::new("t.toml"),
-        Some(out.to_path_buf()),
-    )
-    .unwrap()
-}
+#[allow(dead_code)]
+mod run_common;
+use run_common::{out_dir as tmp, prepare, run_engine};
 
 /// Runs `prep` to `steps` (or its end) from `restart` on the CPU engine.
 fn run(prep: &Prepared, steps: Option<u64>, restart: Option<&Path>) -> (Vec<f64>, Spheres, Ending) {
-    let (init, start) = sim::start(prep, restart).unwrap();
-    let mut e = CpuEngine::new(init).unwrap();
-    let opts = RunOptions {
-        steps,
-        ..Default::default()
-    };
-    let rep = sim::run(
-        prep,
-        &mut e,
-        start,
-        &opts,
-        None,
-        Arc::new(AtomicBool::new(false)),
-    )
-    .unwrap();
-    (e.f().unwrap(), e.spheres().unwrap().unwrap(), rep.ending)
+    let (mut e, ending) = run_engine(prep, steps, restart);
+    (e.f().unwrap(), e.spheres().unwrap().unwrap(), ending)
 }
 
 /// cases/spheres_channel.toml, shortened to `steps`.

@@ -1,10 +1,11 @@
 //! Whole runs through the time loop into an output folder, and their CSV
 //! files read back by column (tests/budget.rs, tests/forces.rs; tests/sweep.rs
-//! takes its folders).
+//! takes its folders; tests/run_restart.rs and tests/spheres_cases.rs the
+//! engine at the end).
 
 use psc_lbm::case::Case;
 use psc_lbm::cpu::CpuEngine;
-use psc_lbm::sim::{self, Prepared, RunOptions};
+use psc_lbm::sim::{self, Ending, Prepared, RunOptions};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -17,32 +18,53 @@ pub fn out_dir(name: &str) -> PathBuf {
     d
 }
 
-/// Runs the case `text` on the CPU engine into `out`, up to `steps` (or its
-/// end), from `restart`.
-pub fn run(text: &str, out: &Path, steps: Option<u64>, restart: Option<&Path>) -> Prepared {
+/// The case `text` prepared to write into `out`.
+pub fn prepare(text: &str, out: &Path) -> Prepared {
     let case = Case::parse(text).unwrap();
-    let prep = Prepared::new(
+    Prepared::new(
         case,
         text.to_string(),
         Path::new("t.toml"),
         Some(out.to_path_buf()),
     )
-    .unwrap();
-    let (init, start) = sim::start(&prep, restart).unwrap();
+    .unwrap()
+}
+
+/// Runs `prep` on the CPU engine up to `steps` (or its end) from `restart`
+/// (one-way: in the frozen fields the start carries); returns the engine at
+/// the end and how the run ended.
+pub fn run_engine(
+    prep: &Prepared,
+    steps: Option<u64>,
+    restart: Option<&Path>,
+) -> (CpuEngine, Ending) {
+    let (init, start) = sim::start(prep, restart).unwrap();
+    let frozen = init
+        .particles
+        .as_ref()
+        .and_then(|p| p.frozen_rho.clone().zip(p.frozen_u.clone()));
     let mut e = CpuEngine::new(init).unwrap();
     let opts = RunOptions {
         steps,
         ..Default::default()
     };
-    sim::run(
-        &prep,
+    let rep = sim::run(
+        prep,
         &mut e,
         start,
         &opts,
-        None,
+        frozen,
         Arc::new(AtomicBool::new(false)),
     )
     .unwrap();
+    (e, rep.ending)
+}
+
+/// Runs the case `text` on the CPU engine into `out`, up to `steps` (or its
+/// end), from `restart`.
+pub fn run(text: &str, out: &Path, steps: Option<u64>, restart: Option<&Path>) -> Prepared {
+    let prep = prepare(text, out);
+    run_engine(&prep, steps, restart);
     prep
 }
 
