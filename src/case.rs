@@ -90,9 +90,10 @@ pub struct Physical {
     /// x velocities (m/s) of the bottom (y = 0) and top (y = W) walls. Default at rest.
     #[serde(default)]
     pub wall_velocity: [f64; 2],
-    /// Gravity (m/s^2), acting on particles. Default none.
-    #[serde(default)]
-    pub gravity: [f64; 2],
+    /// Gravity (m/s^2), acting on particles: [gx, gy], or [gx, gy, gz] on the 3D
+    /// lattice (`depth` given; gz is 0 when two are given). Default none.
+    #[serde(default = "default_gravity")]
+    pub gravity: Vec<f64>,
     /// Channel depth D (m), the z extent. Given, the case runs on the 3D lattice
     /// (D3Q19, nz = depth / dx cells); absent, on the 2D one (D2Q9).
     #[serde(default)]
@@ -101,6 +102,26 @@ pub struct Physical {
 
 fn default_density() -> f64 {
     1.205
+}
+
+fn default_gravity() -> Vec<f64> {
+    vec![0.0, 0.0]
+}
+
+impl Physical {
+    /// Gravity's x and y components (m/s^2).
+    pub fn gravity2(&self) -> [f64; 2] {
+        [self.gravity_k(0), self.gravity_k(1)]
+    }
+
+    /// Gravity's three components (m/s^2); gz is 0 when only [gx, gy] are given.
+    pub fn gravity3(&self) -> [f64; 3] {
+        [self.gravity_k(0), self.gravity_k(1), self.gravity_k(2)]
+    }
+
+    fn gravity_k(&self, k: usize) -> f64 {
+        self.gravity.get(k).copied().unwrap_or(0.0)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
@@ -443,7 +464,9 @@ pub enum PscOperator {
 pub struct PlacedParticle {
     /// Centre (m): [x, y], or [x, y, z] on the 3D lattice (a sphere).
     pub x: Vec<f64>,
-    /// Velocity (m/s), as many components as `x`. Default at rest.
+    /// Velocity (m/s), as many components as `x`. Not given: a free particle
+    /// starts at `particles.velocity_fraction` of the fluid's velocity at its
+    /// centre (a fixed one at rest); `v = [0.0, 0.0]` starts it at rest.
     #[serde(default)]
     pub v: Vec<f64>,
     /// Angular velocity (rad/s): a number (about z, counter-clockwise), or on
@@ -887,6 +910,12 @@ impl Case {
         };
         if let Some(sp) = &self.particles {
             self.validate_spheres(sp)?;
+        } else if self.output.forces_every > 0 {
+            return not_yet(
+                "output.forces_every",
+                self.output.forces_every.to_string(),
+                "force log without spheres (the walls' forces)",
+            );
         }
         if nm.walls.contains(&WallKind::FreeSlip) {
             return not_yet(
@@ -922,11 +951,18 @@ impl Case {
                 "one-way coupling; use \"two-way\" or \"four-way\"",
             );
         }
-        if self.numerical.boundary_x != BoundaryX::Periodic {
+        // An inlet and outlet carry spheres that stay where they are (an
+        // obstacle, the drag of a fixed sphere); nothing yet takes a moving
+        // one out at the outlet or brings it back at the inlet.
+        let held = sp.count.is_none()
+            && sp.volume_fraction.is_none()
+            && !sp.placed.is_empty()
+            && sp.placed.iter().all(|p| p.motion == "fixed");
+        if self.numerical.boundary_x != BoundaryX::Periodic && !held {
             return not_yet(
                 "numerical.boundary_x",
                 "\"inlet-outlet\"".into(),
-                "an inlet, an outlet or recycling; use numerical.boundary_x = \"periodic\" (a body-force-driven channel)",
+                "moving spheres with an inlet and outlet (no recycling); hold every sphere (placed, motion = \"fixed\") or use numerical.boundary_x = \"periodic\" (a body-force-driven channel)",
             );
         }
         if !sp.classes.is_empty() || sp.size_distribution.is_some() {
@@ -968,11 +1004,11 @@ impl Case {
                 "the momentum budget",
             );
         }
-        if self.output.forces_every > 0 {
+        if let Some(a) = self.output.average_after {
             return not_yet(
-                "output.forces_every",
-                self.output.forces_every.to_string(),
-                "the force log",
+                "output.average_after",
+                a.to_string(),
+                "the averaged profiles (profiles_mean.csv); forces.csv and particles.csv are written",
             );
         }
         Ok(())
@@ -1043,6 +1079,19 @@ impl Case {
         at_most("physical.density", ph.density, MAX_DENSITY, "kg/m^3")?;
         for (k, &w) in ph.wall_velocity.iter().enumerate() {
             finite(&format!("physical.wall_velocity[{k}]"), w)?;
+        }
+        let dims_allowed = if ph.depth.is_some() {
+            "must be [gx, gy] or [gx, gy, gz] (m/s^2) on the 3D lattice (physical.depth given)"
+        } else {
+            "must be [gx, gy] (m/s^2) on the 2D lattice (a third component needs physical.depth)"
+        };
+        let n_max = if ph.depth.is_some() { 3 } else { 2 };
+        if ph.gravity.len() < 2 || ph.gravity.len() > n_max {
+            return Err(invalid(
+                "physical.gravity",
+                format!("{:?}", ph.gravity),
+                dims_allowed,
+            ));
         }
         for (k, &g) in ph.gravity.iter().enumerate() {
             finite(&format!("physical.gravity[{k}]"), g)?;

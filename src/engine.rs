@@ -6,7 +6,7 @@
 use crate::case::Coupling;
 use crate::params::LbmParams;
 use crate::particles::dem::{DemParams, Particles};
-use crate::particles::dem3::{Dem3Params, Domain3, Spheres};
+use crate::particles::dem3::{Dem3Params, Domain3, Motion3, Spheres};
 use crate::particles::sphere::SphereFractionMethod;
 use crate::particles::ParticleModel;
 use anyhow::Result;
@@ -98,8 +98,8 @@ pub fn lattice_of(p: &LbmParams) -> (usize, usize) {
 }
 
 /// Disks belong to the 2D lattice and spheres to the 3D one; the 3D lattice
-/// has no one-way spheres, sphere inlet, free-slip walls or absorbing layer
-/// yet, refused with what is missing (docs/DESIGN.md, "3D").
+/// has no one-way spheres, moving spheres with an inlet, free-slip walls or
+/// absorbing layer yet, refused with what is missing (docs/DESIGN.md, "3D").
 pub fn check_3d(init: &EngineInit) -> Result<()> {
     let p = &init.params;
     if !is_3d(p) {
@@ -120,8 +120,9 @@ pub fn check_3d(init: &EngineInit) -> Result<()> {
             "the 3D lattice has no one-way coupling yet (two- and four-way only)"
         );
         anyhow::ensure!(
-            p.boundary_x == crate::params::BOUNDARY_X_PERIODIC,
-            "spheres on the 3D lattice need x periodic (no inlet, outlet or recycling for them yet)"
+            p.boundary_x == crate::params::BOUNDARY_X_PERIODIC
+                || si.spheres.motion.iter().all(|m| *m == Motion3::Fixed),
+            "moving spheres on the 3D lattice need x periodic (no outlet or recycling for them yet); with an inlet and outlet every sphere must be fixed"
         );
     }
     anyhow::ensure!(

@@ -755,7 +755,7 @@ pub fn particles(
             && spec
                 .placed
                 .get(k.wrapping_sub(count))
-                .is_none_or(|pp| pp.v.iter().all(|v| *v == 0.0))
+                .is_none_or(|pp| pp.v.is_empty())
         {
             let mut uf = [0.0; 2];
             drag::interpolate(vel, 2, nx, ny, periodic_x, p.x[k][0], p.x[k][1], &mut uf);
@@ -787,10 +787,7 @@ pub fn particles(
             u.velocity_lb(case.physical.wall_velocity[0]),
             u.velocity_lb(case.physical.wall_velocity[1]),
         ],
-        gravity: [
-            u.acceleration_lb(case.physical.gravity[0]),
-            u.acceleration_lb(case.physical.gravity[1]),
-        ],
+        gravity: case.physical.gravity2().map(|g| u.acceleration_lb(g)),
         buoyancy: spec.buoyancy,
         skin: spec.skin * 2.0 * r,
         substeps: spec.substeps,
@@ -965,7 +962,7 @@ pub fn spheres(
     // the drawn spheres and the placed ones given no velocity move with the fluid
     if let Some(vel) = vel {
         for k in 0..s.len() {
-            let given = k >= count && spec.placed[k - count].v.iter().any(|v| *v != 0.0);
+            let given = k >= count && !spec.placed[k - count].v.is_empty();
             if s.motion[k] == Motion3::Free && !given {
                 let uf = interpolate3(vel, [u.nx, u.ny, u.nz], s.x[k]);
                 s.v[k] = uf.map(|c| spec.velocity_fraction * c);
@@ -984,7 +981,7 @@ pub fn spheres(
         k,
         spec.coupling == Coupling::FourWay,
     )?;
-    let g = case.physical.gravity;
+    let g = case.physical.gravity3();
     Ok(Some(crate::engine::SphereInit {
         spheres: s,
         coupling: spec.coupling,
@@ -998,7 +995,7 @@ pub fn spheres(
             tangential_stiffness: spec.tangential_ratio * k,
             friction: spec.friction,
             wall_velocity: case.physical.wall_velocity.map(|w| u.velocity_lb(w)),
-            gravity: [u.acceleration_lb(g[0]), u.acceleration_lb(g[1]), 0.0],
+            gravity: g.map(|g| u.acceleration_lb(g)),
             buoyancy: spec.buoyancy,
             skin: spec.skin * 2.0 * r,
             substeps: spec.substeps,

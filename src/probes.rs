@@ -444,12 +444,25 @@ const FORCES_HEADER: &str =
 hydro_fx_n_per_m,hydro_fy_n_per_m,hydro_torque_n,particle_kinetic_j_per_m";
 const HISTORY_HEADER: &str = "step,time_s,id,x_m,y_m,vx_m_per_s,vy_m_per_s,omega_rad_per_s,\
 fx_n_per_m,fy_n_per_m,torque_n";
+/// The same logs of spheres (the 3D lattice): forces in N, torques in N m, no
+/// wall columns.
+const FORCES3_HEADER: &str = "step,time_s,hydro_fx_n,hydro_fy_n,hydro_fz_n,\
+hydro_tx_n_m,hydro_ty_n_m,hydro_tz_n_m,particle_kinetic_j";
+const HISTORY3_HEADER: &str = "step,time_s,id,x_m,y_m,z_m,vx_m_per_s,vy_m_per_s,vz_m_per_s,\
+omega_x_rad_per_s,omega_y_rad_per_s,omega_z_rad_per_s,fx_n,fy_n,fz_n,tx_n_m,ty_n_m,tz_n_m";
 
 impl Forces {
     /// On a restart the average of an earlier run is taken up again when it
     /// ends at or before `start_step` (its header says through which step), else
     /// it starts afresh from the restart (said in the log).
-    pub fn open(dir: &Path, start_step: u64, history: bool, average_after: Option<u64>) -> Self {
+    /// `spheres`: the 3D lattice's logs (FORCES3_HEADER, HISTORY3_HEADER).
+    pub fn open(
+        dir: &Path,
+        start_step: u64,
+        history: bool,
+        average_after: Option<u64>,
+        spheres: bool,
+    ) -> Self {
         let mean_path = dir.join("profiles_mean.csv");
         let (mut sum, mut rows, mut through) = (Vec::new(), 0, 0);
         if let (Some(_), Ok(old), true) = (
@@ -472,9 +485,25 @@ impl Forces {
             }
         }
         Self {
-            forces: CsvLog::open(dir, "forces.csv", FORCES_HEADER, &[], start_step),
-            history: history
-                .then(|| CsvLog::open(dir, "particles.csv", HISTORY_HEADER, &[], start_step)),
+            forces: CsvLog::open(
+                dir,
+                "forces.csv",
+                if spheres {
+                    FORCES3_HEADER
+                } else {
+                    FORCES_HEADER
+                },
+                &[],
+                start_step,
+            ),
+            history: history.then(|| {
+                let header = if spheres {
+                    HISTORY3_HEADER
+                } else {
+                    HISTORY_HEADER
+                };
+                CsvLog::open(dir, "particles.csv", header, &[], start_step)
+            }),
             average_after,
             sum,
             rows,
@@ -492,6 +521,9 @@ impl Forces {
         u: &Units,
         fields: Option<&(Vec<f64>, Vec<f64>)>,
     ) -> Result<()> {
+        if let Some(s) = engine.spheres()? {
+            return self.record_spheres(step, &s, u);
+        }
         let prm = *engine.params();
         let (nx, ny) = (prm.nx as usize, prm.ny as usize);
         let f = engine.f()?;
@@ -546,6 +578,48 @@ impl Forces {
                 self.rows += 1;
             }
         }
+        Ok(())
+    }
+
+    /// The rows of spheres: their summed force, torque and kinetic energy, and
+    /// with the history each sphere's state.
+    fn record_spheres(
+        &mut self,
+        step: u64,
+        s: &crate::particles::dem3::Spheres,
+        u: &Units,
+    ) -> Result<()> {
+        let t = step as f64 * u.dt;
+        // a vector's three components in SI units, each after a comma
+        let put = |row: &mut String, v: [f64; 3], si: &dyn Fn(f64) -> f64| {
+            for c in v {
+                row.push_str(&format!(",{:e}", si(c)));
+            }
+        };
+        let (mut force, mut torque, mut kinetic) = ([0.0; 3], [0.0; 3], 0.0);
+        for k in 0..s.len() {
+            let (v, w) = (s.v[k], s.omega[k]);
+            for d in 0..3 {
+                force[d] += s.force[k][d];
+                torque[d] += s.torque[k][d];
+                kinetic += 0.5 * s.mass(k) * v[d] * v[d] + 0.5 * s.inertia(k) * w[d] * w[d];
+            }
+            if let Some(h) = self.history.as_mut() {
+                let mut row = format!("{step},{t:e},{k}");
+                put(&mut row, s.x[k], &|l| u.length(l));
+                put(&mut row, v, &|c| u.velocity(c));
+                put(&mut row, w, &|c| u.angular(c));
+                put(&mut row, s.force[k], &|c| u.force3(c));
+                put(&mut row, s.torque[k], &|c| u.torque3(c));
+                h.push(&row);
+            }
+        }
+        let mut row = format!("{step},{t:e}");
+        put(&mut row, force, &|c| u.force3(c));
+        put(&mut row, torque, &|c| u.torque3(c));
+        // energy: force times length
+        row.push_str(&format!(",{:e}", u.force3(kinetic) * u.dx));
+        self.forces.push(&row);
         Ok(())
     }
 

@@ -357,15 +357,13 @@ pub fn run(
             start_step,
             case.output.particle_history,
             average_after,
+            case.is_3d(),
         )
     });
     let budget_every = case.output.budget_every;
     let mut budget = (budget_every > 0).then(|| {
         let body = spec.map_or(Default::default(), |s| ParticleBody {
-            gravity: [
-                u.acceleration_lb(case.physical.gravity[0]),
-                u.acceleration_lb(case.physical.gravity[1]),
-            ],
+            gravity: case.physical.gravity2().map(|g| u.acceleration_lb(g)),
             buoyancy: s.buoyancy,
         });
         Budget::open(&prep.out_dir, start_step, body)

@@ -11,7 +11,7 @@ use std::path::Path;
 
 #[allow(dead_code)]
 mod run_common;
-use run_common::{out_dir as tmp, prepare, run_engine};
+use run_common::{columns, out_dir as tmp, prepare, run_engine};
 
 /// Runs `prep` to `steps` (or its end) from `restart` on the CPU engine.
 fn run(prep: &Prepared, steps: Option<u64>, restart: Option<&Path>) -> (Vec<f64>, Spheres, Ending) {
@@ -210,4 +210,141 @@ fn sphere_cases_refuse_what_they_lack() {
         err.contains("particles.placed[0].x") && err.contains("inside the box"),
         "{err}"
     );
+}
+
+/// `physical.gravity` takes a third component on the 3D lattice: the sphere
+/// DEM gets [gx, gy, gz] in lattice units, and a free sphere released at rest
+/// (`v = [0, 0, 0]` given) in the box of fluid at rest falls along -z only, at close to its buoyant free-fall
+/// speed after a few steps (the fluid's drag and added mass slow it, by less
+/// than half this early: the bound's reason). Four components are refused.
+/// The force log writes the sphere's state and kinetic energy in SI units.
+#[test]
+fn sphere_gravity_has_three_components() {
+    let text = format!(
+        "{}\n[[particles.placed]]\nx = [0.5e-3, 0.5e-3, 0.25e-3]\nv = [0.0, 0.0, 0.0]\n\
+         [output]\nforces_every = 4\nparticle_history = true\n",
+        BOX.replace(
+            "velocity = 1.0\n",
+            "velocity = 1.0\ngravity = [0.0, 0.0, -1.0e4]\n"
+        )
+        .replace(
+            "steps = 10",
+            "steps = 8\ninitial = \"rest\"\ndrive = \"none\""
+        )
+    );
+    let case = Case::parse(&text).unwrap();
+    let u = psc_lbm::units::Units::new(&case).unwrap();
+    let init = psc_lbm::model::spheres(&case, &u, None).unwrap().unwrap();
+    let gz = u.acceleration_lb(-1.0e4);
+    assert_eq!(init.dem.gravity, [0.0, 0.0, gz]);
+    let dir = tmp("sph-g3");
+    let prep = prepare(&text, &dir);
+    let (_, s, end) = run(&prep, None, None);
+    assert_eq!(end, Ending::Done);
+    let free_fall = (1.0 - 1.205 / 2000.0) * gz * 8.0;
+    let v = s.v[0];
+    eprintln!(
+        "after 8 steps: v = {v:?}, buoyant free fall {free_fall:e}: ratio {:.3}",
+        v[2] / free_fall
+    );
+    assert!(v[2] < 0.0 && v[2] / free_fall > 0.5 && v[2] / free_fall <= 1.0 + 1e-9);
+    assert!(v[0].abs() < 1e-3 * v[2].abs() && v[1].abs() < 1e-3 * v[2].abs());
+    // the force log's sphere rows: the state at step 8 in SI units, and the
+    // kinetic energy of the one sphere
+    let h = columns(&dir.join("particles.csv"));
+    assert_eq!(h.len(), 18);
+    assert_eq!(h["step"], vec![4.0, 8.0]);
+    assert_eq!(h["vz_m_per_s"][1], u.velocity(v[2]));
+    assert_eq!(h["z_m"][1], u.length(s.x[0][2]));
+    let f = columns(&dir.join("forces.csv"));
+    assert_eq!(f.len(), 9);
+    let m = 2000.0 * std::f64::consts::PI / 6.0 * 2.0e-4_f64.powi(3);
+    let kinetic = 0.5 * m * h["vz_m_per_s"][1].powi(2);
+    assert!(
+        (f["particle_kinetic_j"][1] / kinetic - 1.0).abs() < 1e-6,
+        "{} against {kinetic}",
+        f["particle_kinetic_j"][1]
+    );
+    let e = Case::parse(&BOX.replace(
+        "velocity = 1.0\n",
+        "velocity = 1.0\ngravity = [0.0, 0.0, -9.8, 1.0]\n",
+    ))
+    .map(|_| ())
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("physical.gravity") && e.contains("[gx, gy, gz]"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// cases/validation/sphere_drag.toml (a fixed sphere in a uniform stream,
+/// periodic 10 d x 10 d section) at Re 10 and 6 cells per diameter, tau 0.65,
+/// through the time loop and its force log: C_D = 2 F_x / (rho U^2 pi d^2 / 4)
+/// from forces.csv, averaged over steps 1000 to 2000 (0.6 to 1.2 flow-throughs:
+/// the drag holds within +-0.5 % of its mean from step 800 on, measured over
+/// three flow-throughs), against Schiller & Naumann's C_D = 24/Re (1 + 0.15
+/// Re^0.687) = 4.151. Measured +1.8 % (scripts/sphere_drag.py runs Re 1 to 100
+/// at 8 to 24 cells per diameter, docs/VALIDATION.md 5c). Bound 5 %: the
+/// correlation's own spread about the measured drag curve for Re < 800 (Clift,
+/// Grace & Weber 1978); the PSC radius deficit (0.15 to 0.2 cells, about -3 %
+/// in drag at a = 3) and the periodic images' blockage (+) sit inside it.
+/// The sphere is held: no lateral force by symmetry, no kinetic energy.
+#[test]
+fn fixed_sphere_drag_follows_schiller_naumann() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/cases/validation/sphere_drag.toml"
+    ))
+    .unwrap()
+    .replace("cells_across = 80", "cells_across = 60")
+    .replace(
+        "lattice_velocity = 0.05",
+        &format!("lattice_velocity = {}", 10.0 * 0.05 / 6.0),
+    )
+    .replace("steps = 12000", "steps = 2000")
+    .replace("forces_every = 100", "forces_every = 20");
+    let dir = tmp("sph-drag");
+    let prep = prepare(&text, &dir);
+    assert!(
+        (prep.units.tau - 0.65).abs() < 1e-12,
+        "tau {}",
+        prep.units.tau
+    );
+    let (_, _, end) = run(&prep, None, None);
+    assert_eq!(end, Ending::Done);
+    let c = columns(&dir.join("forces.csv"));
+    let (d, u, rho) = (1.0e-3, 0.1, 1000.0);
+    let cd: Vec<f64> = c["hydro_fx_n"]
+        .iter()
+        .map(|f| 2.0 * f / (rho * u * u * std::f64::consts::PI * d * d / 4.0))
+        .collect();
+    let window: Vec<f64> = c["step"]
+        .iter()
+        .zip(&cd)
+        .filter(|(s, _)| **s > 1000.0)
+        .map(|(_, v)| *v)
+        .collect();
+    assert_eq!(window.len(), 50);
+    let mean = window.iter().sum::<f64>() / 50.0;
+    let spread = window
+        .iter()
+        .map(|v| (v / mean - 1.0).abs())
+        .fold(0.0, f64::max);
+    let re = 10.0_f64;
+    let sn = 24.0 / re * (1.0 + 0.15 * re.powf(0.687));
+    eprintln!(
+        "fixed sphere, Re 10, d = 6 cells: C_D {mean:.4} over steps 1000..2000 (spread {spread:.1e}), Schiller-Naumann {sn:.4}: {:+.2} %",
+        100.0 * (mean / sn - 1.0)
+    );
+    // the pressure waves between the inlet and the outlet ring by about 1 %
+    assert!(spread < 0.02, "the drag has not settled: spread {spread:e}");
+    assert!((mean / sn - 1.0).abs() < 0.05, "C_D {mean} against {sn}");
+    let fx_max = c["hydro_fx_n"].iter().fold(0.0_f64, |a, f| a.max(f.abs()));
+    for k in ["hydro_fy_n", "hydro_fz_n", "particle_kinetic_j"] {
+        let m = c[k].iter().fold(0.0_f64, |a, f| a.max(f.abs()));
+        assert!(m < 1e-9 * fx_max, "{k}: {m:e} against F_x {fx_max:e}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
