@@ -348,3 +348,65 @@ fn fixed_sphere_drag_follows_schiller_naumann() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Faxen's mobility of a sphere midway between two walls moving parallel to
+/// them, k = a / l (Happel & Brenner 1965, eq. 7-4.39).
+fn faxen(k: f64) -> f64 {
+    1.0 - 1.004 * k + 0.418 * k.powi(3) + 0.21 * k.powi(4) - 0.169 * k.powi(5)
+}
+
+/// cases/validation/sphere_settling_walls.toml: a free sphere (d = 8 cells,
+/// density ratio 1.1) settles under `physical.gravity` along x midway between
+/// the walls y = 0 and y = 4 d (k = a / l = 0.25), through its periodic images
+/// 12 d apart, at Re 0.04; the body force of the case cancels the mean flow its
+/// weight would drive. The fall velocity from particles.csv, averaged over
+/// steps 2400 to 3000 (steady from about 2600: within 6e-4 of the value at
+/// 8000 steps), against Faxen's U = U_Stokes (1 - 1.004 k + 0.418 k^3 + 0.21 k^4
+/// - 0.169 k^5) = 0.7561 U_Stokes. Measured +6.4 % (scripts/sphere_settling.py:
+/// the images at 16 d apart give +6.9 %; finer lattices in docs/VALIDATION.md
+/// 5c). Bound 10 %: the PSC sphere is hydrodynamically smaller than its radius
+/// by 0.15 to 0.2 cells at tau 1 (5c), which alone makes it 5 to 8 % faster at
+/// a = 4 cells; with the radius a - 0.18 of 5c's rotlet fit in both Stokes'
+/// drag and Faxen's k the fall matches to 2 % (Faxen's series itself is good
+/// to better than 1 % at k = 0.25; the images and the residual settling make
+/// the rest). The sphere stays on the mid-plane.
+#[test]
+fn settling_sphere_between_walls_follows_faxen() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/cases/validation/sphere_settling_walls.toml"
+    ))
+    .unwrap()
+    .replace("steps = 8000", "steps = 3000")
+    .replace("forces_every = 200", "forces_every = 100");
+    let dir = tmp("sph-faxen");
+    let prep = prepare(&text, &dir);
+    let (_, _, end) = run(&prep, None, None);
+    assert_eq!(end, Ending::Done);
+    let h = columns(&dir.join("particles.csv"));
+    let fall: Vec<f64> = h["step"]
+        .iter()
+        .zip(&h["vx_m_per_s"])
+        .filter(|(s, _)| **s >= 2400.0)
+        .map(|(_, v)| -v)
+        .collect();
+    assert_eq!(fall.len(), 7);
+    let u_fall = fall.iter().sum::<f64>() / 7.0;
+    let (a, l, mu) = (0.5e-3, 2.0e-3, 1000.0 * 3.4e-5);
+    let u_stokes = 2.0 / 9.0 * 100.0 * 9.81 * a * a / mu;
+    let u_faxen = u_stokes * faxen(a / l);
+    let a_eff = a - 0.18 * prep.units.dx;
+    let u_eff = 2.0 / 9.0 * 100.0 * 9.81 * a * a * a / (mu * a_eff) * faxen(a_eff / l);
+    eprintln!(
+        "sphere between walls, d = 8 cells: U = {u_fall:.5e} m/s = {:.4} U_Stokes; Faxen {:.4}: {:+.2} %; with a - 0.18 cells: {:+.2} %",
+        u_fall / u_stokes,
+        faxen(0.25),
+        100.0 * (u_fall / u_faxen - 1.0),
+        100.0 * (u_fall / u_eff - 1.0)
+    );
+    assert!((u_fall / u_faxen - 1.0).abs() < 0.10, "{u_fall} against {u_faxen}");
+    assert!((u_fall / u_eff - 1.0).abs() < 0.02, "{u_fall} against {u_eff}");
+    let y = h["y_m"].iter().fold(0.0_f64, |m, y| m.max((y - l).abs()));
+    assert!(y < 1e-9 * l, "left the mid-plane by {y:e} m");
+    let _ = std::fs::remove_dir_all(&dir);
+}

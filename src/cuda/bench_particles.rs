@@ -14,9 +14,15 @@ use std::time::Instant;
 /// The paper's four-way case (cases/paper/fourway_64.toml, particles inserted at
 /// step 0) with `count` particles; its EngineInit.
 pub fn paper_init(count: usize) -> Result<EngineInit> {
+    paper_init_with(count, "")
+}
+
+/// [`paper_init`] with `extra` lines added to its `[particles]` table (another
+/// `fraction_method`, say).
+fn paper_init_with(count: usize, extra: &str) -> Result<EngineInit> {
     let text = include_str!("../../cases/paper/fourway_64.toml")
         .replace("insert_after = 4000", "insert_after = 0")
-        .replace("count = 64", &format!("count = {count}"));
+        .replace("count = 64", &format!("count = {count}\n{extra}"));
     let case = crate::case::Case::parse(&text)?;
     let units = crate::units::Units::new(&case)?;
     crate::model::engine_init(&case, &units)
@@ -82,12 +88,13 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
         one_stream: true,
         ..def
     };
-    let mut cases: Vec<(String, usize, CudaOptions)> = vec![
-        ("paper four-way".into(), 64usize, def),
+    let mut cases: Vec<(String, usize, CudaOptions, &str)> = vec![
+        ("paper four-way".into(), 64usize, def, ""),
         (
             "paper four-way (one stream, no overlap)".into(),
             64,
             one_stream,
+            "",
         ),
         (
             "paper four-way (grid DEM)".into(),
@@ -96,6 +103,7 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
                 dem_grid: Some(true),
                 ..def
             },
+            "",
         ),
         (
             "paper four-way (host DEM)".into(),
@@ -104,19 +112,21 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
                 host_dem: true,
                 ..def
             },
+            "",
         ),
     ];
     // the dense regime: area fractions of 1, 5, 10 and 20 % (bars 1.5x at 5 %,
     // 2x at 10 %, 3x at 20 %)
     for phi in [0.01, 0.05, 0.10, 0.20] {
         let label = format!("dense four-way {:.0} %", 100.0 * phi);
-        cases.push((label, count_for(phi, nx, ny, d), def));
+        cases.push((label, count_for(phi, nx, ny, d), def, ""));
     }
     let dense = count_for(0.10, nx, ny, d);
     cases.push((
         "dense four-way 10 % (one stream, no overlap)".into(),
         dense,
         one_stream,
+        "",
     ));
     cases.push((
         "dense four-way 10 % (one-block DEM)".into(),
@@ -125,15 +135,29 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
             dem_grid: Some(false),
             ..def
         },
+        "",
     ));
+    // the solid fraction by the exact circle-square area and by 4 x 4 points
+    // per cell, against the default 32-sided polygon
+    for (label, method) in [
+        ("exact", "fraction_method = \"exact\""),
+        ("4 x 4 supersampling", "fraction_method = \"supersample\"\nsubsamples = 4"),
+    ] {
+        cases.push((
+            format!("dense four-way 10 % ({label} solid fraction)"),
+            dense,
+            def,
+            method,
+        ));
+    }
     let fused = CudaOptions {
         fused_psc: true,
         ..def
     };
-    cases.push(("paper four-way (fused PSC)".into(), 64, fused));
+    cases.push(("paper four-way (fused PSC)".into(), 64, fused, ""));
     for phi in [0.05, 0.10, 0.20] {
         let label = format!("dense four-way {:.0} % (fused PSC)", 100.0 * phi);
-        cases.push((label, count_for(phi, nx, ny, d), fused));
+        cases.push((label, count_for(phi, nx, ny, d), fused, ""));
     }
     cases.push((
         "dense four-way 10 % (polygon by the CPU's clipping)".into(),
@@ -142,9 +166,10 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
             polygon_mirror: true,
             ..def
         },
+        "",
     ));
-    for (label, count, opts) in cases {
-        let init = paper_init(count)?;
+    for (label, count, opts, extra) in cases {
+        let init = paper_init_with(count, extra)?;
         let mut e = CudaEngine::<f32>::new_with(init, ordinal, opts)?;
         let fluid = ms_per_step(&mut e, steps, |e| e.stream_collide(false))?;
         let four = ms_per_step(&mut e, steps, |e| {
