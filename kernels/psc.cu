@@ -194,7 +194,7 @@ __device__ __forceinline__ void clip_range(double pv, double inv, double qv, dou
  * each edge's vector (ex, ey) and `inv` its reciprocals (1/ex, 1/ey). */
 __device__ double polygon_cell_area(const double2 *verts, const double2 *edge, const double2 *inv, int nv, double x0,
                                     double y0, double x1, double y1) {
-  long long k0 = 0, k1 = nv - 1;
+  int k0 = 0, k1 = nv - 1;
   if (!(x0 <= 0.0 && x1 >= 0.0 && y0 <= 0.0 && y1 >= 0.0)) {
     const float pi = 3.14159265358979f;
     const float dphi = 2.0f * pi / float(nv);
@@ -209,8 +209,8 @@ __device__ double polygon_cell_area(const double2 *verts, const double2 *edge, c
       lo = fminf(lo, d);
       hi = fmaxf(hi, d);
     }
-    const long long a = (long long)floorf((tc + lo) / dphi) - 1;
-    const long long b = (long long)floorf((tc + hi) / dphi) + 1;
+    const int a = int(floorf((tc + lo) / dphi)) - 1;
+    const int b = int(floorf((tc + hi) / dphi)) + 1;
     if (b - a + 1 < nv) {
       k0 = a;
       k1 = b;
@@ -223,8 +223,10 @@ __device__ double polygon_cell_area(const double2 *verts, const double2 *edge, c
   const double dx[4] = {1.0, 0.0, -1.0, 0.0}, dy[4] = {0.0, 1.0, 0.0, -1.0};
   double rlo[4] = {0.0, 0.0, 0.0, 0.0}, rhi[4] = {w, h, w, h};
   double twice = 0.0;
-  for (long long kk = k0; kk <= k1; kk++) {
-    const int k = int(((kk % nv) + nv) % nv);
+  /* the edges k0 .. k1 modulo nv, the index kept in [0, nv) as it advances
+   * (no division in the loop) */
+  int k = ((k0 % nv) + nv) % nv;
+  for (int kk = k0; kk <= k1; kk++, k = k + 1 == nv ? 0 : k + 1) {
     const double2 p = verts[k], e = edge[k], ie = inv[k];
     /* polygon edge p + t e, t in [0, 1], inside the closed cell */
     double t0 = 0.0, t1 = 1.0;
@@ -271,9 +273,10 @@ __device__ double polygon_cell_area(const double2 *verts, const double2 *edge, c
 }
 
 /* geometry::FractionEval::fraction for the unit cell with lower-left corner (x0, y0). */
-__device__ double cell_fraction(int method, unsigned arg, const double2 *verts, const double2 *edge,
-                                const double2 *inv, int nv, double inner, double cx, double cy, double r, double x0,
-                                double y0) {
+/* The fraction of the cell [x0, x0 + 1] x [y0, y0 + 1] where it needs no area:
+ * 0 wholly outside the disk, 1 wholly inside the shape's inscribed circle
+ * (`inner`, 0 for none); -1 where cell_fraction must compute it. */
+__device__ __forceinline__ double cell_trivial(double inner, double cx, double cy, double r, double x0, double y0) {
   if (isnan(r) || r <= 0.0) return 0.0;
   const double x1 = x0 + 1.0, y1 = y0 + 1.0;
   const double nxd = fabs(cx - fmin(fmax(cx, x0), x1));
@@ -282,6 +285,15 @@ __device__ double cell_fraction(int method, unsigned arg, const double2 *verts, 
   const double fxd = fmax(fabs(cx - x0), fabs(cx - x1));
   const double fyd = fmax(fabs(cy - y0), fabs(cy - y1));
   if (inner > 0.0 && fxd * fxd + fyd * fyd <= inner * inner) return 1.0;
+  return -1.0;
+}
+
+__device__ double cell_fraction(int method, unsigned arg, const double2 *verts, const double2 *edge,
+                                const double2 *inv, int nv, double inner, double cx, double cy, double r, double x0,
+                                double y0) {
+  const double t = cell_trivial(inner, cx, cy, r, x0, y0);
+  if (t >= 0.0) return t;
+  const double x1 = x0 + 1.0, y1 = y0 + 1.0;
   double a;
   if (method == FRACTION_EXACT)
     a = circle_rect_area(cx, cy, r, x0, y0, x1, y1);
@@ -430,14 +442,32 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
   } else if (a.method == FRACTION_EXACT) {
     inner = s.radius;
   }
+  /* The cells wholly outside or inside take no area; those on the rim are
+   * queued in shared memory, then computed by the first threads of the block,
+   * so that the rim's costly areas run on full warps (a cell's fraction and
+   * its slot do not depend on the order; psc_finalize sorts a cell's slots). */
+  __shared__ int rim[REDUCE_THREADS];
+  __shared__ unsigned n_rim;
   const int cells = box_cells(b);
-  for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-    const int y = b.y0 + k / b.w;
-    const int xu = b.x0 + k % b.w;
-    const double e = cell_fraction(a.method, a.method_arg, verts, edge, inv, nv, inner, s.x, s.y, s.radius,
-                                   double(xu), double(y));
-    if (!(e >= PSC_MIN_FRACTION)) continue;
-    add_raw_slot<T>(a, r, box_cell(b, a, k), p, e);
+  for (int base = 0; base < cells; base += blockDim.x) {
+    if (threadIdx.x == 0) n_rim = 0;
+    __syncthreads();
+    const int k = base + int(threadIdx.x);
+    if (k < cells) {
+      const double e = cell_trivial(inner, s.x, s.y, s.radius, double(b.x0 + k % b.w), double(b.y0 + k / b.w));
+      if (e < 0.0)
+        rim[atomicAdd(&n_rim, 1u)] = k;
+      else if (e >= PSC_MIN_FRACTION)
+        add_raw_slot<T>(a, r, box_cell(b, a, k), p, e);
+    }
+    __syncthreads();
+    for (unsigned j = threadIdx.x; j < n_rim; j += blockDim.x) {
+      const int kr = rim[j];
+      const double e = cell_fraction(a.method, a.method_arg, verts, edge, inv, nv, inner, s.x, s.y, s.radius,
+                                     double(b.x0 + kr % b.w), double(b.y0 + kr / b.w));
+      if (e >= PSC_MIN_FRACTION) add_raw_slot<T>(a, r, box_cell(b, a, kr), p, e);
+    }
+    __syncthreads();
   }
 }
 
@@ -649,14 +679,30 @@ __device__ void psc_collide_impl(const LbmParams &prm, const T *__restrict__ f, 
   if (q >= a.np) return;
   const PscBox b = load_box(a, q);
   const int cells = box_cells(b);
-  for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-    const int y = b.y0 + k / b.w;
-    const int x = wrap_axis(b.x0 + k % b.w, p.nx);
-    const uint64_t c = uint64_t(y) * p.nx + x;
-    const int kc = a.count[c];
-    if (kc == 0 || a.pid[PSC_SLOTS * c] != unsigned(q)) continue;
-    T fi[Q];
-    psc_cell<T, uint64_t>(p, prm, f, g, a, x, y, c, kc, fi);
+  /* the box's cells whose first slot is this particle's, queued in shared
+   * memory and collided by the first threads of the block: full warps for
+   * the PSC cells, whichever of the box's cells they are */
+  __shared__ int own[REDUCE_THREADS];
+  __shared__ unsigned n_own;
+  for (int base = 0; base < cells; base += blockDim.x) {
+    if (threadIdx.x == 0) n_own = 0;
+    __syncthreads();
+    const int k = base + int(threadIdx.x);
+    if (k < cells) {
+      const int x = wrap_axis(b.x0 + k % b.w, p.nx);
+      const uint64_t c = uint64_t(b.y0 + k / b.w) * p.nx + x;
+      if (a.count[c] != 0 && a.pid[PSC_SLOTS * c] == unsigned(q)) own[atomicAdd(&n_own, 1u)] = k;
+    }
+    __syncthreads();
+    for (unsigned j = threadIdx.x; j < n_own; j += blockDim.x) {
+      const int ko = own[j];
+      const int y = b.y0 + ko / b.w;
+      const int x = wrap_axis(b.x0 + ko % b.w, p.nx);
+      const uint64_t c = uint64_t(y) * p.nx + x;
+      T fi[Q];
+      psc_cell<T, uint64_t>(p, prm, f, g, a, x, y, c, a.count[c], fi);
+    }
+    __syncthreads();
   }
 }
 

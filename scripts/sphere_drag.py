@@ -11,7 +11,8 @@ averaged over the last tenth of the run, its change over the tenth before
 Writes sphere_drag.csv into OUT.
 
 Usage: sphere_drag.py --bin PSC_LBM --out OUT [--backend cuda] [--cells 8,12,16]
-                      [--re 1,10,100] [--flow-throughs 3]
+                      [--re 1,10,100] [--flow-throughs 3] [--tau T]
+                      [--collision bgk|trt] [--precision f32|f64] [--section 10]
 """
 import argparse
 import csv
@@ -36,20 +37,28 @@ def schiller_naumann(re):
 
 
 def run(args, re, n):
-    tau = TAU.get(re, 0.65)
+    tau = args.tau or TAU.get(re, 0.65)
     nu_lb = (tau - 0.5) / 3.0
     u_lb = re * nu_lb / n
     flow_through = LENGTH_D * n / u_lb
     steps = int(math.ceil(args.flow_throughs * flow_through / 100.0)) * 100
     every = max(steps // 200, 10)
-    out = os.path.join(args.out, f"re{re:g}_d{n}")
+    out = os.path.join(args.out, f"re{re:g}_d{n}_w{args.section:g}_{args.collision}_{args.precision}")
+    w = args.section * D  # the periodic section's side (m)
+    placed = f"[{{x = [{8 * D!r}, {w / 2!r}, {w / 2!r}], motion = \"fixed\"}}]"
     cmd = [
         args.bin, "run", CASE, "--out", out, "--backend", args.backend,
         "--set", f"physical.viscosity={U * D / re!r}",
-        "--set", f"numerical.cells_across={10 * n}",
+        "--set", f"numerical.cells_across={round(args.section * n)}",
+        "--set", f"physical.width={w!r}",
+        "--set", f"physical.depth={w!r}",
+        "--set", f"particles.placed={placed}",
+        "--set", f"output.slice_z={w / 2!r}",
         "--set", f"numerical.lattice_velocity={u_lb!r}",
         "--set", f"numerical.steps={steps}",
         "--set", f"output.forces_every={every}",
+        "--set", f"numerical.collision=\"{args.collision}\"",
+        "--set", f"numerical.precision=\"{args.precision}\"",
     ]
     t0 = time.time()
     p = subprocess.run(cmd, capture_output=True, text=True)
@@ -65,12 +74,13 @@ def run(args, re, n):
     cd = 2.0 * last / (RHO * U * U * math.pi * D * D / 4.0)
     ref = schiller_naumann(re)
     row = {
-        "re": re, "cells_per_d": n, "tau": tau, "u_lb": u_lb, "steps": steps,
+        "re": re, "cells_per_d": n, "section_d": args.section, "tau": tau, "collision": args.collision,
+        "precision": args.precision, "u_lb": u_lb, "steps": steps,
         "cd": cd, "cd_sn": ref, "error": cd / ref - 1.0,
         "drift": last / before - 1.0, "wall_s": wall,
     }
     print(
-        f"Re {re:>5g}  d = {n:>2} cells  tau {tau:.3f}  U_lb {u_lb:.4f}  {steps:>7} steps: "
+        f"Re {re:>5g}  d = {n:>2} cells  section {args.section:g} d  {args.collision} {args.precision} tau {tau:.3f}  U_lb {u_lb:.4f}  {steps:>7} steps: "
         f"C_D {cd:.4f} (Schiller-Naumann {ref:.4f}, {100 * row['error']:+.2f} %), "
         f"last tenth vs the one before {row['drift']:+.1e}, {wall:.0f} s",
         flush=True,
@@ -86,6 +96,10 @@ def main():
     ap.add_argument("--cells", default="8,12,16")
     ap.add_argument("--re", default="1,10,100")
     ap.add_argument("--flow-throughs", type=float, default=3.0)
+    ap.add_argument("--section", type=float, default=10.0, help="the periodic section's side in diameters")
+    ap.add_argument("--tau", type=float, default=None, help="instead of the one per Re")
+    ap.add_argument("--collision", default="bgk")
+    ap.add_argument("--precision", default="f32", help="the CUDA engine's (the CPU's is f64)")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     rows = []

@@ -57,6 +57,7 @@ def run(args, n, periods):
         "--set", f"numerical.steps={steps}",
         "--set", f"output.forces_every={every}",
         "--set", f"particles.placed=[{{x = {centre}, v = [0.0, 0.0, 0.0]}}]",
+        "--set", f"output.slice_z={length / 2!r}",
     ]
     t0 = time.time()
     p = subprocess.run(cmd, capture_output=True, text=True)

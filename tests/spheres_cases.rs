@@ -404,8 +404,14 @@ fn settling_sphere_between_walls_follows_faxen() {
         100.0 * (u_fall / u_faxen - 1.0),
         100.0 * (u_fall / u_eff - 1.0)
     );
-    assert!((u_fall / u_faxen - 1.0).abs() < 0.10, "{u_fall} against {u_faxen}");
-    assert!((u_fall / u_eff - 1.0).abs() < 0.02, "{u_fall} against {u_eff}");
+    assert!(
+        (u_fall / u_faxen - 1.0).abs() < 0.10,
+        "{u_fall} against {u_faxen}"
+    );
+    assert!(
+        (u_fall / u_eff - 1.0).abs() < 0.02,
+        "{u_fall} against {u_eff}"
+    );
     let y = h["y_m"].iter().fold(0.0_f64, |m, y| m.max((y - l).abs()));
     assert!(y < 1e-9 * l, "left the mid-plane by {y:e} m");
     let _ = std::fs::remove_dir_all(&dir);

@@ -17,12 +17,15 @@ pub fn paper_init(count: usize) -> Result<EngineInit> {
     paper_init_with(count, "")
 }
 
-/// [`paper_init`] with `extra` lines added to its `[particles]` table (another
-/// `fraction_method`, say).
-fn paper_init_with(count: usize, extra: &str) -> Result<EngineInit> {
-    let text = include_str!("../../cases/paper/fourway_64.toml")
+/// [`paper_init`] with `method` in place of its `fraction_method = "polygon"`
+/// line (another solid-fraction method; empty: the case's).
+fn paper_init_with(count: usize, method: &str) -> Result<EngineInit> {
+    let mut text = include_str!("../../cases/paper/fourway_64.toml")
         .replace("insert_after = 4000", "insert_after = 0")
-        .replace("count = 64", &format!("count = {count}\n{extra}"));
+        .replace("count = 64", &format!("count = {count}"));
+    if !method.is_empty() {
+        text = text.replace("fraction_method = \"polygon\"", method);
+    }
     let case = crate::case::Case::parse(&text)?;
     let units = crate::units::Units::new(&case)?;
     crate::model::engine_init(&case, &units)
@@ -141,7 +144,10 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
     // per cell, against the default 32-sided polygon
     for (label, method) in [
         ("exact", "fraction_method = \"exact\""),
-        ("4 x 4 supersampling", "fraction_method = \"supersample\"\nsubsamples = 4"),
+        (
+            "4 x 4 supersampling",
+            "fraction_method = \"supersample\"\nsubsamples = 4",
+        ),
     ] {
         cases.push((
             format!("dense four-way 10 % ({label} solid fraction)"),
