@@ -679,30 +679,14 @@ __device__ void psc_collide_impl(const LbmParams &prm, const T *__restrict__ f, 
   if (q >= a.np) return;
   const PscBox b = load_box(a, q);
   const int cells = box_cells(b);
-  /* the box's cells whose first slot is this particle's, queued in shared
-   * memory and collided by the first threads of the block: full warps for
-   * the PSC cells, whichever of the box's cells they are */
-  __shared__ int own[REDUCE_THREADS];
-  __shared__ unsigned n_own;
-  for (int base = 0; base < cells; base += blockDim.x) {
-    if (threadIdx.x == 0) n_own = 0;
-    __syncthreads();
-    const int k = base + int(threadIdx.x);
-    if (k < cells) {
-      const int x = wrap_axis(b.x0 + k % b.w, p.nx);
-      const uint64_t c = uint64_t(b.y0 + k / b.w) * p.nx + x;
-      if (a.count[c] != 0 && a.pid[PSC_SLOTS * c] == unsigned(q)) own[atomicAdd(&n_own, 1u)] = k;
-    }
-    __syncthreads();
-    for (unsigned j = threadIdx.x; j < n_own; j += blockDim.x) {
-      const int ko = own[j];
-      const int y = b.y0 + ko / b.w;
-      const int x = wrap_axis(b.x0 + ko % b.w, p.nx);
-      const uint64_t c = uint64_t(y) * p.nx + x;
-      T fi[Q];
-      psc_cell<T, uint64_t>(p, prm, f, g, a, x, y, c, a.count[c], fi);
-    }
-    __syncthreads();
+  for (int k = threadIdx.x; k < cells; k += blockDim.x) {
+    const int y = b.y0 + k / b.w;
+    const int x = wrap_axis(b.x0 + k % b.w, p.nx);
+    const uint64_t c = uint64_t(y) * p.nx + x;
+    const int kc = a.count[c];
+    if (kc == 0 || a.pid[PSC_SLOTS * c] != unsigned(q)) continue;
+    T fi[Q];
+    psc_cell<T, uint64_t>(p, prm, f, g, a, x, y, c, kc, fi);
   }
 }
 
