@@ -28,8 +28,9 @@ D, U, RHO = 1.0e-3, 0.1, 1000.0  # the case's sphere, inlet velocity, density
 LENGTH_D = 24.0  # the lattice's length in diameters
 # tau held per Reynolds number (nu_lb = (tau - 1/2) / 3), so that the
 # resolution alone changes between the rows of one Re; the lattice velocity
-# follows, U_lb = Re nu_lb / n. Re 1 at tau 1, Re 10 at 0.65, Re 100 at 0.53.
-TAU = {1.0: 1.0, 10.0: 0.65, 100.0: 0.53}
+# follows, U_lb = Re nu_lb / n. Re 1 at tau 1, Re 10 at 0.65, Re 100 at 0.55
+# (at 0.53 BGK goes unstable at the inlet; at 0.55 it needs d >= 16 for Mach).
+TAU = {1.0: 1.0, 10.0: 0.65, 100.0: 0.55}
 
 
 def schiller_naumann(re):

@@ -470,40 +470,43 @@ pub fn region_area(spec: &crate::case::ParticlesSpec, case: &Case, u: &Units) ->
     (rx[1] - rx[0]) * (ry[1] - ry[0]) / (u.dx * u.dx)
 }
 
-/// `particles.region_x` (m), by default the channel's length: refused unless
-/// 0 <= x0 < x1 <= `physical.length`.
-fn drawn_region_x(spec: &crate::case::ParticlesSpec, case: &Case) -> Result<[f64; 2], CaseError> {
-    let length = case.physical.length;
-    let rx = spec.region_x.unwrap_or([0.0, length]);
-    if !(rx[0] >= 0.0 && rx[1] <= length && rx[0] < rx[1]) {
+/// A drawn region (m), `given` or else [0, `bound`]: refused under `key`
+/// unless 0 <= lo < hi <= `bound` (`what` names the bound in the message).
+fn checked_region(
+    given: Option<[f64; 2]>,
+    bound: f64,
+    key: &str,
+    what: &str,
+) -> Result<[f64; 2], CaseError> {
+    let r = given.unwrap_or([0.0, bound]);
+    if !(r[0] >= 0.0 && r[1] <= bound && r[0] < r[1]) {
         return Err(invalid(
-            "particles.region_x",
-            format!("{rx:?}"),
-            format!(
-                "must satisfy 0 <= x0 < x1 <= physical.length = {}",
-                num(length)
-            ),
+            key,
+            format!("{r:?}"),
+            format!("must satisfy {what} = {}", num(bound)),
         ));
     }
-    Ok(rx)
+    Ok(r)
 }
 
-/// `particles.region_y` (m), by default the channel's width: refused unless
-/// 0 <= y0 < y1 <= the width.
+/// `particles.region_x` (m), by default the channel's length.
+fn drawn_region_x(spec: &crate::case::ParticlesSpec, case: &Case) -> Result<[f64; 2], CaseError> {
+    checked_region(
+        spec.region_x,
+        case.physical.length,
+        "particles.region_x",
+        "0 <= x0 < x1 <= physical.length",
+    )
+}
+
+/// `particles.region_y` (m), by default the channel's width.
 fn drawn_region_y(spec: &crate::case::ParticlesSpec, u: &Units) -> Result<[f64; 2], CaseError> {
-    let width = u.ny as f64 * u.dx;
-    let ry = spec.region_y.unwrap_or([0.0, width]);
-    if !(ry[0] >= 0.0 && ry[1] <= width && ry[0] < ry[1]) {
-        return Err(invalid(
-            "particles.region_y",
-            format!("{ry:?}"),
-            format!(
-                "must satisfy 0 <= y0 < y1 <= the channel's width {}",
-                num(width)
-            ),
-        ));
-    }
-    Ok(ry)
+    checked_region(
+        spec.region_y,
+        u.ny as f64 * u.dx,
+        "particles.region_y",
+        "0 <= y0 < y1 <= the channel's width",
+    )
 }
 
 /// The centres (lattice units) of the drawn particles of radii `radii`: the

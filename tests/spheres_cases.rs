@@ -361,10 +361,10 @@ fn faxen(k: f64) -> f64 {
 /// 12 d apart, at Re 0.04; the body force of the case cancels the mean flow its
 /// weight would drive. The fall velocity from particles.csv, averaged over
 /// steps 2400 to 3000 (steady from about 2600: within 6e-4 of the value at
-/// 8000 steps), against Faxen's U = U_Stokes (1 - 1.004 k + 0.418 k^3 + 0.21 k^4
-/// - 0.169 k^5) = 0.7561 U_Stokes. Measured +6.4 % (scripts/sphere_settling.py:
-/// the images at 16 d apart give +6.9 %; finer lattices in docs/VALIDATION.md
-/// 5c). Bound 10 %: the PSC sphere is hydrodynamically smaller than its radius
+/// 8000 steps), against Faxen's U = U_Stokes (1 - 1.004 k + 0.418 k^3 +
+/// 0.21 k^4 - 0.169 k^5) = 0.7561 U_Stokes. Measured +6.3 %
+/// (scripts/sphere_settling.py: the images at 16 d apart give +6.9 %; finer
+/// lattices in docs/VALIDATION.md 5c: -0.3 % at d = 24). Bound 10 %: the PSC sphere is hydrodynamically smaller than its radius
 /// by 0.15 to 0.2 cells at tau 1 (5c), which alone makes it 5 to 8 % faster at
 /// a = 4 cells; with the radius a - 0.18 of 5c's rotlet fit in both Stokes'
 /// drag and Faxen's k the fall matches to 2 % (Faxen's series itself is good

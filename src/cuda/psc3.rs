@@ -256,10 +256,11 @@ impl<T: Real, L: Launcher> EngineSpheres<T, L> {
     pub fn bytes_needed(n: usize, np: usize) -> usize {
         let t = std::mem::size_of::<T>();
         let m = np.max(1);
-        // per cell: raw and final slots (count, pid, eps) and six forces a slot;
-        // per sphere: the PSC's state, box, force and torque (160 B) and the
-        // DEM's arrays (464 B); per pair-list entry (64 m + 1024): 148 B
-        n * (5 + 8 * SLOTS + 8 * t * SLOTS)
+        // per cell: raw and final slots (count, pid, eps), six forces a slot
+        // and the covered-cell list of psc_collide3 (4 B); per sphere: the
+        // PSC's state, box, force and torque (160 B) and the DEM's arrays
+        // (464 B); per pair-list entry (64 m + 1024): 148 B
+        n * (9 + 8 * SLOTS + 8 * t * SLOTS)
             + OVERFLOW_CAP * (8 + t)
             + m * 624
             + (64 * m + 1024) * 148
