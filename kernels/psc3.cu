@@ -106,6 +106,9 @@ __device__ __forceinline__ PscBox sphere_box(const SphereState &s, const PscArgs
   const int per[3] = {a.periodic, a.periodic_y, a.periodic_z};
   long long lo[3], hi[3];
   for (int d = 0; d < 3; d++) {
+    /* wholly beyond a closed axis (a sphere thrown out): no cells, and no
+     * casts of huge coordinates */
+    if (!per[d] && (c[d] + reach <= 0.0 || c[d] - reach >= double(n[d]))) return b;
     lo[d] = (long long)floor(c[d] - reach);
     hi[d] = (long long)ceil(c[d] + reach) - 1;
     if (!per[d]) {

@@ -840,6 +840,27 @@ pub fn spheres(
         walls_z,
     ];
     let r = 0.5 * spec.diameter / u.dx;
+    // the mapping lists a sphere's box once along a periodic axis only if the
+    // box (2 r + 3 cells at most) fits in it; a walled axis holds it whole
+    let fits = |key: &str, d: f64, rk: f64| -> Result<(), CaseError> {
+        match (0..3).find(|&a| !closed[a] && 2.0 * rk + 3.0 > n[a]) {
+            Some(a) => Err(invalid(
+                key,
+                num(d),
+                format!(
+                    "a sphere of {:.1} cells is too wide for the {} axis of {} cells: along an axis without walls a sphere's box (its diameter and 3 cells) must fit, a diameter of at most {} m",
+                    2.0 * rk,
+                    ["x", "y", "z"][a],
+                    n[a],
+                    num((n[a] - 3.0) * u.dx)
+                ),
+            )),
+            None => Ok(()),
+        }
+    };
+    if spec.count.is_some_and(|c| c > 0) || spec.volume_fraction.is_some_and(|v| v > 0.0) {
+        fits("particles.diameter", spec.diameter, r)?;
+    }
     let density = spec.density / case.physical.density;
     let rx = drawn_region_x(spec, case)?;
     let ry = drawn_region_y(spec, u)?;
@@ -909,6 +930,10 @@ pub fn spheres(
     }
     for (k, pp) in spec.placed.iter().enumerate() {
         let rk = 0.5 * pp.diameter.unwrap_or(spec.diameter) / u.dx;
+        match pp.diameter {
+            Some(d) => fits(&format!("particles.placed[{k}].diameter"), d, rk)?,
+            None => fits("particles.diameter", spec.diameter, rk)?,
+        }
         let dk = pp.density.map_or(density, |d| d / case.physical.density);
         let x: [f64; 3] = std::array::from_fn(|a| pp.x[a] / u.dx);
         let inside = (0..3).all(|a| {

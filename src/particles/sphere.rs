@@ -176,11 +176,18 @@ pub fn covered_cells3(
         SphereFractionMethod::Plane => r + 0.5 * 3f64.sqrt(),
         SphereFractionMethod::Supersample { .. } => r,
     };
+    // along a closed axis clipped to the lattice (as the kernel's sphere_box):
+    // a sphere far outside lists nothing and costs nothing
     let range = |a: usize| {
-        (
+        let (lo, hi) = (
             (c[a] - reach).floor() as i64,
-            (c[a] + reach).ceil() as i64 - 1,
-        )
+            ((c[a] + reach).ceil() as i64).saturating_sub(1),
+        );
+        if periodic[a] {
+            (lo, hi)
+        } else {
+            (lo.max(0), hi.min(dims[a] as i64 - 1))
+        }
     };
     let wrap = |v: i64, a: usize| -> Option<usize> {
         let n = dims[a] as i64;
