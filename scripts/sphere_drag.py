@@ -15,14 +15,12 @@ Usage: sphere_drag.py --bin PSC_LBM --out OUT [--backend cuda] [--cells 8,12,16]
                       [--collision bgk|trt] [--precision f32|f64] [--section 10]
 """
 import argparse
-import csv
 import math
 import os
-import subprocess
 import sys
-import time
 
-HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from case_series import HERE, column, common_args, last_windows, run_case, write_rows
+
 CASE = os.path.join(HERE, "cases", "validation", "sphere_drag.toml")
 D, U, RHO = 1.0e-3, 0.1, 1000.0  # the case's sphere, inlet velocity, density
 LENGTH_D = 24.0  # the lattice's length in diameters
@@ -47,31 +45,24 @@ def run(args, re, n):
     out = os.path.join(args.out, f"re{re:g}_d{n}_w{args.section:g}_{args.collision}_{args.precision}")
     w = args.section * D  # the periodic section's side (m)
     placed = f"[{{x = [{8 * D!r}, {w / 2!r}, {w / 2!r}], motion = \"fixed\"}}]"
-    cmd = [
-        args.bin, "run", CASE, "--out", out, "--backend", args.backend,
-        "--set", f"physical.viscosity={U * D / re!r}",
-        "--set", f"numerical.cells_across={round(args.section * n)}",
-        "--set", f"physical.width={w!r}",
-        "--set", f"physical.depth={w!r}",
-        "--set", f"particles.placed={placed}",
-        "--set", f"output.slice_z={w / 2!r}",
-        "--set", f"numerical.lattice_velocity={u_lb!r}",
-        "--set", f"numerical.steps={steps}",
-        "--set", f"output.forces_every={every}",
-        "--set", f"numerical.collision=\"{args.collision}\"",
-        "--set", f"numerical.precision=\"{args.precision}\"",
+    sets = [
+        f"physical.viscosity={U * D / re!r}",
+        f"numerical.cells_across={round(args.section * n)}",
+        f"physical.width={w!r}",
+        f"physical.depth={w!r}",
+        f"particles.placed={placed}",
+        f"output.slice_z={w / 2!r}",
+        f"numerical.lattice_velocity={u_lb!r}",
+        f"numerical.steps={steps}",
+        f"output.forces_every={every}",
+        f"numerical.collision=\"{args.collision}\"",
+        f"numerical.precision=\"{args.precision}\"",
     ]
-    t0 = time.time()
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    wall = time.time() - t0
-    if p.returncode != 0:
-        print(f"Re {re:g}, d = {n}: exit {p.returncode}\n{p.stderr[-2000:]}", flush=True)
+    wall = run_case(args, CASE, out, sets, f"Re {re:g}, d = {n}")
+    if wall is None:
         return None
-    with open(os.path.join(out, "forces.csv")) as f:
-        rows = [r for r in csv.DictReader(f)]
-    fx = [float(r["hydro_fx_n"]) for r in rows]
-    k = max(len(fx) // 10, 1)
-    last, before = sum(fx[-k:]) / k, sum(fx[-2 * k:-k]) / k
+    fx = column(os.path.join(out, "forces.csv"), "hydro_fx_n")
+    last, before = last_windows(fx, 10)
     cd = 2.0 * last / (RHO * U * U * math.pi * D * D / 4.0)
     ref = schiller_naumann(re)
     row = {
@@ -91,10 +82,7 @@ def run(args, re, n):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--bin", default=os.path.join(HERE, "target", "release", "psc-lbm"))
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--backend", default="cpu")
-    ap.add_argument("--cells", default="8,12,16")
+    common_args(ap)
     ap.add_argument("--re", default="1,10,100")
     ap.add_argument("--flow-throughs", type=float, default=3.0)
     ap.add_argument("--section", type=float, default=10.0, help="the periodic section's side in diameters")
@@ -110,11 +98,8 @@ def main():
             if r:
                 rows.append(r)
     if rows:
-        with open(os.path.join(args.out, "sphere_drag.csv"), "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-    return 0 if len(rows) else 1
+        write_rows(os.path.join(args.out, "sphere_drag.csv"), rows)
+    return 0 if rows else 1
 
 
 if __name__ == "__main__":

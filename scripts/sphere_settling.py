@@ -14,14 +14,12 @@ Usage: sphere_settling.py --bin PSC_LBM --out OUT [--backend cuda]
                           [--cells 8,12,16] [--periods 3]
 """
 import argparse
-import csv
 import math
 import os
-import subprocess
 import sys
-import time
 
-HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from case_series import HERE, column, common_args, last_windows, run_case, write_rows
+
 CASE = os.path.join(HERE, "cases", "validation", "sphere_settling_walls.toml")
 D, H = 1.0e-3, 4.0e-3  # the sphere's diameter and the gap (m)
 RHO_F, RHO_P, NU, G = 1000.0, 1100.0, 3.4e-5, 9.81
@@ -47,28 +45,22 @@ def run(args, n, periods):
     every = max(steps // 100, 10)
     out = os.path.join(args.out, f"d{n}_p{periods:g}")
     centre = f"[{length / 2!r}, {H / 2!r}, {length / 2!r}]"
-    cmd = [
-        args.bin, "run", CASE, "--out", out, "--backend", args.backend,
-        "--set", f"numerical.cells_across={h_cells}",
-        "--set", f"numerical.lattice_velocity={u_lb!r}",
-        "--set", f"physical.length={length!r}",
-        "--set", f"physical.depth={length!r}",
-        "--set", f"numerical.body_force=[{accel!r}, 0.0, 0.0]",
-        "--set", f"numerical.steps={steps}",
-        "--set", f"output.forces_every={every}",
-        "--set", f"particles.placed=[{{x = {centre}, v = [0.0, 0.0, 0.0]}}]",
-        "--set", f"output.slice_z={length / 2!r}",
+    sets = [
+        f"numerical.cells_across={h_cells}",
+        f"numerical.lattice_velocity={u_lb!r}",
+        f"physical.length={length!r}",
+        f"physical.depth={length!r}",
+        f"numerical.body_force=[{accel!r}, 0.0, 0.0]",
+        f"numerical.steps={steps}",
+        f"output.forces_every={every}",
+        f"particles.placed=[{{x = {centre}, v = [0.0, 0.0, 0.0]}}]",
+        f"output.slice_z={length / 2!r}",
     ]
-    t0 = time.time()
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    wall = time.time() - t0
-    if p.returncode != 0:
-        print(f"d = {n}, period {periods:g} H: exit {p.returncode}\n{p.stderr[-2000:]}", flush=True)
+    wall = run_case(args, CASE, out, sets, f"d = {n}, period {periods:g} H")
+    if wall is None:
         return None
-    with open(os.path.join(out, "particles.csv")) as f:
-        vx = [-float(r["vx_m_per_s"]) for r in csv.DictReader(f)]
-    k = max(len(vx) // 5, 1)
-    last, before = sum(vx[-k:]) / k, sum(vx[-2 * k:-k]) / k
+    vx = column(os.path.join(out, "particles.csv"), "vx_m_per_s", -1.0)
+    last, before = last_windows(vx, 5)
     row = {
         "cells_per_d": n, "period_over_gap": periods, "steps": steps,
         "u_terminal_m_per_s": last, "u_faxen_m_per_s": u_ref, "u_stokes_m_per_s": u_stokes,
@@ -86,10 +78,7 @@ def run(args, n, periods):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--bin", default=os.path.join(HERE, "target", "release", "psc-lbm"))
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--backend", default="cpu")
-    ap.add_argument("--cells", default="8,12,16")
+    common_args(ap)
     ap.add_argument("--periods", default="3")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
@@ -100,10 +89,7 @@ def main():
             if r:
                 rows.append(r)
     if rows:
-        with open(os.path.join(args.out, "sphere_settling.csv"), "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        write_rows(os.path.join(args.out, "sphere_settling.csv"), rows)
     return 0 if rows else 1
 
 

@@ -19,14 +19,23 @@ fn run(prep: &Prepared, steps: Option<u64>, restart: Option<&Path>) -> (Vec<f64>
     (e.f().unwrap(), e.spheres().unwrap().unwrap(), ending)
 }
 
+/// The text of the shipped case `cases/{name}`.
+fn shipped(name: &str) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("cases")
+        .join(name);
+    std::fs::read_to_string(path).unwrap()
+}
+
+/// Why the case `text` is refused.
+fn refused(text: &str) -> String {
+    Case::parse(text).map(|_| ()).unwrap_err().to_string()
+}
+
 /// cases/spheres_channel.toml, shortened to `steps`.
 fn channel(steps: u64) -> String {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/cases/spheres_channel.toml"
-    ))
-    .unwrap();
-    text.replace("steps = 400", &format!("steps = {steps}"))
+    shipped("spheres_channel.toml")
+        .replace("steps = 400", &format!("steps = {steps}"))
         .replace("every = 200", "every = 60")
 }
 
@@ -184,16 +193,13 @@ fn sphere_cases_refuse_what_they_lack() {
             _ => BOX.replace(edit, "density = 2000.0\ninitial_velocity = [0.1, 0.0]"),
         };
         let text = format!("{replaced}{placed}");
-        let e = Case::parse(&text).map(|_| ()).unwrap_err().to_string();
+        let e = refused(&text);
         eprintln!("{key}: {e}");
         assert!(e.contains(key) && e.contains(says), "{key}: {e}");
     }
-    let e = Case::parse(&format!(
+    let e = refused(&format!(
         "{BOX}\n[[particles.placed]]\nx = [0.5e-3, 0.5e-3]\n"
-    ))
-    .map(|_| ())
-    .unwrap_err()
-    .to_string();
+    ));
     assert!(
         e.contains("particles.placed[0].x") && e.contains("3 components"),
         "{e}"
@@ -265,13 +271,10 @@ fn sphere_gravity_has_three_components() {
         "{} against {kinetic}",
         f["particle_kinetic_j"][1]
     );
-    let e = Case::parse(&BOX.replace(
+    let e = refused(&BOX.replace(
         "velocity = 1.0\n",
         "velocity = 1.0\ngravity = [0.0, 0.0, -9.8, 1.0]\n",
-    ))
-    .map(|_| ())
-    .unwrap_err()
-    .to_string();
+    ));
     assert!(
         e.contains("physical.gravity") && e.contains("[gx, gy, gz]"),
         "{e}"
@@ -293,18 +296,14 @@ fn sphere_gravity_has_three_components() {
 /// The sphere is held: no lateral force by symmetry, no kinetic energy.
 #[test]
 fn fixed_sphere_drag_follows_schiller_naumann() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/cases/validation/sphere_drag.toml"
-    ))
-    .unwrap()
-    .replace("cells_across = 80", "cells_across = 60")
-    .replace(
-        "lattice_velocity = 0.05",
-        &format!("lattice_velocity = {}", 10.0 * 0.05 / 6.0),
-    )
-    .replace("steps = 12000", "steps = 2000")
-    .replace("forces_every = 100", "forces_every = 20");
+    let text = shipped("validation/sphere_drag.toml")
+        .replace("cells_across = 80", "cells_across = 60")
+        .replace(
+            "lattice_velocity = 0.05",
+            &format!("lattice_velocity = {}", 10.0 * 0.05 / 6.0),
+        )
+        .replace("steps = 12000", "steps = 2000")
+        .replace("forces_every = 100", "forces_every = 20");
     let dir = tmp("sph-drag");
     let prep = prepare(&text, &dir);
     assert!(
@@ -372,13 +371,9 @@ fn faxen(k: f64) -> f64 {
 /// the rest). The sphere stays on the mid-plane.
 #[test]
 fn settling_sphere_between_walls_follows_faxen() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/cases/validation/sphere_settling_walls.toml"
-    ))
-    .unwrap()
-    .replace("steps = 8000", "steps = 3000")
-    .replace("forces_every = 200", "forces_every = 100");
+    let text = shipped("validation/sphere_settling_walls.toml")
+        .replace("steps = 8000", "steps = 3000")
+        .replace("forces_every = 200", "forces_every = 100");
     let dir = tmp("sph-faxen");
     let prep = prepare(&text, &dir);
     let (_, _, end) = run(&prep, None, None);
