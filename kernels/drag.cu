@@ -1,8 +1,9 @@
-/* One-way coupling on the GPU: `drag_force`, one thread per particle, the drag law
- * at the fluid velocity and density interpolated bilinearly to the particle's
- * centre, written as its hydrodynamic force (torque zero). CPU reference:
- * src/particles/drag.rs (`interpolate`, `drag`, `drag_forces`); host side:
- * src/cuda/drag.rs. */
+/* One-way coupling on the GPU: `drag_force` (disks) and `drag_force3`
+ * (spheres), one thread per particle, the drag law at the fluid velocity and
+ * density interpolated bi- or trilinearly to the particle's centre, written as
+ * its hydrodynamic force (torque zero). CPU reference: src/particles/drag.rs
+ * (`interpolate`, `drag`, `drag_forces`; `interpolate3`, `drag3`,
+ * `drag_forces3`); host side: src/cuda/drag.rs. */
 #include "common.cuh"
 
 template <typename F>
@@ -73,7 +74,81 @@ __device__ void drag_force_impl(const DragArgs &a) {
   a.torque[k] = 0.0;
 }
 
-#define DRAG(SUF, F) \
-  extern "C" __global__ void drag_force_##SUF(DragArgs a) { drag_force_impl<F>(a); }
+/* One axis of the trilinear interpolation (drag::interpolate3): the two
+ * cells and the weight of the second; a periodic axis wraps, a closed one
+ * clamps to its first and last cells. */
+struct Axis3 {
+  long long i0, i1;
+  double t;
+};
+
+__device__ __forceinline__ Axis3 interp_axis(double x, long long n, bool periodic) {
+  const double g = x - 0.5;
+  Axis3 a;
+  if (periodic) {
+    const double fl = floor(g);
+    const long long i = (long long)fl;
+    a.i0 = ((i % n) + n) % n;
+    a.i1 = (((i + 1) % n) + n) % n;
+    a.t = g - fl;
+  } else {
+    const double gc = fmin(fmax(g, 0.0), double(n - 1));
+    const double fl = fmin(floor(gc), double((n > 2 ? n : 2) - 2));
+    const long long i = (long long)fl;
+    a.i0 = i;
+    a.i1 = i + 1 < n - 1 ? i + 1 : n - 1;
+    a.t = gc - fl;
+  }
+  return a;
+}
+
+template <typename F>
+__device__ void interpolate3(const F *field, int comps, const DragArgs &a, const double *x, double *out) {
+  const Axis3 ax = interp_axis(x[0], a.nx, a.periodic != 0);
+  const Axis3 ay = interp_axis(x[1], a.ny, a.periodic_y != 0);
+  const Axis3 az = interp_axis(x[2], a.nz, a.periodic_z != 0);
+  for (int c = 0; c < comps; c++) {
+    auto v = [&](long long xi, long long yi, long long zi) {
+      return double(field[((zi * a.ny + yi) * a.nx + xi) * comps + c]);
+    };
+    auto plane = [&](long long zi) {
+      return (1.0 - ay.t) * ((1.0 - ax.t) * v(ax.i0, ay.i0, zi) + ax.t * v(ax.i1, ay.i0, zi)) +
+             ay.t * ((1.0 - ax.t) * v(ax.i0, ay.i1, zi) + ax.t * v(ax.i1, ay.i1, zi));
+    };
+    out[c] = (1.0 - az.t) * plane(az.i0) + az.t * plane(az.i1);
+  }
+}
+
+/* drag::drag3: F = 1/2 C_D (pi d^2 / 4) rho |v| v, v = u_f - v_p */
+template <typename F>
+__device__ void drag_force3_impl(const DragArgs &a) {
+  const long long k = (long long)blockIdx.x * blockDim.x + threadIdx.x;
+  if (k >= a.np) return;
+  const F *u = (const F *)a.u, *rho = (const F *)a.rho;
+  double uf[3], rf[1];
+  interpolate3<F>(u, 3, a, a.x + 3 * k, uf);
+  interpolate3<F>(rho, 1, a, a.x + 3 * k, rf);
+  const double d = 2.0 * a.rad[k];
+  const double v[3] = {uf[0] - a.v[3 * k], uf[1] - a.v[3 * k + 1], uf[2] - a.v[3 * k + 2]};
+  const double speed = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+  double kk = 0.0;
+  if (speed != 0.0) {
+    const double re = speed * d / a.nu;
+    double cd = a.cd;
+    if (a.law == DRAG_STOKES)
+      cd = 24.0 / fmax(re, 1e-300);
+    else if (a.law == DRAG_SCHILLER_NAUMANN)
+      cd = 24.0 / fmax(re, 1e-300) * (1.0 + 0.15 * pow(re, 0.687));
+    kk = 0.5 * cd * 0.25 * M_PI * d * d * rf[0] * speed;
+  }
+  for (int c = 0; c < 3; c++) {
+    a.force[3 * k + c] = kk * v[c];
+    a.torque[3 * k + c] = 0.0;
+  }
+}
+
+#define DRAG(SUF, F)                                                                 \
+  extern "C" __global__ void drag_force_##SUF(DragArgs a) { drag_force_impl<F>(a); } \
+  extern "C" __global__ void drag_force3_##SUF(DragArgs a) { drag_force3_impl<F>(a); }
 DRAG(f32, float)
 DRAG(f64, double)

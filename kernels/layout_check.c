@@ -117,8 +117,11 @@ size_t psc_layout_drag_args(size_t *out, size_t cap) {
   PUT(offsetof(DragArgs, nx));
   PUT(offsetof(DragArgs, ny));
   PUT(offsetof(DragArgs, np));
+  PUT(offsetof(DragArgs, nz));
   PUT(offsetof(DragArgs, periodic));
   PUT(offsetof(DragArgs, law));
+  PUT(offsetof(DragArgs, periodic_y));
+  PUT(offsetof(DragArgs, periodic_z));
   return k;
 }
 

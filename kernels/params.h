@@ -96,7 +96,8 @@ typedef unsigned long long uint64_t;
 #define KERNEL_REDUCE_PARTICLE_FORCES3 20
 #define KERNEL_DEM3_STEP 21             /* one form (dem3.cu) */
 #define KERNEL_DEM3_STEP_GRID 22        /* one form (dem3.cu) */
-#define KERNEL_COUNT 23
+#define KERNEL_DRAG_FORCE3 23           /* spheres (drag.cu) */
+#define KERNEL_COUNT 24
 
 /* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {
@@ -297,26 +298,30 @@ typedef struct PscArgs {
   int32_t list_covered; /* 1 (spheres): psc_finalize lists the covered cells in `covered` */
 } PscArgs;
 
-/* The one-way drag (kernels/drag.cu drag_force): the fluid's fields, of the
- * kernel's precision (drag_force_f64 on the frozen f64 fields, or the live
- * ones of the lattice precision; PSC_PTR(void), cast in the kernel), the
- * particles (the device DEM's arrays) and the drag law. Filled for both
- * engines by src/cuda/drag.rs (drag_args). */
+/* The one-way drag (kernels/drag.cu drag_force for disks, drag_force3 for
+ * spheres): the fluid's fields, of the kernel's precision (the _f64 form on
+ * the frozen f64 fields, or the live ones of the lattice precision;
+ * PSC_PTR(void), cast in the kernel), the particles (the device DEM's arrays)
+ * and the drag law. D = 2 components a vector for disks, 3 for spheres; n =
+ * nx ny nz cells. Filled for both engines by src/cuda/drag.rs (drag_args). */
 typedef struct DragArgs {
-  PSC_PTR(const void) u;     /* 2 nx ny, interleaved */
-  PSC_PTR(const void) rho;   /* nx ny */
-  PSC_PTR(const double) x;   /* 2 np */
-  PSC_PTR(const double) v;   /* 2 np */
+  PSC_PTR(const void) u;     /* D n, interleaved */
+  PSC_PTR(const void) rho;   /* n */
+  PSC_PTR(const double) x;   /* D np */
+  PSC_PTR(const double) v;   /* D np */
   PSC_PTR(const double) rad; /* np */
-  PSC_PTR(double) force;     /* 2 np: the held hydrodynamic force */
-  PSC_PTR(double) torque;    /* np: zero */
+  PSC_PTR(double) force;     /* D np: the held hydrodynamic force */
+  PSC_PTR(double) torque;    /* np (spheres: 3 np): zero */
   double cd;                 /* C_D of DRAG_CONSTANT */
   double nu;                 /* lattice viscosity */
   int64_t nx;
   int64_t ny;
   int64_t np;
-  int32_t periodic; /* 1: x wraps */
-  int32_t law;      /* DRAG_* */
+  int64_t nz;         /* spheres: cells along z; disks: 1 */
+  int32_t periodic;   /* 1: x wraps */
+  int32_t law;        /* DRAG_* */
+  int32_t periodic_y; /* spheres: 1, y wraps */
+  int32_t periodic_z; /* spheres: 1, z wraps */
 } DragArgs;
 
 #endif

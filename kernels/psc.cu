@@ -272,10 +272,11 @@ __device__ double polygon_cell_area(const double2 *verts, const double2 *edge, c
   return fmax(0.5 * twice, 0.0);
 }
 
-/* geometry::FractionEval::fraction for the unit cell with lower-left corner (x0, y0). */
-/* The fraction of the cell [x0, x0 + 1] x [y0, y0 + 1] where it needs no area:
+/* geometry::FractionEval::fraction for the unit cell with lower-left corner
+ * (x0, y0) is cell_trivial, then cell_area where that is -1.
+ * The fraction of the cell [x0, x0 + 1] x [y0, y0 + 1] where it needs no area:
  * 0 wholly outside the disk, 1 wholly inside the shape's inscribed circle
- * (`inner`, 0 for none); -1 where cell_fraction must compute it. */
+ * (`inner`, 0 for none); -1 where cell_area must compute it. */
 __device__ __forceinline__ double cell_trivial(double inner, double cx, double cy, double r, double x0, double y0) {
   if (isnan(r) || r <= 0.0) return 0.0;
   const double x1 = x0 + 1.0, y1 = y0 + 1.0;
@@ -288,11 +289,9 @@ __device__ __forceinline__ double cell_trivial(double inner, double cx, double c
   return -1.0;
 }
 
-__device__ double cell_fraction(int method, unsigned arg, const double2 *verts, const double2 *edge,
-                                const double2 *inv, int nv, double inner, double cx, double cy, double r, double x0,
-                                double y0) {
-  const double t = cell_trivial(inner, cx, cy, r, x0, y0);
-  if (t >= 0.0) return t;
+/* The fraction of a cell that cell_trivial could not decide (-1): its area. */
+__device__ double cell_area(int method, unsigned arg, const double2 *verts, const double2 *edge, const double2 *inv,
+                            int nv, double cx, double cy, double r, double x0, double y0) {
   const double x1 = x0 + 1.0, y1 = y0 + 1.0;
   double a;
   if (method == FRACTION_EXACT)
@@ -463,8 +462,9 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
     __syncthreads();
     for (unsigned j = threadIdx.x; j < n_rim; j += blockDim.x) {
       const int kr = rim[j];
-      const double e = cell_fraction(a.method, a.method_arg, verts, edge, inv, nv, inner, s.x, s.y, s.radius,
-                                     double(b.x0 + kr % b.w), double(b.y0 + kr / b.w));
+      /* cell_trivial found it on the rim: its area */
+      const double e = cell_area(a.method, a.method_arg, verts, edge, inv, nv, s.x, s.y, s.radius,
+                                 double(b.x0 + kr % b.w), double(b.y0 + kr / b.w));
       if (e >= PSC_MIN_FRACTION) add_raw_slot<T>(a, r, box_cell(b, a, kr), p, e);
     }
     __syncthreads();

@@ -89,12 +89,23 @@ pub fn cpu_fluid3_mlups_box(dims: [usize; 3], steps: u64, reps: usize) -> f64 {
     v[reps / 2]
 }
 
-pub fn run(cuda: bool, steps: u64) -> Result<()> {
+/// A part of the CUDA bench (`psc-lbm bench --only`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Part {
+    /// the fluid-only step: 2D lattices, f64, the 3D ducts
+    Fluid,
+    /// spheres on the 3D duct: each PSC phase and the DEM
+    Spheres,
+    /// disks on the paper's lattice: the paper case and the dense regime
+    Disks,
+}
+
+pub fn run(cuda: bool, steps: u64, only: Option<Part>) -> Result<()> {
     if cuda {
         if !crate::cuda::built_with_kernels() {
             anyhow::bail!(crate::cuda::NOT_BUILT);
         }
-        return crate::cuda::bench::run(steps, 0);
+        return crate::cuda::bench::run(steps, 0, only);
     }
     let (nx, ny) = (4000, 1000);
     let threads = rayon::current_num_threads();

@@ -944,36 +944,18 @@ impl Case {
                 format!("not yet for spheres (particles with physical.depth): {what}"),
             ))
         };
-        if sp.coupling == Coupling::OneWay {
-            return not_yet(
-                "particles.coupling",
-                "\"one-way\"".into(),
-                "one-way coupling; use \"two-way\" or \"four-way\"",
-            );
-        }
         // An inlet and outlet carry spheres that stay where they are (an
-        // obstacle, the drag of a fixed sphere); nothing yet takes a moving
-        // one out at the outlet or brings it back at the inlet.
+        // obstacle, the drag of a fixed sphere) or moving ones that the outlet
+        // hands back to the inlet (particles.recycle).
         let held = sp.count.is_none()
             && sp.volume_fraction.is_none()
             && !sp.placed.is_empty()
             && sp.placed.iter().all(|p| p.motion == "fixed");
-        if self.numerical.boundary_x != BoundaryX::Periodic && !held {
+        if self.numerical.boundary_x != BoundaryX::Periodic && !held && !sp.recycle {
             return not_yet(
-                "numerical.boundary_x",
-                "\"inlet-outlet\"".into(),
-                "moving spheres with an inlet and outlet (no recycling); hold every sphere (placed, motion = \"fixed\") or use numerical.boundary_x = \"periodic\" (a body-force-driven channel)",
-            );
-        }
-        if !sp.classes.is_empty() || sp.size_distribution.is_some() {
-            return not_yet(
-                if sp.classes.is_empty() {
-                    "particles.size_distribution"
-                } else {
-                    "particles.classes"
-                },
-                "given".into(),
-                "drawn size classes or distributions; draw one size and place others with [[particles.placed]]",
+                "particles.recycle",
+                "false".into(),
+                "moving spheres with an inlet and outlet that are not recycled; keep particles.recycle = true, hold every sphere (placed, motion = \"fixed\") or use numerical.boundary_x = \"periodic\"",
             );
         }
         if let Some(v) = sp.initial_velocity {

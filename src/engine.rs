@@ -24,9 +24,21 @@ pub struct EngineInit {
     pub spheres: Option<SphereInit>,
 }
 
+impl EngineInit {
+    /// The frozen fields (rho, u) of one-way coupling, of disks or spheres,
+    /// when it has them: what the time loop writes as the fluid and keeps in
+    /// checkpoints.
+    pub fn frozen(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        match (&self.particles, &self.spheres) {
+            (Some(p), _) => p.frozen_rho.clone().zip(p.frozen_u.clone()),
+            (_, Some(s)) => s.drag.frozen_rho.clone().zip(s.drag.frozen_u.clone()),
+            _ => None,
+        }
+    }
+}
+
 /// Spheres on the 3D lattice and how they are coupled, in lattice units: the
-/// 3D twin of [`ParticleInit`] (two- and four-way coupling; the one-way drag
-/// of spheres is `particles::drag`'s, not yet an engine stage).
+/// 3D twin of [`ParticleInit`].
 #[derive(Debug, Clone)]
 pub struct SphereInit {
     pub spheres: Spheres,
@@ -35,12 +47,44 @@ pub struct SphereInit {
     pub dem: Dem3Params,
     /// DEM tangential history to restore (checkpoint, `Dem3::history`), else empty.
     pub dem_history: Vec<f64>,
+    /// The one-way drag (used with `Coupling::OneWay` only).
+    pub drag: SphereDrag,
+    /// Spheres that leave through the outlet come back at the inlet (x wraps
+    /// for them, not for the fluid: `sphere_domain`).
+    pub recycle: bool,
 }
 
-/// The spheres' box: the lattice's, each axis periodic as the fluid is (x
-/// periodic: the spheres' runs have no inlet yet).
-pub fn sphere_domain(p: &LbmParams) -> Domain3 {
-    let (dims, periodic) = crate::cpu::psc3::axes(p);
+/// One-way coupling of spheres: the drag law (`particles::drag::drag3`) and the
+/// frozen fields it reads (f64, lattice units; `u` interleaved by 3). Without
+/// frozen fields the drag reads the engine's last rho and u.
+#[derive(Debug, Clone)]
+pub struct SphereDrag {
+    pub law: crate::case::DragLaw,
+    /// C_D of the constant law.
+    pub cd: f64,
+    /// Lattice kinematic viscosity.
+    pub nu: f64,
+    pub frozen_u: Option<Vec<f64>>,
+    pub frozen_rho: Option<Vec<f64>>,
+}
+
+impl Default for SphereDrag {
+    fn default() -> Self {
+        Self {
+            law: crate::case::DragLaw::Constant,
+            cd: 1.2,
+            nu: 0.0,
+            frozen_u: None,
+            frozen_rho: None,
+        }
+    }
+}
+
+/// The spheres' box: the lattice's, each axis periodic as the fluid is, and x
+/// also when spheres are recycled from the outlet to the inlet.
+pub fn sphere_domain(p: &LbmParams, recycle: bool) -> Domain3 {
+    let (dims, mut periodic) = crate::cpu::psc3::axes(p);
+    periodic[0] |= recycle;
     Domain3 {
         n: dims.map(|v| v as f64),
         periodic,
@@ -97,8 +141,8 @@ pub fn lattice_of(p: &LbmParams) -> (usize, usize) {
     }
 }
 
-/// Disks belong to the 2D lattice and spheres to the 3D one; the 3D lattice
-/// has no one-way spheres, moving spheres with an inlet, free-slip walls or
+/// Disks belong to the 2D lattice and spheres to the 3D one; moving spheres
+/// with an inlet need recycling; the 3D lattice has no free-slip walls or
 /// absorbing layer yet, refused with what is missing (docs/DESIGN.md, "3D").
 pub fn check_3d(init: &EngineInit) -> Result<()> {
     let p = &init.params;
@@ -116,14 +160,20 @@ pub fn check_3d(init: &EngineInit) -> Result<()> {
     );
     if let Some(si) = &init.spheres {
         anyhow::ensure!(
-            si.coupling != Coupling::OneWay,
-            "the 3D lattice has no one-way coupling yet (two- and four-way only)"
-        );
-        anyhow::ensure!(
             p.boundary_x == crate::params::BOUNDARY_X_PERIODIC
+                || si.recycle
                 || si.spheres.motion.iter().all(|m| *m == Motion3::Fixed),
-            "moving spheres on the 3D lattice need x periodic (no outlet or recycling for them yet); with an inlet and outlet every sphere must be fixed"
+            "moving spheres with an inlet and outlet need recycling (SphereInit::recycle): nothing else takes them out at the outlet"
         );
+        if si.coupling == Coupling::OneWay {
+            let n = crate::cpu::fluid3::cells3(p);
+            let d = &si.drag;
+            anyhow::ensure!(
+                d.frozen_u.as_ref().is_none_or(|u| u.len() == 3 * n)
+                    && d.frozen_rho.as_ref().is_none_or(|r| r.len() == n),
+                "the frozen fields of one-way spheres must have 3 n and n values (n = {n} cells)"
+            );
+        }
     }
     anyhow::ensure!(
         p.absorb_cells == 0 && p.slip_bottom == 0 && p.slip_top == 0,

@@ -133,6 +133,10 @@ enum Cmd {
         /// Steps per measurement.
         #[arg(long, default_value_t = 30)]
         steps: u64,
+        /// Only one part of the CUDA bench (the copy bandwidth is always
+        /// measured): the fluid-only lattices, the spheres or the disks.
+        #[arg(long, value_enum)]
+        only: Option<psc_lbm::bench::Part>,
     },
 }
 
@@ -280,7 +284,11 @@ fn real_main(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Bench { backend, steps } => psc_lbm::bench::run(backend == Backend::Cuda, steps),
+        Cmd::Bench {
+            backend,
+            steps,
+            only,
+        } => psc_lbm::bench::run(backend == Backend::Cuda, steps, only),
         Cmd::Run {
             case,
             backend,
@@ -301,10 +309,7 @@ fn real_main(cli: Cli) -> Result<()> {
             }
             let (init, start, ck_precision) =
                 sim::start_checked(&prep, restart.as_deref(), restart_into_changed_case)?;
-            let frozen = init
-                .particles
-                .as_ref()
-                .and_then(|p| p.frozen_rho.clone().zip(p.frozen_u.clone()));
+            let frozen = init.frozen();
             let precision = prep.case.numerical.precision.clone();
             let mut engine: Box<dyn psc_lbm::engine::Engine> = match backend {
                 Backend::Cpu => Box::new(psc_lbm::cpu::CpuEngine::new(init)?),

@@ -344,10 +344,35 @@ pub fn drawn_sizes(
     case: &Case,
     u: &Units,
 ) -> Result<Vec<(f64, f64)>, CaseError> {
+    drawn_sizes_in(spec, case, u, region_area(spec, case, u), 2)
+}
+
+/// [`drawn_sizes`] of disks (`dims` 2) or spheres (3) in a region of `area`
+/// cells (its volume for spheres): the fractions and the size measure are
+/// the region's and the particles' areas or volumes.
+pub fn drawn_sizes_in(
+    spec: &crate::case::ParticlesSpec,
+    case: &Case,
+    u: &Units,
+    area: f64,
+    dims: usize,
+) -> Result<Vec<(f64, f64)>, CaseError> {
     use std::f64::consts::PI;
     let rho_f = case.physical.density;
     let r_of = |d: f64| 0.5 * d / u.dx;
-    let area = region_area(spec, case, u);
+    // a particle's area (disks) or volume (spheres), cells
+    let size = |r: f64| {
+        if dims == 3 {
+            4.0 / 3.0 * PI * r * r * r
+        } else {
+            PI * r * r
+        }
+    };
+    let (things, measure) = if dims == 3 {
+        ("spheres", "volume")
+    } else {
+        ("disks", "area")
+    };
     let mut rng = seed::SplitMix64(spec.seed ^ SIZE_STREAM);
     // more disks than the region holds side by side is refused before anything
     // is allocated for them
@@ -359,12 +384,12 @@ pub fn drawn_sizes(
             .or_else(|| spec.classes.iter().map(|k| k.diameter).reduce(f64::min))
             .unwrap_or(spec.diameter);
         let r = r_of(smallest);
-        if c as f64 * PI * r * r > area {
+        if c as f64 * size(r) > area {
             return Err(invalid(
                 "particles.count",
                 c,
                 format!(
-                    "disks of diameter {} m (at the smallest) would cover more than the region they are drawn in ({area:.0} cells)",
+                    "{things} of diameter {} m (at the smallest) would fill more than the {measure} of the region they are drawn in ({area:.0} cells)",
                     num(smallest)
                 ),
             ));
@@ -401,8 +426,8 @@ pub fn drawn_sizes(
                 let mut filled = 0.0;
                 while filled < target {
                     let r = r_of(draw()?);
-                    let a = PI * r * r;
-                    // the disk that would overshoot by more than it fills is left out
+                    let a = size(r);
+                    // the particle that would overshoot by more than it fills is left out
                     if filled + a - target > target - filled {
                         break;
                     }
@@ -431,8 +456,8 @@ pub fn drawn_sizes(
     let total = match (spec.count, spec.volume_fraction) {
         (Some(c), _) => c,
         (_, Some(phi)) => {
-            let mean_area: f64 = classes.iter().map(|&(r, _, f)| f * PI * r * r).sum();
-            (phi * area / mean_area).round() as usize
+            let mean: f64 = classes.iter().map(|&(r, _, f)| f * size(r)).sum();
+            (phi * area / mean).round() as usize
         }
         _ => 0,
     };
@@ -586,6 +611,25 @@ fn drawn_centres(
     }
 }
 
+/// Refuses size classes or a distribution without drawn particles to size.
+fn sizes_drawn_ones(spec: &crate::case::ParticlesSpec) -> Result<(), CaseError> {
+    if (!spec.classes.is_empty() || spec.size_distribution.is_some())
+        && spec.count.is_none()
+        && spec.volume_fraction.is_none()
+    {
+        return Err(invalid(
+            if spec.classes.is_empty() {
+                "particles.size_distribution"
+            } else {
+                "particles.classes"
+            },
+            "given without drawn particles",
+            "sizes the drawn particles: give particles.count or particles.volume_fraction",
+        ));
+    }
+    Ok(())
+}
+
 /// Refuses a particle size PSC cannot resolve (a radius below 1 cell) and
 /// warns below 2 cells.
 fn resolved(spec: &crate::case::ParticlesSpec, u: &Units) -> Result<(), CaseError> {
@@ -636,20 +680,7 @@ pub fn particles(
     let (nx, ny) = (u.nx, u.ny);
     let r = 0.5 * spec.diameter / u.dx;
     resolved(spec, u)?;
-    if (!spec.classes.is_empty() || spec.size_distribution.is_some())
-        && spec.count.is_none()
-        && spec.volume_fraction.is_none()
-    {
-        return Err(invalid(
-            if spec.classes.is_empty() {
-                "particles.size_distribution"
-            } else {
-                "particles.classes"
-            },
-            "given without drawn particles",
-            "sizes the drawn particles: give particles.count or particles.volume_fraction",
-        ));
-    }
+    sizes_drawn_ones(spec)?;
     let density = spec.density / case.physical.density;
     let periodic_x = case.numerical.boundary_x == BoundaryX::Periodic;
     let mut p = Particles::default();
@@ -832,6 +863,7 @@ pub fn spheres(
         return Ok(None);
     };
     resolved(spec, u)?;
+    sizes_drawn_ones(spec)?;
     let n = [u.nx as f64, u.ny as f64, u.nz as f64];
     let walls_z = case.numerical.boundary_z == BoundaryZ::Walls;
     let closed = [
@@ -859,7 +891,20 @@ pub fn spheres(
         }
     };
     if spec.count.is_some_and(|c| c > 0) || spec.volume_fraction.is_some_and(|v| v > 0.0) {
-        fits("particles.diameter", spec.diameter, r)?;
+        match (&spec.size_distribution, spec.classes.is_empty()) {
+            (Some(sd), _) => fits(
+                "particles.size_distribution.max",
+                sd.max,
+                0.5 * sd.max / u.dx,
+            )?,
+            (None, false) => {
+                for (k, c) in spec.classes.iter().enumerate() {
+                    let key = format!("particles.classes[{k}].diameter");
+                    fits(&key, c.diameter, 0.5 * c.diameter / u.dx)?;
+                }
+            }
+            (None, true) => fits("particles.diameter", spec.diameter, r)?,
+        }
     }
     let density = spec.density / case.physical.density;
     let rx = drawn_region_x(spec, case)?;
@@ -876,12 +921,12 @@ pub fn spheres(
         }
     });
     let volume = (hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
-    let ball = 4.0 / 3.0 * PI * r.powi(3);
-    let count = match (spec.count, spec.volume_fraction) {
-        (Some(c), _) => c,
-        (_, Some(phi)) => (phi * volume / ball).round() as usize,
-        _ => 0,
-    };
+    // one size, the classes or the distribution (drawn_sizes_in)
+    let drawn = drawn_sizes_in(spec, case, u, volume.max(0.0), 3)?;
+    let count = drawn.len();
+    let radii: Vec<f64> = drawn.iter().map(|d| d.0).collect();
+    let rmax = radii.iter().copied().fold(0.0, f64::max);
+    let filled: f64 = radii.iter().map(|r| 4.0 / 3.0 * PI * r.powi(3)).sum();
     let (key, value) = match spec.count {
         Some(c) => ("particles.count", c.to_string()),
         None => (
@@ -889,7 +934,7 @@ pub fn spheres(
             num(spec.volume_fraction.unwrap_or(0.0)),
         ),
     };
-    if count > 0 && (0..3).any(|a| hi[a] - lo[a] < 2.0 * r) {
+    if count > 0 && (0..3).any(|a| hi[a] - lo[a] < 2.0 * rmax) {
         return Err(invalid(
             key,
             value,
@@ -898,7 +943,7 @@ pub fn spheres(
                 hi[0] - lo[0],
                 hi[1] - lo[1],
                 hi[2] - lo[2],
-                2.0 * r
+                2.0 * rmax
             ),
         ));
     }
@@ -909,8 +954,8 @@ pub fn spheres(
         gap: spec.gap.map_or(0.0, |g| g / u.dx),
         periodic: [periodic_x, false, !walls_z],
     };
-    let radii = vec![r; count];
     let centres = seed::random_sequential3(&radii, reg, spec.seed).map_err(|(placed, attempts)| {
+        let part: f64 = radii[..placed].iter().map(|r| 4.0 / 3.0 * PI * r.powi(3)).sum();
         invalid(
             key,
             value.clone(),
@@ -918,15 +963,15 @@ pub fn spheres(
                 "random sequential addition placed {placed} of {count} spheres (volume fraction {:.3} of the region, \
                  target {:.3}) in {attempts} attempts: random packings of equal spheres jam near {} \
                  (Cooper 1988), less with a gap or a margin; lower the fraction",
-                placed as f64 * ball / volume,
-                count as f64 * ball / volume,
+                part / volume,
+                filled / volume,
                 seed::RSA_JAMMING_3D
             ),
         )
     })?;
     let mut s = Spheres::default();
-    for c in centres {
-        s.push(c, [0.0; 3], r, density, Motion3::Free);
+    for (c, (rk, dk)) in centres.into_iter().zip(drawn) {
+        s.push(c, [0.0; 3], rk, dk, Motion3::Free);
     }
     for (k, pp) in spec.placed.iter().enumerate() {
         let rk = 0.5 * pp.diameter.unwrap_or(spec.diameter) / u.dx;
@@ -971,7 +1016,7 @@ pub fn spheres(
         let last = s.len() - 1;
         s.omega[last] = omega;
     }
-    let d = crate::engine::sphere_domain(&lbm_params(case, u));
+    let d = crate::engine::sphere_domain(&lbm_params(case, u), spec.recycle);
     for i in count..s.len() {
         for j in 0..i {
             let m = d.separation(s.x[j], s.x[i]);
@@ -1029,6 +1074,14 @@ pub fn spheres(
             substeps: spec.substeps,
         },
         dem_history: vec![],
+        drag: crate::engine::SphereDrag {
+            law: spec.drag,
+            cd: spec.drag_coefficient,
+            nu: u.nu_lb,
+            frozen_u: None,
+            frozen_rho: None,
+        },
+        recycle: spec.recycle,
     }))
 }
 
@@ -1141,11 +1194,17 @@ pub fn engine_init(case: &Case, u: &Units) -> Result<EngineInit> {
     let p = lbm_params(case, u);
     let (rho, vel) = initial_fields(case, u, &p)?;
     let mut parts = particles(case, u, Some(&vel))?;
-    let spheres = spheres(case, u, Some(&vel))?;
+    let mut spheres = spheres(case, u, Some(&vel))?;
     if let Some(pi) = parts.as_mut() {
         if pi.model.coupling == Coupling::OneWay {
             pi.frozen_u = Some(vel.clone());
             pi.frozen_rho = Some(rho.clone());
+        }
+    }
+    if let Some(si) = spheres.as_mut() {
+        if si.coupling == Coupling::OneWay {
+            si.drag.frozen_u = Some(vel.clone());
+            si.drag.frozen_rho = Some(rho.clone());
         }
     }
     Ok(EngineInit {

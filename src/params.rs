@@ -55,7 +55,8 @@ pub const KERNEL_PSC_COLLIDE3: i32 = 19;
 pub const KERNEL_REDUCE_PARTICLE_FORCES3: i32 = 20;
 pub const KERNEL_DEM3_STEP: i32 = 21;
 pub const KERNEL_DEM3_STEP_GRID: i32 = 22;
-pub const KERNEL_COUNT: i32 = 23;
+pub const KERNEL_DRAG_FORCE3: i32 = 23;
+pub const KERNEL_COUNT: i32 = 24;
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct LbmParams {
@@ -502,12 +503,15 @@ pub struct DragArgs {
     pub nx: i64,
     pub ny: i64,
     pub np: i64,
+    pub nz: i64,
     pub periodic: i32,
     pub law: i32,
+    pub periodic_y: i32,
+    pub periodic_z: i32,
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of DragArgs"][::std::mem::size_of::<DragArgs>() - 104usize];
+    ["Size of DragArgs"][::std::mem::size_of::<DragArgs>() - 120usize];
     ["Alignment of DragArgs"][::std::mem::align_of::<DragArgs>() - 8usize];
     ["Offset of field: DragArgs::u"][::std::mem::offset_of!(DragArgs, u) - 0usize];
     ["Offset of field: DragArgs::rho"][::std::mem::offset_of!(DragArgs, rho) - 8usize];
@@ -521,6 +525,11 @@ const _: () = {
     ["Offset of field: DragArgs::nx"][::std::mem::offset_of!(DragArgs, nx) - 72usize];
     ["Offset of field: DragArgs::ny"][::std::mem::offset_of!(DragArgs, ny) - 80usize];
     ["Offset of field: DragArgs::np"][::std::mem::offset_of!(DragArgs, np) - 88usize];
-    ["Offset of field: DragArgs::periodic"][::std::mem::offset_of!(DragArgs, periodic) - 96usize];
-    ["Offset of field: DragArgs::law"][::std::mem::offset_of!(DragArgs, law) - 100usize];
+    ["Offset of field: DragArgs::nz"][::std::mem::offset_of!(DragArgs, nz) - 96usize];
+    ["Offset of field: DragArgs::periodic"][::std::mem::offset_of!(DragArgs, periodic) - 104usize];
+    ["Offset of field: DragArgs::law"][::std::mem::offset_of!(DragArgs, law) - 108usize];
+    ["Offset of field: DragArgs::periodic_y"]
+        [::std::mem::offset_of!(DragArgs, periodic_y) - 112usize];
+    ["Offset of field: DragArgs::periodic_z"]
+        [::std::mem::offset_of!(DragArgs, periodic_z) - 116usize];
 };

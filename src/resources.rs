@@ -11,7 +11,7 @@
 //!   and, while a frame or checkpoint is written, copies of the fields or of
 //!   `f` (at most 80); with particles the PSC map (count, 2 slots of id,
 //!   fraction and force: 77), one-way runs the frozen flow twice (engine and
-//!   time loop: 48); a restart reads the checkpoint's `f` (72) while the start
+//!   time loop: 48, 64 in 3D); a restart reads the checkpoint's `f` (72) while the start
 //!   still holds the initial one. `--backend auto` copies the start once more
 //!   (72) to try the CUDA engine first.
 //! * CUDA engine: the start (`f` as f64 72, rho and u 24) and its upload copy
@@ -62,7 +62,7 @@ pub fn host_bytes(fp: &Footprint, engine: EngineKind) -> u64 {
             if let Some((_, c)) = fp.particles {
                 b += 77;
                 if c == Coupling::OneWay {
-                    b += 48;
+                    b += 2 * fields;
                 }
             }
             if fp.restart {
@@ -74,7 +74,7 @@ pub fn host_bytes(fp: &Footprint, engine: EngineKind) -> u64 {
             let t = if f64 { 8 } else { 4 };
             let mut b = f + fields + 2 + q * t + f + 8;
             if let Some((_, Coupling::OneWay)) = fp.particles {
-                b += 24;
+                b += fields;
             }
             if fp.restart {
                 b += f;

@@ -326,6 +326,7 @@ pub fn run(
     let spec = case.particles.as_ref();
     let coupling = spec.map(|s| s.coupling);
     let insert_after = spec.map_or(0, |s| s.insert_after);
+    let recycle = spec.is_some_and(|s| s.recycle);
     let every = case.output.every;
     let ck_every = case.output.checkpoint_every;
     let check_every = case.numerical.check_every;
@@ -439,7 +440,7 @@ pub fn run(
         if particles_on && (step % check_every == 0 || output_now) {
             if let Some(s) = engine.spheres()? {
                 if let Some(bad) =
-                    first_bad_sphere(&s, &crate::engine::sphere_domain(engine.params()))
+                    first_bad_sphere(&s, &crate::engine::sphere_domain(engine.params(), recycle))
                 {
                     save_logs(&mut probes, budget.as_mut(), forces.as_mut(), u)?;
                     bail!(
@@ -752,7 +753,7 @@ fn write_checkpoint(
     let p = *engine.params();
     let particles = match (engine.particles()?, engine.spheres()?) {
         (Some(p), _) => output::checkpoint_particles(&p, engine.dem_history()?, frozen),
-        (_, Some(s)) => output::checkpoint_spheres(&s, engine.dem_history()?),
+        (_, Some(s)) => output::checkpoint_spheres(&s, engine.dem_history()?, frozen),
         _ => Vec::new(),
     };
     let desc = engine.describe();

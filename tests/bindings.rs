@@ -226,8 +226,11 @@ fn layout_matches_c_compiler() {
         offset_of!(DragArgs, nx),
         offset_of!(DragArgs, ny),
         offset_of!(DragArgs, np),
+        offset_of!(DragArgs, nz),
         offset_of!(DragArgs, periodic),
         offset_of!(DragArgs, law),
+        offset_of!(DragArgs, periodic_y),
+        offset_of!(DragArgs, periodic_z),
     ];
     assert_eq!(rust, c_layout(psc_layout_drag_args));
 }

@@ -122,10 +122,7 @@ fn try_case(text: String, out: PathBuf) -> Outcome {
         Ok(s) => s,
         Err(e) => return refused(e),
     };
-    let frozen = init
-        .particles
-        .as_ref()
-        .and_then(|p| p.frozen_rho.clone().zip(p.frozen_u.clone()));
+    let frozen = init.frozen();
     let mut e = match CpuEngine::new(init) {
         Ok(e) => e,
         Err(e) => return refused(e),

@@ -175,12 +175,7 @@ diameter = 1.5e-4
 fn sphere_cases_refuse_what_they_lack() {
     let placed = "\n[[particles.placed]]\nx = [0.5e-3, 0.5e-3, 0.25e-3]\n";
     for (edit, key, says) in [
-        ("coupling = \"two-way\"", "particles.coupling", "one-way"),
-        (
-            "boundary_x = \"periodic\"",
-            "numerical.boundary_x",
-            "periodic",
-        ),
+        ("boundary_x = \"periodic\"", "particles.recycle", "recycle"),
         (
             "density = 2000.0",
             "particles.initial_velocity",
@@ -188,8 +183,9 @@ fn sphere_cases_refuse_what_they_lack() {
         ),
     ] {
         let replaced = match key {
-            "particles.coupling" => BOX.replace(edit, "coupling = \"one-way\"\ndrag = \"stokes\""),
-            "numerical.boundary_x" => BOX.replace(edit, "boundary_x = \"inlet-outlet\""),
+            "particles.recycle" => BOX
+                .replace(edit, "boundary_x = \"inlet-outlet\"")
+                .replace("density = 2000.0", "density = 2000.0\nrecycle = false"),
             _ => BOX.replace(edit, "density = 2000.0\ninitial_velocity = [0.1, 0.0]"),
         };
         let text = format!("{replaced}{placed}");
@@ -410,4 +406,225 @@ fn settling_sphere_between_walls_follows_faxen() {
     let y = h["y_m"].iter().fold(0.0_f64, |m, y| m.max((y - l).abs()));
     assert!(y < 1e-9 * l, "left the mid-plane by {y:e} m");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// One-way coupling of spheres: a sphere released at rest (density ratio 2,
+/// d = 4 cells) on the axis of the frozen duct flow of `BOX`, Stokes' drag
+/// law. Its velocity follows v_n = u (1 - (1 - 1/T)^n), the response time
+/// T = (rho_p / rho_f) d^2 / (18 nu) in steps (the drag held over each step,
+/// as the DEM holds it), to round-off (1e-9 relative), which is the analytic
+/// Stokes relaxation u (1 - exp(-t / T)) to within 1 / T of u (the difference
+/// of the two is at most u / (2 T e) for t = T). It stays on the axis (no
+/// lateral velocity, 1e-12 of u). A run stopped at step 60 and restarted from
+/// its checkpoint (which carries the frozen fields) ends with the same
+/// sphere, bit for bit.
+#[test]
+fn one_way_sphere_relaxes_with_the_stokes_time() {
+    let text = format!(
+        "{}\n[[particles.placed]]\nx = [0.3e-3, 0.5e-3, 0.25e-3]\nv = [0.0, 0.0, 0.0]\n\
+         [output]\nforces_every = 10\nparticle_history = true\n",
+        BOX.replace("velocity = 1.0\n", "velocity = 1.0\ndensity = 1000.0\n")
+            .replace(
+                "coupling = \"two-way\"",
+                "coupling = \"one-way\"\ndrag = \"stokes\""
+            )
+            .replace("steps = 10", "steps = 120")
+    );
+    let dir = tmp("sph-oneway");
+    let prep = prepare(&text, &dir);
+    let u = &prep.units;
+    let init = psc_lbm::model::engine_init(&prep.case, u).unwrap();
+    let si = init.spheres.as_ref().unwrap();
+    let frozen = si.drag.frozen_u.as_ref().unwrap();
+    let mut uc = [0.0; 3];
+    psc_lbm::particles::drag::interpolate3(
+        frozen,
+        3,
+        [u.nx, u.ny, u.nz],
+        [true, false, false],
+        si.spheres.x[0],
+        &mut uc,
+    );
+    let d = 2.0 * si.spheres.radius[0];
+    let t = 2.0 * d * d / (18.0 * u.nu_lb);
+    let (_, s, end) = run(&prep, None, None);
+    assert_eq!(end, Ending::Done);
+    let h = columns(&dir.join("particles.csv"));
+    let mut worst = (0.0_f64, 0.0_f64);
+    for (k, &step) in h["step"].iter().enumerate() {
+        let v = u.velocity_lb(h["vx_m_per_s"][k]);
+        let discrete = uc[0] * (1.0 - (1.0 - 1.0 / t).powf(step));
+        let stokes = uc[0] * (1.0 - (-step / t).exp());
+        worst.0 = worst.0.max((v / discrete - 1.0).abs());
+        worst.1 = worst.1.max((v - stokes).abs() / uc[0]);
+        for c in ["vy_m_per_s", "vz_m_per_s"] {
+            assert!(
+                u.velocity_lb(h[c][k]).abs() < 1e-12 * uc[0],
+                "{c}: {}",
+                h[c][k]
+            );
+        }
+    }
+    eprintln!(
+        "one-way sphere, T = {t:.2} steps, u = {:.5}: against the discrete relaxation {:.1e}, against u (1 - exp(-t/T)) {:.2e} of u (1/T = {:.2e})",
+        uc[0],
+        worst.0,
+        worst.1,
+        1.0 / t
+    );
+    assert_eq!(h["step"].len(), 12);
+    assert!(worst.0 < 1e-9, "discrete relaxation: {:e}", worst.0);
+    assert!(worst.1 < 1.0 / t, "Stokes relaxation: {:e}", worst.1);
+    // stopped at 60 and restarted: the same sphere at 120
+    let dir_b = tmp("sph-oneway-b");
+    let b = prepare(&text, &dir_b);
+    let (_, _, stop) = run(&b, Some(60), None);
+    let Ending::StepLimit(ck) = stop else {
+        panic!("expected a step-limit stop, got {stop:?}")
+    };
+    let (_, sb, end) = run(&b, None, Some(&ck));
+    assert_eq!(end, Ending::Done);
+    assert!(s.x == sb.x && s.v == sb.v, "the restart differs");
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&dir_b);
+}
+
+/// Moving spheres with an inlet and outlet are recycled (particles.recycle,
+/// the default): four-way spheres in the duct of `BOX` fed at its inlet, one
+/// placed fast before the outlet. After 200 steps it has come back at the
+/// inlet and moved on (its x smaller than where it started), every sphere is
+/// inside the box and finite, and none was lost.
+#[test]
+fn spheres_leaving_through_the_outlet_come_back_at_the_inlet() {
+    let text = format!(
+        "{}\n[[particles.placed]]\nx = [0.88e-3, 0.5e-3, 0.25e-3]\nv = [1.5, 0.0, 0.0]\n\
+         [[particles.placed]]\nx = [0.4e-3, 0.3e-3, 0.2e-3]\n\
+         [[particles.placed]]\nx = [0.6e-3, 0.7e-3, 0.3e-3]\n",
+        BOX.replace("boundary_x = \"periodic\"", "boundary_x = \"inlet-outlet\"")
+            .replace("coupling = \"two-way\"", "coupling = \"four-way\"")
+            .replace("steps = 10", "steps = 200")
+    );
+    let dir = tmp("sph-recycle");
+    let prep = prepare(&text, &dir);
+    let (_, s, end) = run(&prep, None, None);
+    assert_eq!(end, Ending::Done);
+    let x0 = 0.88e-3 / prep.units.dx;
+    eprintln!(
+        "after 200 steps: the fast sphere at x = {:.2} cells (from {x0:.2}, {} long)",
+        s.x[0][0], prep.units.nx
+    );
+    assert_eq!(s.len(), 3);
+    assert!(s.x[0][0] < x0 - 2.0, "not recycled: x = {:?}", s.x[0]);
+    let n = [prep.units.nx, prep.units.ny, prep.units.nz].map(|v| v as f64);
+    for k in 0..3 {
+        assert!(
+            (0..3).all(|a| s.x[k][a].is_finite() && s.x[k][a] >= 0.0 && s.x[k][a] < n[a]),
+            "sphere {k} at {:?}",
+            s.x[k]
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Drawn spheres of two size classes (d = 4 and 2.4 cells, 30 and 70 % by
+/// number, the small ones of their own density) and of a log-normal size
+/// distribution, at 5 % by volume of the duct of `BOX`: the counts follow
+/// the shares (largest remainder), the drawn volume is the target to within
+/// one sphere of the largest size, every diameter is a class's or inside the
+/// distribution's bounds, no two spheres overlap and none crosses a wall;
+/// and 20 four-way steps of the mixture run.
+#[test]
+fn spheres_are_drawn_in_size_classes_and_distributions() {
+    let dx = 1.0e-3 / 20.0;
+    let classes = "[[particles.classes]]\ndiameter = 2.0e-4\nfraction = 0.3\n\
+                   [[particles.classes]]\ndiameter = 1.2e-4\nfraction = 0.7\ndensity = 3000.0\n";
+    let distribution =
+        "[particles.size_distribution]\nmedian = 1.5e-4\ngsd = 1.3\nmin = 1.0e-4\nmax = 2.2e-4\n";
+    for (name, sizes) in [("classes", classes), ("distribution", distribution)] {
+        let text = format!(
+            "{}volume_fraction = 0.05\nseed = 3\n{sizes}",
+            BOX.replace("coupling = \"two-way\"", "coupling = \"four-way\"")
+                .replace("steps = 10", "steps = 20")
+        );
+        let case = Case::parse(&text).unwrap();
+        let u = psc_lbm::units::Units::new(&case).unwrap();
+        let s = psc_lbm::model::spheres(&case, &u, None)
+            .unwrap()
+            .unwrap()
+            .spheres;
+        let ball = |r: f64| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        // the region: the duct less the default wall margin of half a cell
+        let volume = 20.0 * 19.0 * 9.0;
+        let filled: f64 = s.radius.iter().map(|&r| ball(r)).sum();
+        let rmax = s.radius.iter().copied().fold(0.0, f64::max);
+        eprintln!(
+            "{name}: {} spheres, volume fraction {:.4} (target 0.05), radii {:.2} to {rmax:.2} cells",
+            s.len(),
+            filled / volume,
+            s.radius.iter().copied().fold(f64::MAX, f64::min)
+        );
+        assert!(
+            (filled - 0.05 * volume).abs() <= ball(rmax),
+            "{name}: {filled}"
+        );
+        if name == "classes" {
+            let big = s
+                .radius
+                .iter()
+                .filter(|&&r| (r - 0.5 * 2.0e-4 / dx).abs() < 1e-12)
+                .count();
+            let small = s
+                .radius
+                .iter()
+                .filter(|&&r| (r - 0.5 * 1.2e-4 / dx).abs() < 1e-12)
+                .count();
+            assert_eq!(big + small, s.len());
+            let want = 0.3 * s.len() as f64;
+            assert!(
+                (big as f64 - want).abs() <= 1.0,
+                "{big} large of {}",
+                s.len()
+            );
+            for k in 0..s.len() {
+                let rho = if s.radius[k] < 2.0 { 3000.0 } else { 2000.0 } / 1.205;
+                assert!(
+                    (s.density[k] / rho - 1.0).abs() < 1e-12,
+                    "density {}",
+                    s.density[k]
+                );
+            }
+        } else {
+            let (lo, hi) = (0.5 * 1.0e-4 / dx, 0.5 * 2.2e-4 / dx);
+            assert!(s.radius.iter().all(|&r| (lo..=hi).contains(&r)));
+            let distinct = s.radius.windows(2).filter(|w| w[0] != w[1]).count();
+            assert!(distinct > s.len() / 2, "too few distinct sizes");
+        }
+        for i in 0..s.len() {
+            for a in [1, 2] {
+                let n = if a == 1 { 20.0 } else { 10.0 };
+                assert!(s.x[i][a] - s.radius[i] >= 0.0 && s.x[i][a] + s.radius[i] <= n);
+            }
+            for j in 0..i {
+                let mut d2 = 0.0;
+                for a in 0..3 {
+                    let mut d = s.x[i][a] - s.x[j][a];
+                    if a == 0 {
+                        d -= 20.0 * (d / 20.0).round();
+                    }
+                    d2 += d * d;
+                }
+                assert!(
+                    d2.sqrt() >= s.radius[i] + s.radius[j],
+                    "{name}: {i} and {j} overlap"
+                );
+            }
+        }
+        let dir = tmp(&format!("sph-{name}"));
+        let prep = prepare(&text, &dir);
+        let (_, s2, end) = run(&prep, None, None);
+        assert_eq!(end, Ending::Done);
+        assert_eq!(s2.len(), s.len());
+        assert!(s2.x.iter().flatten().all(|v| v.is_finite()));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

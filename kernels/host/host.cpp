@@ -57,6 +57,7 @@
          A(5, PscArgs));
 #define RUN_REDUCE_PARTICLE_FORCES(S) launch(g, one, reduce_particle_forces_##S, A(0, PscArgs));
 #define RUN_DRAG_FORCE(S) launch(g, b, drag_force_##S, A(0, DragArgs));
+#define RUN_DRAG_FORCE3(S) launch(g, b, drag_force3_##S, A(0, DragArgs));
 #define RUN_MAP_SOLID_FRACTION3(S) launch(g, one, map_solid_fraction3_##S, A(0, PscArgs));
 #define RUN_PSC_COLLIDE3(S) \
   launch(g, b, psc_collide3_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, const T *), A(4, PscArgs));
@@ -93,6 +94,7 @@ extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned
     case KERNEL_REDUCE_PARTICLE_FORCES3: TYPED(RUN_REDUCE_PARTICLE_FORCES3) break;
     case KERNEL_DEM3_STEP: launch(one, one, dem3_step, A(0, Dem3Args)); break;
     case KERNEL_DEM3_STEP_GRID: launch(one, one, dem3_step_grid, A(0, Dem3Args)); break;
+    case KERNEL_DRAG_FORCE3: TYPED(RUN_DRAG_FORCE3) break;
     default: return -1;
   }
   return 0;

@@ -8,7 +8,7 @@ pub mod fluid3;
 pub mod psc;
 pub mod psc3;
 
-use crate::engine::{Engine, EngineInit, Unstable};
+use crate::engine::{Engine, EngineInit, SphereDrag, Unstable};
 use crate::params::{
     LbmParams, ParticleState, SphereState, BOUNDARY_X_INLET_OUTLET, BOUNDARY_X_PERIODIC,
 };
@@ -41,6 +41,8 @@ struct CpuSpheres {
     map: psc3::PscMap3,
     mapped: bool,
     states: Vec<SphereState>,
+    /// The one-way drag and its frozen fields.
+    drag: SphereDrag,
 }
 
 pub struct CpuEngine {
@@ -93,9 +95,10 @@ impl CpuEngine {
                 spheres: si.spheres,
                 method: si.method,
                 dem,
-                domain: crate::engine::sphere_domain(&p),
+                domain: crate::engine::sphere_domain(&p, si.recycle),
                 map: psc3::PscMap3::new(n),
                 mapped: false,
+                drag: si.drag,
             }
         });
         Ok(Self {
@@ -235,6 +238,13 @@ impl Engine for CpuEngine {
     }
 
     fn drag_force(&mut self) -> Result<()> {
+        if let Some(cs) = self.spheres.as_mut() {
+            let (dims, periodic) = psc3::axes(&self.params);
+            let d = &cs.drag;
+            let u = d.frozen_u.as_deref().unwrap_or(&self.u);
+            let rho = d.frozen_rho.as_deref().unwrap_or(&self.rho);
+            drag::drag_forces3(d.law, d.cd, d.nu, &mut cs.spheres, u, rho, dims, periodic);
+        }
         let (nx, ny, periodic) = (
             self.params.nx as usize,
             self.params.ny as usize,

@@ -178,7 +178,8 @@ fn big_lattice<T: Real>(free: usize) -> Option<(usize, usize)> {
     .find(|&(nx, ny)| (CudaEngine::<T>::bytes_needed(nx, ny, 1, None) as f64) < 0.8 * free as f64)
 }
 
-pub fn run(steps: u64, ordinal: usize) -> Result<()> {
+pub fn run(steps: u64, ordinal: usize, only: Option<crate::bench::Part>) -> Result<()> {
+    use crate::bench::Part;
     let ctx = super::context(ordinal)?;
     let dev = super::devices()?
         .into_iter()
@@ -196,6 +197,52 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
     let reps = 7;
     let mut rows = Vec::new();
     let mut lattices = vec![(4000usize, 1000usize)];
+    if only.is_none_or(|p| p == Part::Fluid) {
+        fluid_part(steps, ordinal, bw, free, reps, &mut rows, &mut lattices)?;
+    }
+    if only.is_none_or(|p| p == Part::Spheres) {
+        super::bench_particles::spheres3(steps, ordinal)?;
+    }
+    if only.is_none_or(|p| p == Part::Disks) {
+        super::bench_particles::run(steps, ordinal)?;
+    }
+    if only.is_some_and(|p| p != Part::Fluid) {
+        return Ok(());
+    }
+    println!("summary (f32 fluid-only, best block):");
+    for &(nx, ny) in &lattices {
+        let best = rows
+            .iter()
+            .filter(|r| r.0 == nx && r.1 == ny)
+            .max_by(|a, b| a.3.total_cmp(&b.3))
+            .expect("rows");
+        println!(
+            "  {nx}x{ny}: {:.0} MLUPS, {:.0} GB/s = {:.1} % of the {bw:.0} GB/s copy bandwidth (block {}{})",
+            best.3,
+            best.4,
+            100.0 * best.4 / bw,
+            best.2,
+            if best.5 { ", streaming stores" } else { "" }
+        );
+    }
+    Ok(())
+}
+
+/// Rows of the fluid-only lattices: (nx, ny, block, MLUPS, GB/s, streaming stores).
+type FluidRows = Vec<(usize, usize, u32, f64, f64, bool)>;
+
+/// The fluid-only part of [`run`]: the 2D lattices (blocks, streaming stores,
+/// graphs), f64, and the 3D ducts; `bw` the copy bandwidth, `free` the
+/// card's free memory.
+fn fluid_part(
+    steps: u64,
+    ordinal: usize,
+    bw: f64,
+    free: usize,
+    reps: usize,
+    rows: &mut FluidRows,
+    lattices: &mut Vec<(usize, usize)>,
+) -> Result<()> {
     for b in [(16384, 16384), (32768, 16384)] {
         if (CudaEngine::<f32>::bytes_needed(b.0, b.1, 1, None) as f64) < 0.8 * free as f64 {
             lattices.push(b);
@@ -206,7 +253,7 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
             lattices.push(b);
         }
     }
-    for &(nx, ny) in &lattices {
+    for &(nx, ny) in lattices.iter() {
         let mut e = CudaEngine::<f32>::new_filled(channel_params(nx, ny), ordinal)?;
         let big_steps = if nx * ny > 100_000_000 {
             (steps / 3).max(5)
@@ -317,24 +364,6 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
                 );
             }
         }
-    }
-    super::bench_particles::spheres3(steps, ordinal)?;
-    super::bench_particles::run(steps, ordinal)?;
-    println!("summary (f32 fluid-only, best block):");
-    for &(nx, ny) in &lattices {
-        let best = rows
-            .iter()
-            .filter(|r| r.0 == nx && r.1 == ny)
-            .max_by(|a, b| a.3.total_cmp(&b.3))
-            .expect("rows");
-        println!(
-            "  {nx}x{ny}: {:.0} MLUPS, {:.0} GB/s = {:.1} % of the {bw:.0} GB/s copy bandwidth (block {}{})",
-            best.3,
-            best.4,
-            100.0 * best.4 / bw,
-            best.2,
-            if best.5 { ", streaming stores" } else { "" }
-        );
     }
     Ok(())
 }

@@ -75,6 +75,11 @@ pub struct GpuDem3<L: Launcher> {
 }
 
 impl<L: Launcher> GpuDem3<L> {
+    /// The addresses of the spheres' x, v and radius (what `drag_force3` reads).
+    pub fn drag_addrs(&self, l: &L) -> [u64; 3] {
+        [l.addr(&self.x), l.addr(&self.v), l.addr(&self.rad)]
+    }
+
     /// The launcher's copies of `s` and an empty pair list, for the box `d`.
     pub fn new(l: &L, s: &Spheres, d: &Domain3, prm: &Dem3Params) -> Result<Self> {
         Self::with_history(l, s, d, prm, &[])

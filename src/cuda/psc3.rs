@@ -248,6 +248,9 @@ pub(crate) struct EngineSpheres<T: Real, L: Launcher> {
     /// Radii, densities and motions, and the state of the last download.
     pub host: Spheres,
     pub mapped: bool,
+    /// The one-way drag law (C_D, viscosity) and its frozen fields (u, rho), f64.
+    pub drag: (crate::case::DragLaw, f64, f64),
+    pub frozen: Option<(L::Buf<f64>, L::Buf<f64>)>,
 }
 
 impl<T: Real, L: Launcher> EngineSpheres<T, L> {
@@ -268,7 +271,7 @@ impl<T: Real, L: Launcher> EngineSpheres<T, L> {
 
     pub fn new(l: &L, si: SphereInit, p: &LbmParams, opts: super::CudaOptions) -> Result<Self> {
         let s = si.spheres;
-        let d = crate::engine::sphere_domain(p);
+        let d = crate::engine::sphere_domain(p, si.recycle);
         let rmax = s.radius.iter().copied().fold(0.0, f64::max);
         let mut psc = GpuSpheres::new(l, p, s.len(), rmax, si.method)?;
         let mut dem = GpuDem3::with_history(l, &s, &d, &si.dem, &si.dem_history)?;
@@ -281,11 +284,21 @@ impl<T: Real, L: Launcher> EngineSpheres<T, L> {
         psc.set_forces(l, &s.force, &s.torque)?;
         let (f, t) = psc.force_addrs(l);
         dem.read_hydro_from(f, t);
+        let d = si.drag;
+        let frozen = match (&d.frozen_u, &d.frozen_rho) {
+            (Some(u), Some(rho)) => Some((
+                l.upload(Lane::Fluid, u, "frozen velocity")?,
+                l.upload(Lane::Fluid, rho, "frozen density")?,
+            )),
+            _ => None,
+        };
         Ok(Self {
             psc,
             dem,
             host: s,
             mapped: false,
+            drag: (d.law, d.cd, d.nu),
+            frozen,
         })
     }
 }
@@ -325,6 +338,35 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
         self.particles_wait_psc()?;
         let cs = self.spheres.as_mut().expect("spheres");
         cs.psc.reduce_kernel(&self.l)
+    }
+
+    /// `drag_force3` (one-way coupling) on the frozen fields, or on the last
+    /// rho and u of the fluid lane, into the force the DEM reads.
+    pub(crate) fn drag_spheres_impl(&mut self) -> Result<()> {
+        // the live fields of the fluid lane
+        self.particles_wait_fluid()?;
+        let l = &self.l;
+        let Some(cs) = self.spheres.as_ref() else {
+            return Ok(());
+        };
+        let (fields, frozen) = match &cs.frozen {
+            Some((u, rho)) => ((l.addr(rho), l.addr(u)), true),
+            None => ((l.addr(&self.rho), l.addr(&self.u)), false),
+        };
+        super::drag::drag_spheres::<T, L>(
+            l,
+            fields,
+            frozen,
+            cs.dem.drag_addrs(l),
+            cs.psc.force_addrs(l),
+            cs.host.len(),
+            axes(&self.params),
+            cs.drag,
+        )?;
+        // it read rho and u (unless frozen): the next stream_collide, which
+        // rewrites them, waits for it
+        self.drag_pending = !frozen;
+        Ok(())
     }
 
     /// `dem3_step`: one LBM step of sub-steps on the particle lane.

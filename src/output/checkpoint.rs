@@ -61,6 +61,13 @@ impl Checkpoint {
         if let Some((_, h)) = self.particles.iter().find(|(n, _)| n == "dem_history") {
             si.dem_history = h.clone();
         }
+        for (n, v) in &self.particles {
+            match n.as_str() {
+                "frozen_u" => si.drag.frozen_u = Some(v.clone()),
+                "frozen_rho" => si.drag.frozen_rho = Some(v.clone()),
+                _ => {}
+            }
+        }
         Ok(())
     }
 
@@ -294,8 +301,13 @@ pub(crate) fn checkpoint_particles(
 }
 
 /// The sphere arrays of a checkpoint: the state (3 values a vector), the
-/// motions (7 a sphere: code, prescribed v and omega) and the DEM's history.
-pub(crate) fn checkpoint_spheres(s: &Spheres, dem_history: Vec<f64>) -> Vec<(String, Vec<f64>)> {
+/// motions (7 a sphere: code, prescribed v and omega), the DEM's history and,
+/// with one-way coupling, the frozen fields `frozen_rho` and `frozen_u`.
+pub(crate) fn checkpoint_spheres(
+    s: &Spheres,
+    dem_history: Vec<f64>,
+    frozen: Option<&(Vec<f64>, Vec<f64>)>,
+) -> Vec<(String, Vec<f64>)> {
     let flat3 = |v: &[[f64; 3]]| v.iter().flatten().copied().collect::<Vec<f64>>();
     let motion: Vec<f64> = s
         .motion
@@ -321,6 +333,14 @@ pub(crate) fn checkpoint_spheres(s: &Spheres, dem_history: Vec<f64>) -> Vec<(Str
         ("motion".into(), motion),
         ("dem_history".into(), dem_history),
     ]
+    .into_iter()
+    .chain(frozen.into_iter().flat_map(|(rho, u)| {
+        [
+            ("frozen_rho".to_string(), rho.clone()),
+            ("frozen_u".to_string(), u.clone()),
+        ]
+    }))
+    .collect()
 }
 
 fn spheres_from_arrays(a: &[(String, Vec<f64>)]) -> Result<Spheres> {

@@ -2105,7 +2105,7 @@ fn sphere_box(walls_z: bool, coupling: Coupling) -> EngineInit {
             f[i * n + c] = feq3(i, 1.0, [ux, 0.0, 0.0]);
         }
     }
-    let d = psc_lbm::engine::sphere_domain(&p);
+    let d = psc_lbm::engine::sphere_domain(&p, false);
     let mut r = Rng(5);
     let mut s = Spheres::default();
     // two pairs on collision courses (one across the periodic x seam) and a
@@ -2165,6 +2165,8 @@ fn sphere_box(walls_z: bool, coupling: Coupling) -> EngineInit {
                 substeps: 8,
             },
             dem_history: vec![],
+            drag: Default::default(),
+            recycle: false,
         }),
     }
 }
@@ -2249,6 +2251,281 @@ pub fn sphere_runs_follow_the_cpu() {
                 assert!(d > 1e-4, "no sphere-sphere contact changed the run");
             }
         }
+    }
+}
+
+/// The one-way drag of spheres (kernels/drag.cu `drag_force3`) against
+/// drag::drag_forces3 for the three laws on random frozen f64 fields, with x,
+/// y, z periodic and with x open, y and z walled (the trilinear weights wrap
+/// or clamp): the held force to 1e-14 relative on the host launcher (its
+/// kernels repeat the CPU's operations), 1e-12 on a card (FMA), torque zero;
+/// the f32 engine reads the frozen fields with the f64 kernel, so the same
+/// bounds hold. Then the live fields (no frozen ones): after one
+/// stream_collide3 with the macroscopic output, f64 to 1e-12 (1e-14 host) and
+/// f32 to 1e-5 (the single-precision rho and u).
+pub fn sphere_drag_matches_cpu() {
+    let _g = gpu();
+    let (nx, ny, nz) = (14usize, 11usize, 9usize);
+    let n = nx * ny * nz;
+    let mut r = Rng(23);
+    let u: Vec<f64> = (0..3 * n).map(|_| 0.05 * (r.next() - 0.3)).collect();
+    let rho: Vec<f64> = (0..n).map(|_| 1.0 + 0.01 * (r.next() - 0.5)).collect();
+    for (bx, by, bz) in [
+        (
+            BOUNDARY_X_PERIODIC,
+            BOUNDARY_Y_PERIODIC,
+            BOUNDARY_Z_PERIODIC,
+        ),
+        (BOUNDARY_X_INLET_OUTLET, BOUNDARY_Y_WALLS, BOUNDARY_Z_WALLS),
+    ] {
+        for law in [DragLaw::Constant, DragLaw::Stokes, DragLaw::SchillerNaumann] {
+            let mut init = sphere_drag_init((nx, ny, nz), (bx, by, bz), law, &mut r);
+            let si = init.spheres.as_mut().unwrap();
+            si.drag.frozen_u = Some(u.clone());
+            si.drag.frozen_rho = Some(rho.clone());
+            let (dims, periodic) = cpu::psc3::axes(&init.params);
+            let mut want = si.spheres.clone();
+            psc_lbm::particles::drag::drag_forces3(
+                law, si.drag.cd, si.drag.nu, &mut want, &u, &rho, dims, periodic,
+            );
+            let mut cpu = CpuEngine::new(init.clone()).unwrap();
+            cpu.drag_force().unwrap();
+            let on_cpu = cpu.spheres().unwrap().unwrap();
+            assert!(on_cpu.force == want.force, "the CPU engine's drag stage");
+            for prec in ["f64", "f32"] {
+                let mut e = cuda::open_on::<L>(init.clone(), 0, prec).unwrap();
+                e.drag_force().unwrap();
+                let got = e.spheres().unwrap().unwrap();
+                let err = rel_l2(&flat3(&got.force), &flat3(&want.force));
+                assert!(
+                    err < tol(1e-12, 1e-14),
+                    "sphere drag {law:?} axes {bx}{by}{bz} {prec}: relative L2 {err:e}"
+                );
+                assert!(got.torque.iter().flatten().all(|&t| t == 0.0));
+            }
+            // the live fields of the last stream_collide3
+            let si = init.spheres.as_mut().unwrap();
+            si.drag.frozen_u = None;
+            si.drag.frozen_rho = None;
+            let mut cpu = CpuEngine::new(init.clone()).unwrap();
+            cpu.stream_collide(true).unwrap();
+            cpu.drag_force().unwrap();
+            let want = cpu.spheres().unwrap().unwrap();
+            assert!(want.force.iter().flatten().any(|&f| f != 0.0));
+            for (prec, bound) in [("f64", tol(1e-12, 1e-14)), ("f32", 1e-5)] {
+                let mut e = cuda::open_on::<L>(init.clone(), 0, prec).unwrap();
+                e.stream_collide(true).unwrap();
+                e.drag_force().unwrap();
+                let got = e.spheres().unwrap().unwrap();
+                let err = rel_l2(&flat3(&got.force), &flat3(&want.force));
+                assert!(
+                    err < bound,
+                    "sphere drag on the live fields {law:?} axes {bx}{by}{bz} {prec}: relative L2 {err:e}"
+                );
+            }
+        }
+    }
+    eprintln!("sphere drag: three laws, periodic and walled, frozen f64 and live fields");
+}
+
+/// Twenty spheres on random fields of a `dims` lattice with the boundaries
+/// `(x, y, z)`, one-way with drag law `law`, moving (v up to 0.02), no
+/// frozen fields yet: what [`sphere_drag_matches_cpu`] drags.
+fn sphere_drag_init(
+    (nx, ny, nz): (usize, usize, usize),
+    (bx, by, bz): (i32, i32, i32),
+    law: DragLaw,
+    r: &mut Rng,
+) -> EngineInit {
+    use psc_lbm::engine::{SphereDrag, SphereInit};
+    use psc_lbm::lattice3::feq3;
+    use psc_lbm::particles::dem3::{Dem3Params, Motion3, Spheres};
+    use psc_lbm::particles::sphere::SphereFractionMethod;
+    let p = LbmParams {
+        nx: nx as i32,
+        ny: ny as i32,
+        nz: nz as i32,
+        collision: COLLISION_BGK,
+        boundary_x: bx,
+        boundary_y: by,
+        boundary_z: bz,
+        omega_plus: 1.0 / 0.8,
+        omega_minus: 1.0 / 0.8,
+        tau: 0.8,
+        rho_outlet: 1.0,
+        u_inlet: 0.01,
+        ..Default::default()
+    };
+    let n = nx * ny * nz;
+    let mut f = vec![0.0; Q3 * n];
+    for c in 0..n {
+        let uc = [
+            0.03 * r.next(),
+            0.01 * (r.next() - 0.5),
+            0.01 * (r.next() - 0.5),
+        ];
+        let rc = 1.0 + 0.01 * (r.next() - 0.5);
+        for i in 0..Q3 {
+            f[i * n + c] = feq3(i, rc, uc);
+        }
+    }
+    let mut s = Spheres::default();
+    for _ in 0..20 {
+        // anywhere, half a cell beyond the walls too (the clamped weights)
+        let x = [
+            nx as f64 * r.next(),
+            -0.3 + (ny as f64 + 0.6) * r.next(),
+            -0.3 + (nz as f64 + 0.6) * r.next(),
+        ];
+        let v = [0.02 * (r.next() - 0.5), 0.01 * (r.next() - 0.5), 0.0];
+        s.push(x, v, 0.5 + 2.0 * r.next(), 2.0, Motion3::Free);
+    }
+    EngineInit {
+        params: p,
+        f,
+        particles: None,
+        spheres: Some(SphereInit {
+            spheres: s,
+            coupling: Coupling::OneWay,
+            method: SphereFractionMethod::Plane,
+            dem: Dem3Params {
+                stiffness: 2.0,
+                restitution: Some(0.7),
+                tangential_stiffness: 1.0,
+                friction: 0.3,
+                wall_velocity: [0.0; 2],
+                gravity: [0.0; 3],
+                buoyancy: false,
+                skin: 0.5,
+                substeps: 4,
+            },
+            dem_history: vec![],
+            drag: SphereDrag {
+                law,
+                cd: 1.2,
+                nu: (0.8 - 0.5) / 3.0,
+                frozen_u: None,
+                frozen_rho: None,
+            },
+            recycle: true,
+        }),
+    }
+}
+
+/// Whole runs of the CUDA engine against the CPU's: one-way spheres (the
+/// drag of the frozen flow of [`sphere_box`], Schiller-Naumann, 60 steps; the
+/// spheres wall contacts only, the fluid never stepped) and four-way spheres
+/// with an inlet and outlet, recycled (80 steps; a heavy fast sphere starts
+/// before the outlet and comes back at the inlet). One-way: the sphere state
+/// to 1e-11 on the host launcher, 1e-8 on a card, in both precisions (the
+/// frozen fields are f64). Recycled: as [`sphere_runs_follow_the_cpu`].
+pub fn one_way_and_recycled_sphere_runs_follow_the_cpu() {
+    let _g = gpu();
+    // one-way in the frozen flow
+    let mut init = sphere_box(true, Coupling::OneWay);
+    let n = 24 * 20 * 16;
+    let mut u0 = vec![0.0; 3 * n];
+    for c in 0..n {
+        let y = ((c / 24) % 20) as f64 + 0.5;
+        u0[3 * c] = 0.02 * 4.0 * y * (20.0 - y) / 400.0;
+    }
+    {
+        let si = init.spheres.as_mut().unwrap();
+        si.drag.law = DragLaw::SchillerNaumann;
+        si.drag.nu = (0.8 - 0.5) / 3.0;
+        si.drag.frozen_u = Some(u0);
+        si.drag.frozen_rho = Some(vec![1.0; n]);
+    }
+    let steps = 60;
+    let mut cpu = CpuEngine::new(init.clone()).unwrap();
+    for s in 0..steps {
+        coupled_step(&mut cpu, s, steps, Coupling::OneWay);
+    }
+    let sc = cpu.spheres().unwrap().unwrap();
+    for prec in ["f64", "f32"] {
+        let mut e = cuda::open_on::<L>(init.clone(), 0, prec).unwrap();
+        for s in 0..steps {
+            coupled_step(e.as_mut(), s, steps, Coupling::OneWay);
+        }
+        let sg = e.spheres().unwrap().unwrap();
+        let errs = [
+            rel_l2(&flat3(&sg.x), &flat3(&sc.x)),
+            rel_l2(&flat3(&sg.v), &flat3(&sc.v)),
+            rel_l2(&flat3(&sg.force), &flat3(&sc.force)),
+        ];
+        eprintln!(
+            "one-way spheres {prec}: relative L2 x {:.1e}, v {:.1e}, force {:.1e}",
+            errs[0], errs[1], errs[2]
+        );
+        assert!(
+            errs.iter().all(|e| *e <= tol(1e-8, 1e-11)),
+            "{prec}: {errs:?}"
+        );
+    }
+    let x0 = &init.spheres.as_ref().unwrap().spheres.x;
+    let moved = (0..x0.len())
+        .map(|k| (sc.x[k][0] - x0[k][0]).abs())
+        .fold(0.0, f64::max);
+    assert!(moved > 0.5, "the one-way spheres barely moved: {moved}");
+    // four-way with an inlet and outlet, recycled
+    let mut init = sphere_box(true, Coupling::FourWay);
+    init.params.boundary_x = BOUNDARY_X_INLET_OUTLET;
+    init.params.inlet_profile = INLET_PARABOLIC;
+    init.params.u_inlet = 0.02;
+    init.params.force_x = 0.0;
+    {
+        let si = init.spheres.as_mut().unwrap();
+        si.recycle = true;
+        let s = &mut si.spheres;
+        let d = psc_lbm::engine::sphere_domain(&init.params, true);
+        // the first clear place before the outlet
+        let r = s.radius[3];
+        let clear = |x: [f64; 3]| {
+            (0..s.len()).filter(|&q| q != 3).all(|q| {
+                let m = d.separation(s.x[q], x);
+                (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt() > r + s.radius[q] + 0.2
+            })
+        };
+        let x = (0..64)
+            .map(|k| [22.6, 4.0 + (k % 8) as f64 * 1.5, 3.0 + (k / 8) as f64 * 1.3])
+            .find(|&x| clear(x))
+            .expect("a clear place before the outlet");
+        s.x[3] = x;
+        s.v[3] = [0.06, 0.0, 0.0];
+    }
+    let steps = 80;
+    let mut cpu = CpuEngine::new(init.clone()).unwrap();
+    for s in 0..steps {
+        coupled_step(&mut cpu, s, steps, Coupling::FourWay);
+    }
+    let sc = cpu.spheres().unwrap().unwrap();
+    assert!(
+        sc.x[3][0] < 10.0,
+        "the fast sphere did not come back at the inlet: x = {:?}",
+        sc.x[3]
+    );
+    let fc = cpu.f().unwrap();
+    for (prec, bf, bs) in [
+        ("f64", tol(1e-8, 1e-11), tol(1e-8, 1e-11)),
+        ("f32", 1e-5, 1e-4),
+    ] {
+        let mut e = cuda::open_on::<L>(init.clone(), 0, prec).unwrap();
+        for s in 0..steps {
+            coupled_step(e.as_mut(), s, steps, Coupling::FourWay);
+        }
+        let sg = e.spheres().unwrap().unwrap();
+        let ef = rel_l2(&e.f().unwrap(), &fc);
+        let es = [
+            rel_l2(&flat3(&sg.x), &flat3(&sc.x)),
+            rel_l2(&flat3(&sg.v), &flat3(&sc.v)),
+            rel_l2(&flat3(&sg.force), &flat3(&sc.force)),
+        ];
+        eprintln!(
+            "recycled spheres {prec}: relative L2 f {ef:.1e}, x {:.1e}, v {:.1e}, force {:.1e}; the fast sphere at x = {:.2}",
+            es[0], es[1], es[2], sc.x[3][0]
+        );
+        assert!(ef <= bf, "{prec} f {ef:e}");
+        assert!(es.iter().all(|e| *e <= bs), "{prec} spheres {es:?}");
     }
 }
 
@@ -2363,5 +2640,7 @@ pub fn all(req: &'static str) -> Vec<crate::harness::Test> {
         dem3_matches_cpu,
         sphere_runs_follow_the_cpu,
         sphere_restart_on_the_gpu_is_bit_identical,
+        sphere_drag_matches_cpu,
+        one_way_and_recycled_sphere_runs_follow_the_cpu,
     ]
 }

@@ -39,10 +39,7 @@ pub fn run_engine(
     restart: Option<&Path>,
 ) -> (CpuEngine, Ending) {
     let (init, start) = sim::start(prep, restart).unwrap();
-    let frozen = init
-        .particles
-        .as_ref()
-        .and_then(|p| p.frozen_rho.clone().zip(p.frozen_u.clone()));
+    let frozen = init.frozen();
     let mut e = CpuEngine::new(init).unwrap();
     let opts = RunOptions {
         steps,
