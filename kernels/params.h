@@ -97,7 +97,8 @@ typedef unsigned long long uint64_t;
 #define KERNEL_DEM3_STEP 21             /* one form (dem3.cu) */
 #define KERNEL_DEM3_STEP_GRID 22        /* one form (dem3.cu) */
 #define KERNEL_DRAG_FORCE3 23           /* spheres (drag.cu) */
-#define KERNEL_COUNT 24
+#define KERNEL_STREAM_COLLIDE3_PSC 24   /* the fluid step and the sphere PSC pass in one (psc3.cu) */
+#define KERNEL_COUNT 25
 
 /* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {

@@ -251,12 +251,65 @@ __device__ void psc_collide3_impl(const LbmParams &prm, const T *__restrict__ f,
   }
 }
 
+/* The fluid step and the PSC pass of spheres in one kernel
+ * (stream_collide3_psc, the engine's `fused_psc` option): a thread per cell as
+ * stream_collide3, which steps an uncovered cell as stream_collide3 does and a
+ * covered one as psc_collide3 does (same pull, same psc_node3), writing its
+ * slot forces and, with write_macro, rho and u of the pull as stream_collide3
+ * writes them. One pass over f instead of a second, scattered one over the
+ * covered cells; the mapping of the step must be complete before it starts.
+ * 32-bit indices (the engine takes the two kernels beyond them). */
+template <typename T>
+__device__ void stream_collide3_psc_impl(const LbmParams &prm, const T *__restrict__ f, T *__restrict__ g,
+                                         T *__restrict__ rho_out, T *__restrict__ u_out,
+                                         const T *__restrict__ inlet, const PscArgs &a) {
+  const int nx = prm.nx, ny = prm.ny, nz = prm.nz > 1 ? prm.nz : 1;
+  const int x = blockIdx.x * blockDim.x + threadIdx.x;
+  const int y = blockIdx.y, z = blockIdx.z;
+  if (x >= nx || y >= ny || z >= nz) return;
+  const uint32_t n = uint32_t(nx) * uint32_t(ny) * uint32_t(nz);
+  const uint32_t c = (uint32_t(z) * uint32_t(ny) + uint32_t(y)) * uint32_t(nx) + uint32_t(x);
+  const int kc = a.count[c];
+  if (kc == 0) {
+    stream_collide3_cell<T, uint32_t>(prm, f, g, rho_out, u_out, inlet, x, y, z);
+    return;
+  }
+  const PscReal<T> r(a);
+  T fi[Q3];
+  pull3_node<T, uint32_t>(prm, f, inlet, n, c, x, y, z, fi);
+  unsigned sp[PSC_SLOTS];
+  T se[PSC_SLOTS];
+  for (int s = 0; s < PSC_SLOTS; s++) {
+    sp[s] = a.pid[PSC_SLOTS * c + s];
+    se[s] = r.eps[PSC_SLOTS * c + s];
+  }
+  T out[Q3], forces[PSC_SLOTS][6];
+  psc_node3<T>(prm, fi, x, y, z, kc, sp, se, a.sphere, out, forces);
+#pragma unroll
+  for (int i = 0; i < Q3; i++) g[uint32_t(i) * n + c] = out[i];
+  for (int s = 0; s < kc; s++)
+    for (int d = 0; d < 6; d++) r.slot_force[(PSC_SLOTS * c + s) * 6 + d] = forces[s][d];
+  if (prm.write_macro) {
+    T drho, rho, ux, uy, uz;
+    macroscopic3<T>(prm, fi, drho, rho, ux, uy, uz);
+    rho_out[c] = rho;
+    u_out[3 * c] = ux;
+    u_out[3 * c + 1] = uy;
+    u_out[3 * c + 2] = uz;
+  }
+}
+
 #define PSC3_KERNELS(SUF, T)                                                                                       \
   extern "C" __global__ void map_solid_fraction3_##SUF(const PscArgs a) { map_solid_fraction3_impl<T>(a); }        \
   extern "C" __global__ void psc_collide3_##SUF(const LbmParams p, const T *f, T *g, const T *inlet,               \
                                                 const PscArgs a) {                                                \
     psc_collide3_impl<T>(p, f, g, inlet, a);                                                                       \
   }                                                                                                                \
+  extern "C" __global__ void __launch_bounds__(256)                                                                \
+      stream_collide3_psc_##SUF(const LbmParams p, const T *f, T *g, T *rho_out, T *u_out, const T *inlet,       \
+                                const PscArgs a) {                                                               \
+    stream_collide3_psc_impl<T>(p, f, g, rho_out, u_out, inlet, a);                                              \
+  }                                                                                                              \
   extern "C" __global__ void __launch_bounds__(REDUCE_THREADS) reduce_particle_forces3_##SUF(const PscArgs a) {    \
     reduce_particle_forces_impl<T, 6>(a);                                                                          \
   }

@@ -56,7 +56,8 @@ pub const KERNEL_REDUCE_PARTICLE_FORCES3: i32 = 20;
 pub const KERNEL_DEM3_STEP: i32 = 21;
 pub const KERNEL_DEM3_STEP_GRID: i32 = 22;
 pub const KERNEL_DRAG_FORCE3: i32 = 23;
-pub const KERNEL_COUNT: i32 = 24;
+pub const KERNEL_STREAM_COLLIDE3_PSC: i32 = 24;
+pub const KERNEL_COUNT: i32 = 25;
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct LbmParams {

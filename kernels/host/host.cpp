@@ -62,6 +62,9 @@
 #define RUN_PSC_COLLIDE3(S) \
   launch(g, b, psc_collide3_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, const T *), A(4, PscArgs));
 #define RUN_REDUCE_PARTICLE_FORCES3(S) launch(g, one, reduce_particle_forces3_##S, A(0, PscArgs));
+#define RUN_STREAM_COLLIDE3_PSC(S)                                                                              \
+  launch(g, b, stream_collide3_psc_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *), \
+         A(5, const T *), A(6, PscArgs));
 #define RUN_STREAM_COLLIDE3(S) \
   launch(g, b, stream_collide3_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *), A(5, const T *));
 
@@ -95,6 +98,7 @@ extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned
     case KERNEL_DEM3_STEP: launch(one, one, dem3_step, A(0, Dem3Args)); break;
     case KERNEL_DEM3_STEP_GRID: launch(one, one, dem3_step_grid, A(0, Dem3Args)); break;
     case KERNEL_DRAG_FORCE3: TYPED(RUN_DRAG_FORCE3) break;
+    case KERNEL_STREAM_COLLIDE3_PSC: TYPED(RUN_STREAM_COLLIDE3_PSC) break;
     default: return -1;
   }
   return 0;

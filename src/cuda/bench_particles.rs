@@ -275,6 +275,22 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
         }
         let us = acc.map(|t| t * 1e3 / reps as f64);
         let psc: f64 = us.iter().sum();
+        // the fused pass: the fluid step and the PSC of the covered cells in one kernel
+        let mut fused_ms = 0.0;
+        for _ in 0..reps {
+            e.synchronize()?;
+            let bufs = [
+                e.l.addr(&e.f),
+                e.l.addr(&e.f_next),
+                e.l.addr(&e.rho),
+                e.l.addr(&e.u),
+                e.l.addr(&e.inlet3),
+            ];
+            fused_ms += super::bench::time_ms(&fluid_stream, || {
+                sp.stream_collide_fused(&e.l, &p, e.block, bufs)
+            })?;
+        }
+        let fused = fused_ms * 1e3 / reps as f64;
         // the DEM of the same spheres (one block, 10 sub-steps, the paper's spring)
         let mut sph = crate::particles::dem3::Spheres::default();
         for c in &centres {
@@ -325,6 +341,11 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
             dem_us[1],
             (fluid + psc) / fluid,
             (fluid + psc + dem_us[1]) / fluid
+        );
+        println!(
+            "spheres3 f32 duct {n}^3, {count} spheres, fused pass (stream_collide3_psc {fused:.1} us for the fluid step and psc_collide3): fluid + PSC = {:.2}x, + DEM (grid) = {:.2}x",
+            (fused + us[0] + us[2]) / fluid,
+            (fused + us[0] + us[2] + dem_us[1]) / fluid
         );
     }
     Ok(())

@@ -432,8 +432,10 @@ impl<T: Real, L: Launcher> Engine for CudaEngine<T, L> {
 
     fn stream_collide(&mut self, write_macro: bool) -> Result<()> {
         if is_3d(&self.params) {
-            self.launch_stream_collide3(write_macro)?;
-            self.collide_spheres()?;
+            if !self.stream_collide3_psc(write_macro)? {
+                self.launch_stream_collide3(write_macro)?;
+                self.collide_spheres()?;
+            }
             self.swap();
             return Ok(());
         }
@@ -577,7 +579,7 @@ mod tests {
                 assert_eq!(image_for(90, true).unwrap(), Image::Ptx61);
                 assert!(ptx.contains(".target sm_61"));
                 let names = crate::cuda::launch::kernel_symbols();
-                assert_eq!(names.len(), 43, "{names:?}");
+                assert_eq!(names.len(), 45, "{names:?}");
                 for name in names {
                     assert!(
                         ptx.contains(&format!(".entry {name}(")),

@@ -59,6 +59,7 @@ pub const KERNEL_NAMES: [(&str, bool); KERNEL_COUNT as usize] = [
     ("dem3_step", false),
     ("dem3_step_grid", false),
     ("drag_force3", true),
+    ("stream_collide3_psc", true),
 ];
 
 /// Every kernel symbol of the fatbin (and of the compute_61 PTX).
@@ -697,6 +698,7 @@ mod tests {
             (KERNEL_DEM3_STEP, "dem3_step"),
             (KERNEL_DEM3_STEP_GRID, "dem3_step_grid"),
             (KERNEL_DRAG_FORCE3, "drag_force3_f32"),
+            (KERNEL_STREAM_COLLIDE3_PSC, "stream_collide3_psc_f32"),
         ];
         assert_eq!(by_number.len(), KERNEL_COUNT as usize);
         for (id, name) in by_number {

@@ -14,7 +14,7 @@ use crate::engine::SphereInit;
 use crate::params::{
     LbmParams, PscArgs, SphereState, FRACTION_PLANE, FRACTION_SUPERSAMPLE,
     KERNEL_MAP_SOLID_FRACTION3, KERNEL_PSC_CLEAR, KERNEL_PSC_COLLIDE3, KERNEL_PSC_FINALIZE,
-    KERNEL_REDUCE_PARTICLE_FORCES3,
+    KERNEL_REDUCE_PARTICLE_FORCES3, KERNEL_STREAM_COLLIDE3_PSC,
 };
 use crate::particles::dem3::Spheres;
 use crate::particles::sphere::SphereFractionMethod;
@@ -177,6 +177,44 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         }
     }
 
+    /// `stream_collide3_psc`: the fluid step of the whole lattice with the PSC
+    /// pass of the covered cells in one kernel, `f` -> `g`, writing `rho` and
+    /// `u` when `p.write_macro` (fluid lane; the caller has ordered it after
+    /// the mapping); the launch grid of `stream_collide3` with `block`
+    /// threads along x. Addresses of this launcher's buffers.
+    #[allow(clippy::too_many_arguments)]
+    pub fn stream_collide_fused(
+        &self,
+        l: &L,
+        p: &LbmParams,
+        block: u32,
+        [f, g, rho, u, inlet]: [u64; 5],
+    ) -> Result<()> {
+        let cfg = cudarc::driver::LaunchConfig {
+            grid_dim: ((p.nx as u32).div_ceil(block), p.ny as u32, p.nz as u32),
+            block_dim: (block, 1, 1),
+            shared_mem_bytes: 0,
+        };
+        // SAFETY: (LbmParams, f and g of 19 n, rho of n, u of 3 n, inlet of
+        // ny nz, PscArgs)
+        unsafe {
+            l.launch(
+                Lane::Fluid,
+                Kernel::of::<T>(KERNEL_STREAM_COLLIDE3_PSC),
+                cfg,
+                &mut [
+                    arg(p),
+                    arg(&f),
+                    arg(&g),
+                    arg(&rho),
+                    arg(&u),
+                    arg(&inlet),
+                    arg(&self.args),
+                ],
+            )
+        }
+    }
+
     /// Sums the slot forces per sphere (after the collision: both lanes are
     /// synchronised first): force and torque vectors.
     pub fn reduce(&mut self, l: &L) -> Result<SphereForces> {
@@ -251,6 +289,9 @@ pub(crate) struct EngineSpheres<T: Real, L: Launcher> {
     /// The one-way drag law (C_D, viscosity) and its frozen fields (u, rho), f64.
     pub drag: (crate::case::DragLaw, f64, f64),
     pub frozen: Option<(L::Buf<f64>, L::Buf<f64>)>,
+    /// CudaOptions::fused_psc: `stream_collide3_psc` instead of
+    /// `stream_collide3` and `psc_collide3`.
+    pub fused: bool,
 }
 
 impl<T: Real, L: Launcher> EngineSpheres<T, L> {
@@ -299,6 +340,7 @@ impl<T: Real, L: Launcher> EngineSpheres<T, L> {
             mapped: false,
             drag: (d.law, d.cd, d.nu),
             frozen,
+            fused: opts.fused_psc,
         })
     }
 }
@@ -328,6 +370,38 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
         cs.psc.collide(l, &self.params, f, g, inlet)?;
         self.psc_unseen = true;
         Ok(())
+    }
+
+    /// `stream_collide3_psc` (CudaOptions::fused_psc) when the spheres are
+    /// mapped and the lattice takes 32-bit indices; false (nothing launched)
+    /// otherwise, and the engine launches `stream_collide3` and `psc_collide3`.
+    pub(crate) fn stream_collide3_psc(&mut self, write_macro: bool) -> Result<bool> {
+        let fits = (crate::lattice3::Q3 as u64) * (self.n as u64) <= u64::from(u32::MAX);
+        if !fits
+            || !self
+                .spheres
+                .as_ref()
+                .is_some_and(|cs| cs.fused && cs.mapped && !cs.host.is_empty())
+        {
+            return Ok(false);
+        }
+        let mut p = self.params;
+        p.write_macro = write_macro as i32;
+        // the mapping of this step (particle lane)
+        self.fluid_wait_particles()?;
+        self.drag_pending = false;
+        let l = &self.l;
+        let bufs = [
+            l.addr(&self.f),
+            l.addr(&self.f_next),
+            l.addr(&self.rho),
+            l.addr(&self.u),
+            l.addr(&self.inlet3),
+        ];
+        let cs = self.spheres.as_ref().expect("spheres");
+        cs.psc.stream_collide_fused(l, &p, self.block, bufs)?;
+        self.psc_unseen = true;
+        Ok(true)
     }
 
     /// `reduce_particle_forces3`, after this step's `psc_collide3`.

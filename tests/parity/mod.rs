@@ -2185,7 +2185,9 @@ fn flat3(v: &[[f64; 3]]) -> Vec<f64> {
 /// operations; the PSC's sums differ by round-off, 1e-16, which the coupling
 /// carries on), 1e-8 on a card (FMA); f32 against the f64 CPU: f 1e-5, the
 /// sphere state 1e-4 (the storage's rounding in every PSC node, carried into
-/// the forces and integrated).
+/// the forces and integrated). A third engine, f32 with the fused pass
+/// (`CudaOptions::fused_psc`: `stream_collide3_psc`), equals the f32 one of two
+/// kernels bit for bit on the host launcher and to 1e-6 on a card.
 pub fn sphere_runs_follow_the_cpu() {
     let _g = gpu();
     for walls_z in [false, true] {
@@ -2193,7 +2195,11 @@ pub fn sphere_runs_follow_the_cpu() {
         for coupling in [Coupling::TwoWay, Coupling::FourWay] {
             let init = sphere_box(walls_z, coupling);
             let mut cpu = CpuEngine::new(init.clone()).unwrap();
-            let mut engines: [(&str, Box<dyn Engine>, f64, f64); 2] = [
+            let fused = CudaOptions {
+                fused_psc: true,
+                ..gpu_dem()
+            };
+            let mut engines: [(&str, Box<dyn Engine>, f64, f64); 3] = [
                 (
                     "f64",
                     Box::new(CudaEngine::<f64, L>::new_with(init.clone(), 0, gpu_dem()).unwrap()),
@@ -2203,6 +2209,12 @@ pub fn sphere_runs_follow_the_cpu() {
                 (
                     "f32",
                     Box::new(CudaEngine::<f32, L>::new_with(init.clone(), 0, gpu_dem()).unwrap()),
+                    1e-5,
+                    1e-4,
+                ),
+                (
+                    "f32 fused",
+                    Box::new(CudaEngine::<f32, L>::new_with(init.clone(), 0, fused).unwrap()),
                     1e-5,
                     1e-4,
                 ),
@@ -2242,6 +2254,17 @@ pub fn sphere_runs_follow_the_cpu() {
                     "{name} spheres {errs:?}"
                 );
             }
+            // the fused pass (stream_collide3_psc) repeats the two kernels'
+            // operations: the same bits on the host launcher, f32 round-off
+            // (the compiler's own contractions) on a card
+            let (fa, fb) = (engines[1].1.f().unwrap(), engines[2].1.f().unwrap());
+            let (xa, xb) = (
+                engines[1].1.spheres().unwrap().unwrap().x,
+                engines[2].1.spheres().unwrap().unwrap().x,
+            );
+            let d = rel_l2(&fb, &fa).max(rel_l2(&flat3(&xb), &flat3(&xa)));
+            eprintln!("spheres {coupling:?} z walls {walls_z}: fused against two kernels {d:.1e}");
+            assert!(d <= tol(1e-6, 0.0), "fused pass {d:e}");
             assert!(moved > 0.5, "the spheres barely moved: {moved}");
             if coupling == Coupling::TwoWay {
                 two_way_x = flat3(&sc.x);
