@@ -221,6 +221,27 @@ __device__ void psc_node3(const LbmParams &prm, const T fi[Q3], int x, int y, in
   }
 }
 
+/* The covered cell c = (x, y, z) of kc slots: its pull into fi, psc_node3,
+ * f_next and the slot forces written (psc_collide3 and stream_collide3_psc). */
+template <typename T, typename I>
+__device__ __forceinline__ void psc3_cell(const LbmParams &prm, const T *__restrict__ f, T *__restrict__ g,
+                                          const T *__restrict__ inlet, const PscArgs &a, const PscReal<T> &r, I n,
+                                          I c, int x, int y, int z, int kc, T fi[Q3]) {
+  pull3_node<T, I>(prm, f, inlet, n, c, x, y, z, fi);
+  unsigned sp[PSC_SLOTS];
+  T se[PSC_SLOTS];
+  for (int s = 0; s < PSC_SLOTS; s++) {
+    sp[s] = a.pid[PSC_SLOTS * c + s];
+    se[s] = r.eps[PSC_SLOTS * c + s];
+  }
+  T out[Q3], forces[PSC_SLOTS][6];
+  psc_node3<T>(prm, fi, x, y, z, kc, sp, se, a.sphere, out, forces);
+#pragma unroll
+  for (int i = 0; i < Q3; i++) g[I(i) * n + c] = out[i];
+  for (int s = 0; s < kc; s++)
+    for (int d = 0; d < 6; d++) r.slot_force[(PSC_SLOTS * c + s) * 6 + d] = forces[s][d];
+}
+
 /* A thread per covered cell of the last mapping (psc_finalize's list,
  * PscArgs::covered; grid-stride), as psc_collide. */
 template <typename T>
@@ -235,19 +256,7 @@ __device__ void psc_collide3_impl(const LbmParams &prm, const T *__restrict__ f,
     const int kc = a.count[c];
     const int x = int(c % uint64_t(nx)), y = int((c / uint64_t(nx)) % uint64_t(ny)), z = int(c / (uint64_t(nx) * ny));
     T fi[Q3];
-    pull3_node<T, uint64_t>(prm, f, inlet, n, c, x, y, z, fi);
-    unsigned sp[PSC_SLOTS];
-    T se[PSC_SLOTS];
-    for (int s = 0; s < PSC_SLOTS; s++) {
-      sp[s] = a.pid[PSC_SLOTS * c + s];
-      se[s] = r.eps[PSC_SLOTS * c + s];
-    }
-    T out[Q3], forces[PSC_SLOTS][6];
-    psc_node3<T>(prm, fi, x, y, z, kc, sp, se, a.sphere, out, forces);
-#pragma unroll
-    for (int i = 0; i < Q3; i++) g[uint64_t(i) * n + c] = out[i];
-    for (int s = 0; s < kc; s++)
-      for (int d = 0; d < 6; d++) r.slot_force[(PSC_SLOTS * c + s) * 6 + d] = forces[s][d];
+    psc3_cell<T, uint64_t>(prm, f, g, inlet, a, r, n, c, x, y, z, kc, fi);
   }
 }
 
@@ -276,19 +285,7 @@ __device__ void stream_collide3_psc_impl(const LbmParams &prm, const T *__restri
   }
   const PscReal<T> r(a);
   T fi[Q3];
-  pull3_node<T, uint32_t>(prm, f, inlet, n, c, x, y, z, fi);
-  unsigned sp[PSC_SLOTS];
-  T se[PSC_SLOTS];
-  for (int s = 0; s < PSC_SLOTS; s++) {
-    sp[s] = a.pid[PSC_SLOTS * c + s];
-    se[s] = r.eps[PSC_SLOTS * c + s];
-  }
-  T out[Q3], forces[PSC_SLOTS][6];
-  psc_node3<T>(prm, fi, x, y, z, kc, sp, se, a.sphere, out, forces);
-#pragma unroll
-  for (int i = 0; i < Q3; i++) g[uint32_t(i) * n + c] = out[i];
-  for (int s = 0; s < kc; s++)
-    for (int d = 0; d < 6; d++) r.slot_force[(PSC_SLOTS * c + s) * 6 + d] = forces[s][d];
+  psc3_cell<T, uint32_t>(prm, f, g, inlet, a, r, n, c, x, y, z, kc, fi);
   if (prm.write_macro) {
     T drho, rho, ux, uy, uz;
     macroscopic3<T>(prm, fi, drho, rho, ux, uy, uz);
