@@ -32,6 +32,17 @@ fn refused(text: &str) -> String {
     Case::parse(text).map(|_| ()).unwrap_err().to_string()
 }
 
+/// The spheres of the case `text` (`model::spheres`, no fluid) and its units.
+fn spheres_of(text: &str) -> (Spheres, psc_lbm::units::Units) {
+    let case = Case::parse(text).unwrap();
+    let u = psc_lbm::units::Units::new(&case).unwrap();
+    let s = psc_lbm::model::spheres(&case, &u, None)
+        .unwrap()
+        .unwrap()
+        .spheres;
+    (s, u)
+}
+
 /// cases/spheres_channel.toml, shortened to `steps`.
 fn channel(steps: u64) -> String {
     shipped("spheres_channel.toml")
@@ -143,12 +154,7 @@ omega = [0.0, 0.0, 1000.0]
 diameter = 1.5e-4
 "
     );
-    let case = Case::parse(&text).unwrap();
-    let u = psc_lbm::units::Units::new(&case).unwrap();
-    let s = psc_lbm::model::spheres(&case, &u, None)
-        .unwrap()
-        .unwrap()
-        .spheres;
+    let (s, u) = spheres_of(&text);
     assert_eq!(s.len(), 2);
     let dx = 1.0e-3 / 20.0;
     for (k, x) in [[0.25e-3, 0.5e-3, 0.25e-3], [0.75e-3, 0.4e-3, 0.2e-3]]
@@ -546,12 +552,7 @@ fn spheres_are_drawn_in_size_classes_and_distributions() {
             BOX.replace("coupling = \"two-way\"", "coupling = \"four-way\"")
                 .replace("steps = 10", "steps = 20")
         );
-        let case = Case::parse(&text).unwrap();
-        let u = psc_lbm::units::Units::new(&case).unwrap();
-        let s = psc_lbm::model::spheres(&case, &u, None)
-            .unwrap()
-            .unwrap()
-            .spheres;
+        let (s, _) = spheres_of(&text);
         let ball = |r: f64| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
         // the region: the duct less the default wall margin of half a cell
         let volume = 20.0 * 19.0 * 9.0;
