@@ -65,6 +65,9 @@ __device__ __forceinline__ double tangential_force(double kt, double mu, double 
 
 /* One block. */
 struct BlockTeam {
+  /* a force pass computes the pairs in parallel first (DemArgs::pf), then a
+   * barrier: a block has threads to spare and its barrier is cheap */
+  static const bool pair_pass = true;
   __device__ long long rank() const { return threadIdx.x; }
   __device__ long long size() const { return blockDim.x; }
   __device__ bool leader() const { return threadIdx.x == 0; }
@@ -98,6 +101,8 @@ __device__ void grid_barrier(unsigned *bar) {
 
 /* A cooperative grid (launched with cuLaunchCooperativeKernel, so every block is resident). */
 struct GridTeam {
+  /* each particle computes its own pairs: one barrier a force pass */
+  static const bool pair_pass = false;
   unsigned long long *red;
   unsigned *part;
   unsigned *bar;
@@ -160,15 +165,15 @@ __device__ void team_scan(GridTeam &t, const unsigned *cnt, unsigned *off, long 
   t.sync();
 }
 
-/* Largest value of the block's threads' `m` (shared-memory tree). */
+/* Largest value of the block's threads' `m` (whole warps): each warp's by
+ * shuffles, then the warps' in shared memory (max is exact: the order of the
+ * comparisons changes no bit). */
 __device__ double block_max(double m, double *shd) {
-  shd[threadIdx.x] = m;
+  for (int o = 16; o > 0; o >>= 1) m = fmax(m, __shfl_xor_sync(0xffffffffu, m, o));
+  if ((threadIdx.x & 31) == 0) shd[threadIdx.x >> 5] = m;
   __syncthreads();
-  for (unsigned s = blockDim.x / 2; s > 0; s >>= 1) {
-    if (threadIdx.x < s) shd[threadIdx.x] = fmax(shd[threadIdx.x], shd[threadIdx.x + s]);
-    __syncthreads();
-  }
-  const double r = shd[0];
+  double r = shd[0];
+  for (unsigned w = 1; w < (blockDim.x + 31) / 32; w++) r = fmax(r, shd[w]);
   __syncthreads();
   return r;
 }
@@ -372,6 +377,7 @@ __device__ void rebuild(const DemArgs &a, Team &t, int nb, int ob, unsigned *shu
       if (o >= 0) h = oh[o];
     }
     hist[k] = h;
+    a.histj[k] = h;
   }
   t.sync();
   pairs_by_second(a, t, total, pj, shu);
@@ -389,14 +395,16 @@ __device__ void rebuild(const DemArgs &a, Team &t, int nb, int ob, unsigned *shu
   t.sync();
 }
 
-/* PairList::update: rebuild when not built or some particle moved more than skin / 2. */
+/* PairList::update: rebuild when not built or some particle moved more than
+ * skin / 2; `disp2` is the team's largest squared displacement since the build
+ * (max_disp2, or a force pass's). */
 template <class Team>
-__device__ void update(const DemArgs &a, Team &t, unsigned *shu, double *shd) {
+__device__ void update(const DemArgs &a, Team &t, unsigned *shu, double disp2) {
   const bool built = ctl(a, 2) != 0;
   bool need = !built;
   if (built) {
     const double h = 0.5 * a.skin;
-    need = !(max_disp2(a, t, shd) <= h * h);
+    need = !(disp2 <= h * h);
   }
   if (need) {
     const int cur = int(ctl(a, 0));
@@ -405,81 +413,132 @@ __device__ void update(const DemArgs &a, Team &t, unsigned *shu, double *shd) {
   }
 }
 
-/* Dem::kick */
-__device__ __forceinline__ void kick(const DemArgs &a, long long i, double h) {
+/* The particles' x, v, om: the arrays a force pass reads (DemArgs x, v, om,
+ * or xn, vn, omn after an odd number of passes) or writes (the other three). */
+struct DemState {
+  double *x, *v, *om;
+};
+
+template <bool FLIP>
+__device__ __forceinline__ DemState pass_state(const DemArgs &a) {
+  return FLIP ? DemState{a.xn, a.vn, a.omn} : DemState{a.x, a.v, a.om};
+}
+
+/* One particle's state in a force pass. */
+struct Body2 {
+  double x, y, vx, vy, om;
+};
+
+__device__ __forceinline__ Body2 load_body(const DemState &s, long long i) {
+  return Body2{s.x[2 * i], s.x[2 * i + 1], s.v[2 * i], s.v[2 * i + 1], s.om[i]};
+}
+
+__device__ __forceinline__ void store_body(const DemState &s, long long i, const Body2 &b) {
+  s.x[2 * i] = b.x;
+  s.x[2 * i + 1] = b.y;
+  s.v[2 * i] = b.vx;
+  s.v[2 * i + 1] = b.vy;
+  s.om[i] = b.om;
+}
+
+/* Dem::kick, with the contact force (cfx, cfy) and torque ct just summed */
+__device__ __forceinline__ void kick(const DemArgs &a, long long i, double h, double cfx, double cfy, double ct,
+                                     Body2 &b) {
   const double r = a.rad[i];
   const double m = mass(a, i);
   const double inertia = 0.5 * m * r * r;
   const long long mo = a.motion[i];
   if (mo == MOTION_ROTATING) {
-    a.om[i] += h * (a.ct[i] + a.htorque[i]) / inertia;
+    b.om += h * (ct + a.htorque[i]) / inertia;
     return;
   }
   if (mo != MOTION_FREE) return;
   const double body = a.buoyancy ? (a.dens[i] - 1.0) * M_PI * r * r : m;
-  const double fx = a.cf[2 * i] + a.hforce[2 * i] + body * a.gx;
-  const double fy = a.cf[2 * i + 1] + a.hforce[2 * i + 1] + body * a.gy;
-  a.v[2 * i] += h * fx / m;
-  a.v[2 * i + 1] += h * fy / m;
-  a.om[i] += h * (a.ct[i] + a.htorque[i]) / inertia;
+  const double fx = cfx + a.hforce[2 * i] + body * a.gx;
+  const double fy = cfy + a.hforce[2 * i + 1] + body * a.gy;
+  b.vx += h * fx / m;
+  b.vy += h * fy / m;
+  b.om += h * (ct + a.htorque[i]) / inertia;
 }
 
 /* Half kick, then the drift over a full sub-step (Dem::step_with's first half). */
-__device__ __forceinline__ void kick_drift(const DemArgs &a, long long i, double dt) {
-  kick(a, i, 0.5 * dt);
+__device__ __forceinline__ void kick_drift(const DemArgs &a, long long i, double dt, double cfx, double cfy,
+                                           double ct, Body2 &b) {
+  kick(a, i, 0.5 * dt, cfx, cfy, ct, b);
   const long long mo = a.motion[i];
   if (mo == MOTION_FIXED || mo == MOTION_ROTATING) return;
-  a.x[2 * i] = dem_wrap_x(a.x[2 * i] + dt * a.v[2 * i], a);
-  a.x[2 * i + 1] += dt * a.v[2 * i + 1];
+  b.x = dem_wrap_x(b.x + dt * b.vx, a);
+  b.y += dt * b.vy;
 }
 
-/* Dem::compute_forces: pair forces in parallel, then each particle sums its own in
- * list order, then its walls, then `after(p)` (its kicks and drift: they touch
- * only particle p, so they need no barrier of their own). */
-template <class Team, typename After>
-__device__ void compute_forces(const DemArgs &a, Team &t, double dt, After after) {
+/* The contact of pair (i, j), i < j, of Dem::compute_forces: false when they do
+ * not touch (the history xi zeroed); else the force on j (fx, fy) and its
+ * tangential part ft, xi updated. The same operations whichever of the two
+ * particles calls it, so both get the same bits. */
+__device__ __forceinline__ bool pair_force(const DemArgs &a, const DemState &st, long long i, long long j, double dt,
+                                           double &xi, double &fx, double &fy, double &ft) {
+  const double sx = min_image(st.x[2 * j] - st.x[2 * i], a), sy = st.x[2 * j + 1] - st.x[2 * i + 1];
+  const double d2 = sx * sx + sy * sy;
+  const double ri = a.rad[i], rj = a.rad[j];
+  const double rs = ri + rj;
+  if (!(d2 < rs * rs)) {
+    xi = 0.0;
+    return false;
+  }
+  const double dist = sqrt(d2);
+  double nx = 1.0, ny = 0.0;
+  if (dist > 0.0) {
+    nx = sx / dist;
+    ny = sy / dist;
+  }
+  const double tx = -ny, ty = nx;
+  const double vrx = st.v[2 * j] - st.v[2 * i], vry = st.v[2 * j + 1] - st.v[2 * i + 1];
+  const double vn = vrx * nx + vry * ny;
+  const double k = a.stiffness;
+  double f_n = k * (rs - dist);
+  if (a.cg > 0.0) {
+    const double mi = mass(a, i), mj = mass(a, j);
+    const bool fi = a.motion[i] == MOTION_FREE, fj = a.motion[j] == MOTION_FREE;
+    const double me = (fi && !fj) ? mi : ((!fi && fj) ? mj : mi * mj / (mi + mj));
+    f_n -= a.cg * sqrt(me * k) * vn;
+  }
+  const double vt = vrx * tx + vry * ty - st.om[i] * ri - st.om[j] * rj;
+  ft = tangential_force(a.kt, a.mu, f_n, xi, vt, dt);
+  fx = f_n * nx + ft * tx;
+  fy = f_n * ny + ft * ty;
+  return true;
+}
+
+/* Dem::compute_forces and the kicks and drift after it, one pass ending in one
+ * team barrier: each particle computes the contacts of its own pairs (each pair
+ * twice, once by each particle, with the same bits: pair_force; the second
+ * particle keeps its copy of the history in histj; in one block, the pairs
+ * are computed once each in parallel first, into pf, then a barrier), sums them in list order
+ * (pairs (i, p), then (p, j)), then its walls, then applies `after` to its state
+ * read from x, v, om and writes it to xn, vn, omn (the other way round with
+ * FLIP). The barrier is the team max
+ * of the squared displacements since the list's build (NaN: infinite), which
+ * the caller's list update takes. */
+template <bool FLIP, class Team, typename After>
+__device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, After after) {
+  const DemState in = pass_state<FLIP>(a), out = pass_state<!FLIP>(a);
   const long long n = a.n;
   const int cur = int(ctl(a, 0));
-  const long long np = ctl(a, 1);
   const unsigned *pi = a.pi[cur], *pj = a.pj[cur];
   double *hist = a.hist[cur];
   const double k = a.stiffness;
-  if (a.contacts) {
+  double m = 0.0;
+  if (Team::pair_pass && a.contacts) {
+    const long long np = ctl(a, 1);
     for (long long q = t.rank(); q < np; q += t.size()) {
-      const long long i = pi[q], j = pj[q];
-      const double sx = min_image(a.x[2 * j] - a.x[2 * i], a), sy = a.x[2 * j + 1] - a.x[2 * i + 1];
-      const double d2 = sx * sx + sy * sy;
-      const double ri = a.rad[i], rj = a.rad[j];
-      const double rs = ri + rj;
-      if (!(d2 < rs * rs)) {
-        hist[q] = 0.0;
-        a.pf[4 * q + 3] = 0.0;
-        continue;
-      }
-      const double dist = sqrt(d2);
-      double nx = 1.0, ny = 0.0;
-      if (dist > 0.0) {
-        nx = sx / dist;
-        ny = sy / dist;
-      }
-      const double tx = -ny, ty = nx;
-      const double vrx = a.v[2 * j] - a.v[2 * i], vry = a.v[2 * j + 1] - a.v[2 * i + 1];
-      const double vn = vrx * nx + vry * ny;
-      double f_n = k * (rs - dist);
-      if (a.cg > 0.0) {
-        const double mi = mass(a, i), mj = mass(a, j);
-        const bool fi = a.motion[i] == MOTION_FREE, fj = a.motion[j] == MOTION_FREE;
-        const double me = (fi && !fj) ? mi : ((!fi && fj) ? mj : mi * mj / (mi + mj));
-        f_n -= a.cg * sqrt(me * k) * vn;
-      }
-      const double vt = vrx * tx + vry * ty - a.om[i] * ri - a.om[j] * rj;
-      double xi = hist[q];
-      const double f_t = tangential_force(a.kt, a.mu, f_n, xi, vt, dt);
+      double xi = hist[q], fx = 0.0, fy = 0.0, ft = 0.0;
+      const bool touch = pair_force(a, in, pi[q], pj[q], dt, xi, fx, fy, ft);
       hist[q] = xi;
-      a.pf[4 * q] = f_n * nx + f_t * tx;
-      a.pf[4 * q + 1] = f_n * ny + f_t * ty;
-      a.pf[4 * q + 2] = f_t;
-      a.pf[4 * q + 3] = 1.0;
+      double *f = a.pf + 4 * q;
+      f[0] = fx;
+      f[1] = fy;
+      f[2] = ft;
+      f[3] = touch ? 1.0 : 0.0;
     }
     t.sync();
   }
@@ -489,31 +548,56 @@ __device__ void compute_forces(const DemArgs &a, Team &t, double dt, After after
     if (a.contacts) {
       for (unsigned s = a.joff[p]; s < a.joff[p + 1]; s++) {
         const unsigned q = a.jlist[s];
-        if (a.pf[4 * q + 3] == 0.0) continue;
-        cfx += a.pf[4 * q];
-        cfy += a.pf[4 * q + 1];
-        ct -= r * a.pf[4 * q + 2];
+        double fx, fy, ft;
+        if (Team::pair_pass) {
+          const double *f = a.pf + 4 * q;
+          if (f[3] == 0.0) continue;
+          fx = f[0];
+          fy = f[1];
+          ft = f[2];
+        } else {
+          double xi = a.histj[q];
+          const bool touch = pair_force(a, in, pi[q], p, dt, xi, fx, fy, ft);
+          a.histj[q] = xi;
+          if (!touch) continue;
+        }
+        cfx += fx;
+        cfy += fy;
+        ct -= r * ft;
       }
       for (unsigned q = a.off[p]; q < a.off[p + 1]; q++) {
-        if (a.pf[4 * q + 3] == 0.0) continue;
-        cfx -= a.pf[4 * q];
-        cfy -= a.pf[4 * q + 1];
-        ct -= r * a.pf[4 * q + 2];
+        double fx, fy, ft;
+        if (Team::pair_pass) {
+          const double *f = a.pf + 4 * q;
+          if (f[3] == 0.0) continue;
+          fx = f[0];
+          fy = f[1];
+          ft = f[2];
+        } else {
+          double xi = hist[q];
+          const bool touch = pair_force(a, in, p, pj[q], dt, xi, fx, fy, ft);
+          hist[q] = xi;
+          if (!touch) continue;
+        }
+        cfx -= fx;
+        cfy -= fy;
+        ct -= r * ft;
       }
     }
+    Body2 b = load_body(in, p);
     if (a.walls) {
       for (int w = 0; w < 2; w++) {
-        const double y = a.x[2 * p + 1];
+        const double y = b.y;
         const double delta = w == 0 ? r - y : r - (a.ny - y);
         const double nys = w == 0 ? 1.0 : -1.0;
         if (!(delta > 0.0)) {
           a.wall_hist[2 * p + w] = 0.0;
           continue;
         }
-        const double vn = nys * a.v[2 * p + 1];
+        const double vn = nys * b.vy;
         double f_n = k * delta;
         if (a.cg > 0.0) f_n -= a.cg * sqrt(mass(a, p) * k) * vn;
-        const double vt = -nys * (a.v[2 * p] - (w == 0 ? a.uw0 : a.uw1)) - a.om[p] * r; /* relative to the moving wall */
+        const double vt = -nys * (b.vx - (w == 0 ? a.uw0 : a.uw1)) - b.om * r; /* relative to the moving wall */
         double xi = a.wall_hist[2 * p + w];
         const double f_t = tangential_force(a.kt, a.mu, f_n, xi, vt, dt);
         a.wall_hist[2 * p + w] = xi;
@@ -525,9 +609,18 @@ __device__ void compute_forces(const DemArgs &a, Team &t, double dt, After after
     a.cf[2 * p] = cfx;
     a.cf[2 * p + 1] = cfy;
     a.ct[p] = ct;
-    after(p);
+    after(p, cfx, cfy, ct, b);
+    store_body(out, p, b);
+    /* the displacement since the build, as max_disp2 */
+    const double dx = min_image(b.x - a.xb[2 * p], a);
+    const double dy = b.y - a.xb[2 * p + 1];
+    const double d2 = dx * dx + dy * dy;
+    if (isnan(d2))
+      m = INFINITY;
+    else if (d2 > m)
+      m = d2;
   }
-  t.sync();
+  return team_max(t, m, shd);
 }
 
 template <class Team>
@@ -541,7 +634,10 @@ __device__ void apply_pending(const DemArgs &a, Team &t) {
   for (long long q = t.rank(); q < np; q += t.size()) {
     const unsigned ki = unsigned(a.pending[3 * q]), kj = unsigned(a.pending[3 * q + 1]);
     const long long o = find_pair(pi, pj, npairs, ki, kj);
-    if (o >= 0) hist[o] = a.pending[3 * q + 2];
+    if (o >= 0) {
+      hist[o] = a.pending[3 * q + 2];
+      a.histj[o] = a.pending[3 * q + 2];
+    }
   }
   t.sync();
   if (t.leader()) a.ctl[5] = -1;
@@ -552,11 +648,13 @@ __device__ void apply_pending(const DemArgs &a, Team &t) {
 /* Threads per block of dem_step_grid (src/cuda/dem.rs GRID_THREADS). */
 #define DEM_GRID_THREADS 256
 /* Largest particle count whose per-particle arrays the kernel stages in shared
- * memory (18 words each, dynamic shared memory below 48 KB with the static part). */
-#define DEM_STAGE_MAX 240
+ * memory (23 words each, dynamic shared memory below 48 KB with the static part). */
+#define DEM_STAGE_MAX 200
 
 /* One LBM step: velocity-Verlet sub-steps (Dem::step_with). The half kick ending
- * sub-step s and the half kick and drift starting s + 1 run in the force pass. */
+ * sub-step s and the half kick and drift starting s + 1 run in the force pass,
+ * so a sub-step costs one team barrier (the pass's); the list's update takes
+ * the pass's displacements. The state ends in a.x, a.v, a.om. */
 template <class Team>
 __device__ void dem_body(const DemArgs &a, Team &t, unsigned *shu, double *shd) {
   const long long n = a.n;
@@ -580,19 +678,53 @@ __device__ void dem_body(const DemArgs &a, Team &t, unsigned *shu, double *shd) 
   }
   if (t.leader() && a.red) a.red[0] = 0ull;
   t.sync();
-  update(a, t, shu, shd);
-  if (ctl(a, 4) != 0) return;
-  apply_pending(a, t);
-  compute_forces(a, t, 0.0, [&](long long p) { kick_drift(a, p, dt); });
-  for (long long s = 0; s < ns; s++) {
-    update(a, t, shu, shd);
-    if (ctl(a, 4) != 0) return;
-    const bool more = s + 1 < ns;
-    compute_forces(a, t, dt, [&](long long p) {
-      kick(a, p, 0.5 * dt);
-      if (more) kick_drift(a, p, dt);
-    });
+  /* the state is in xn, vn, omn after an odd number of force passes (flip):
+   * before a rebuild (which reads x) and at the end each particle's thread
+   * copies it back */
+  bool flip = false;
+  auto unflip = [&]() {
+    if (!flip) return;
+    for (long long i = t.rank(); i < n; i += t.size()) {
+      a.x[2 * i] = a.xn[2 * i];
+      a.x[2 * i + 1] = a.xn[2 * i + 1];
+      a.v[2 * i] = a.vn[2 * i];
+      a.v[2 * i + 1] = a.vn[2 * i + 1];
+      a.om[i] = a.omn[i];
+    }
+    flip = false;
+  };
+  /* one force pass; `first`: the one that starts the step (no kick before the drift) */
+  auto pass = [&](double h, bool first, bool more) {
+    auto after = [&](long long p, double cfx, double cfy, double ct, Body2 &b) {
+      if (!first) kick(a, p, 0.5 * dt, cfx, cfy, ct, b);
+      if (more) kick_drift(a, p, dt, cfx, cfy, ct, b);
+    };
+    const double d2 = flip ? force_pass<true>(a, t, h, shd, after) : force_pass<false>(a, t, h, shd, after);
+    flip = !flip;
+    return d2;
+  };
+  /* PairList::update with the displacements d2 of the state in x (or xn) */
+  auto list_update = [&](double d2) {
+    const bool built = ctl(a, 2) != 0;
+    const double hs = 0.5 * a.skin;
+    if (built && d2 <= hs * hs) return;
+    if (flip) {
+      unflip();
+      t.sync();
+    }
+    update(a, t, shu, d2);
+  };
+  list_update(ctl(a, 2) != 0 ? max_disp2(a, t, shd) : 0.0);
+  if (ctl(a, 4) == 0) {
+    apply_pending(a, t);
+    double d2 = pass(0.0, true, true);
+    for (long long k = 0; k < ns; k++) {
+      list_update(d2);
+      if (ctl(a, 4) != 0) break;
+      d2 = pass(dt, false, k + 1 < ns);
+    }
   }
+  unflip();
 }
 
 __device__ void write_states(const DemArgs &a, long long r0, long long rs) {
@@ -608,6 +740,13 @@ __device__ void write_states(const DemArgs &a, long long r0, long long rs) {
   }
 }
 
+/* dem_body of one block, compiled once for dem_step's two paths (its register
+ * allocation apart from the staging's) */
+__device__ __noinline__ void dem_body_block(const DemArgs &a, unsigned *shu, double *shd) {
+  BlockTeam t;
+  dem_body(a, t, shu, shd);
+}
+
 /* Copies `len` words between global and shared memory, block-wide. */
 template <typename W>
 __device__ __forceinline__ void copy_words(W *dst, const W *src, long long len) {
@@ -615,14 +754,13 @@ __device__ __forceinline__ void copy_words(W *dst, const W *src, long long len) 
 }
 
 /* One LBM step of DEM sub-steps in one block. With `stage` (n <= DEM_STAGE_MAX,
- * dynamic shared memory of 18 n words), the per-particle arrays live in shared
+ * dynamic shared memory of 23 n words), the per-particle arrays live in shared
  * memory during the step (the same code runs on them through generic pointers),
  * which removes the L2 round trips between the phases. */
 extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemArgs a, int stage) {
   __shared__ unsigned shu[DEM_THREADS];
   __shared__ double shd[DEM_THREADS];
   DEM_DYNAMIC_SHARED(dyn);
-  BlockTeam t;
   const long long n = a.n;
   if (stage && n <= DEM_STAGE_MAX) {
     DemArgs b = a;
@@ -630,7 +768,7 @@ extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemA
     double *x = w, *v = w + 2 * n, *om = w + 4 * n, *rad = w + 5 * n, *dens = w + 6 * n;
     long long *mot = reinterpret_cast<long long *>(w + 7 * n);
     double *hf = w + 8 * n, *ht = w + 10 * n, *cf = w + 11 * n, *ct = w + 13 * n, *wh = w + 14 * n,
-           *xb = w + 16 * n;
+           *xb = w + 16 * n, *xn = w + 18 * n, *vn = w + 20 * n, *omn = w + 22 * n;
     copy_words(x, a.x, 2 * n);
     copy_words(v, a.v, 2 * n);
     copy_words(om, a.om, n);
@@ -656,8 +794,11 @@ extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemA
     b.ct = ct;
     b.wall_hist = wh;
     b.xb = xb;
+    b.xn = xn;
+    b.vn = vn;
+    b.omn = omn;
     b.red = nullptr;
-    dem_body(b, t, shu, shd);
+    dem_body_block(b, shu, shd);
     __syncthreads();
     copy_words(a.x, x, 2 * n);
     copy_words(a.v, v, 2 * n);
@@ -669,7 +810,7 @@ extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemA
   } else {
     DemArgs b = a;
     b.red = nullptr;
-    dem_body(b, t, shu, shd);
+    dem_body_block(b, shu, shd);
   }
   __syncthreads();
   write_states(a, threadIdx.x, blockDim.x);

@@ -26,9 +26,10 @@ __device__ __forceinline__ void cross3(const double a[3], const double b[3], dou
 }
 
 /* Domain3::separation: b - a, to the nearest image along periodic axes */
-__device__ __forceinline__ void separation3(const Dem3Args &a, long long i, long long j, double r[3]) {
+__device__ __forceinline__ void separation3(const Dem3Args &a, const double *x, long long i, long long j,
+                                            double r[3]) {
   for (int k = 0; k < 3; k++) {
-    const double d = a.x[3 * j + k] - a.x[3 * i + k];
+    const double d = x[3 * j + k] - x[3 * i + k];
     r[k] = a.periodic[k] ? d - a.len[k] * round(d / a.len[k]) : d;
   }
 }
@@ -157,7 +158,7 @@ __device__ __forceinline__ void for_neighbours3(const Dem3Args &a, long long i, 
           const long long j = a.bitems[k];
           if (j <= i) continue;
           double r[3];
-          separation3(a, i, j, r);
+          separation3(a, a.x, i, j, r);
           const double lim = a.rad[i] + a.rad[j] + a.skin;
           if (dot3(r, r) < lim * lim) fn(j);
         }
@@ -211,7 +212,10 @@ __device__ void rebuild3(const Dem3Args &a, Team &t, int nb, int ob, unsigned *s
       if (o >= 0)
         for (int d = 0; d < 3; d++) h[d] = oh[3 * o + d];
     }
-    for (int d = 0; d < 3; d++) hist[3 * k + d] = h[d];
+    for (int d = 0; d < 3; d++) {
+      hist[3 * k + d] = h[d];
+      a.histj[3 * k + d] = h[d];
+    }
   }
   t.sync();
   pairs_by_second(a, t, total, pj, shu);
@@ -228,12 +232,13 @@ __device__ void rebuild3(const Dem3Args &a, Team &t, int nb, int ob, unsigned *s
   t.sync();
 }
 
-/* PairList3::update: rebuild when not built or some sphere moved more than skin / 2 */
+/* PairList3::update: rebuild when not built or some sphere moved more than
+ * skin / 2; disp2: max_disp2_3's or a force pass's team value */
 template <class Team>
-__device__ void update3(const Dem3Args &a, Team &t, unsigned *shu, double *shd) {
+__device__ void update3(const Dem3Args &a, Team &t, unsigned *shu, double disp2) {
   const bool built = ctl3(a, 2) != 0;
   bool need = !built;
-  if (built) need = isinf(max_disp2_3(a, t, shd)); /* some sphere beyond skin / 2 (or NaN) */
+  if (built) need = isinf(disp2); /* some sphere beyond skin / 2 (or NaN) */
   if (need) {
     const int cur = int(ctl3(a, 0));
     t.sync();
@@ -243,105 +248,139 @@ __device__ void update3(const Dem3Args &a, Team &t, unsigned *shu, double *shd) 
 
 /* ---- integration ---- */
 
-/* Dem3::accel and half_kick of sphere i */
-__device__ __forceinline__ void kick3(const Dem3Args &a, long long i, double h) {
+/* The spheres' x, v, om that a force pass reads or writes (dem.cu's DemState) */
+template <bool FLIP>
+__device__ __forceinline__ DemState pass_state3(const Dem3Args &a) {
+  return FLIP ? DemState{a.xn, a.vn, a.omn} : DemState{a.x, a.v, a.om};
+}
+
+/* One sphere's state in a force pass. */
+struct Body3 {
+  double x[3], v[3], om[3];
+};
+
+__device__ __forceinline__ Body3 load_body3(const DemState &s, long long i) {
+  Body3 b;
+  for (int k = 0; k < 3; k++) {
+    b.x[k] = s.x[3 * i + k];
+    b.v[k] = s.v[3 * i + k];
+    b.om[k] = s.om[3 * i + k];
+  }
+  return b;
+}
+
+__device__ __forceinline__ void store_body3(const DemState &s, long long i, const Body3 &b) {
+  for (int k = 0; k < 3; k++) {
+    s.x[3 * i + k] = b.x[k];
+    s.v[3 * i + k] = b.v[k];
+    s.om[3 * i + k] = b.om[k];
+  }
+}
+
+/* Dem3::accel and half_kick of sphere i, with its contact force cf and torque ct */
+__device__ __forceinline__ void kick3(const Dem3Args &a, long long i, double h, const double cf[3],
+                                      const double ct[3], Body3 &b) {
   const long long mo = a.motion[i];
   const double m = mass3(a, i), in = inertia3(a, i);
   const double body = a.buoyancy ? (a.dens[i] - 1.0) / a.dens[i] : 1.0;
   if (mo == MOTION_FREE)
     for (int k = 0; k < 3; k++) {
-      const double acc = (a.cf[3 * i + k] + a.hforce[3 * i + k]) / m + body * a.g[k];
-      a.v[3 * i + k] += h * acc;
+      const double acc = (cf[k] + a.hforce[3 * i + k]) / m + body * a.g[k];
+      b.v[k] += h * acc;
     }
   if (mo == MOTION_FREE || mo == MOTION_ROTATING)
     for (int k = 0; k < 3; k++) {
-      const double al = (a.ct[3 * i + k] + a.htorque[3 * i + k]) / in;
-      a.om[3 * i + k] += h * al;
+      const double al = (ct[k] + a.htorque[3 * i + k]) / in;
+      b.om[k] += h * al;
     }
 }
 
 /* The drift of a sub-step, then the wrap (every sphere: held ones have v = 0) */
-__device__ __forceinline__ void drift3(const Dem3Args &a, long long i, double dt) {
+__device__ __forceinline__ void drift3(const Dem3Args &a, double dt, Body3 &b) {
   for (int k = 0; k < 3; k++) {
-    a.x[3 * i + k] += dt * a.v[3 * i + k];
-    a.x[3 * i + k] = wrap3(a, a.x[3 * i + k], k);
+    b.x[k] += dt * b.v[k];
+    b.x[k] = wrap3(a, b.x[k], k);
   }
 }
 
-/* Dem3::forces: the pairs in parallel (force on j, torques on i and j), then each
- * sphere sums its own in the CPU's order and its walls */
-template <class Team>
-__device__ void forces3(const Dem3Args &a, Team &t, double dt) {
+/* The contact of pair (i, j), i < j, of Dem3::forces: false when they do not
+ * touch (the history xi zeroed); else the force on j (f), the torques on i (ti)
+ * and j (tj), xi updated. The same operations whichever sphere calls it. */
+__device__ bool pair_force3(const Dem3Args &a, const DemState &st, long long i, long long j, double dt, double xi[3],
+                            double f[3], double ti[3], double tj[3]) {
+  double r[3];
+  separation3(a, st.x, i, j, r);
+  const double dist = sqrt(dot3(r, r));
+  const double delta = a.rad[i] + a.rad[j] - dist;
+  if (delta <= 0.0 || dist == 0.0) {
+    for (int d = 0; d < 3; d++) xi[d] = 0.0;
+    return false;
+  }
+  double nv[3];
+  for (int d = 0; d < 3; d++) nv[d] = r[d] / dist;
+  const bool fi = a.motion[i] == MOTION_FREE, fj = a.motion[j] == MOTION_FREE;
+  const double mi = fi ? mass3(a, i) : INFINITY, mj = fj ? mass3(a, j) : INFINITY;
+  const double m_eff = isinf(mi) ? mj : (isinf(mj) ? mi : mi * mj / (mi + mj));
+  double vrel[3], ri_n[3], rj_n[3], ci[3], cj[3];
+  for (int d = 0; d < 3; d++) {
+    vrel[d] = st.v[3 * j + d];
+    ri_n[d] = nv[d] * a.rad[i];
+    rj_n[d] = -nv[d] * a.rad[j];
+  }
+  for (int d = 0; d < 3; d++) vrel[d] += -1.0 * st.v[3 * i + d];
+  cross3(st.om + 3 * i, ri_n, ci);
+  cross3(st.om + 3 * j, rj_n, cj);
+  for (int d = 0; d < 3; d++) vrel[d] += 1.0 * cj[d];
+  for (int d = 0; d < 3; d++) vrel[d] += -1.0 * ci[d];
+  double ft[3], mft[3];
+  contact_force3(a, delta, vrel, nv, m_eff, xi, dt, f, ft);
+  for (int d = 0; d < 3; d++) mft[d] = -ft[d];
+  cross3(ri_n, mft, ti);
+  cross3(rj_n, ft, tj);
+  return true;
+}
+
+/* Dem3::forces and the kicks and drift after it in one pass ending in one team
+ * barrier, as dem.cu's force_pass: each sphere computes its own pairs
+ * (pair_force3; the second sphere's history copy in histj), sums them in the
+ * CPU's order, then its walls, applies `after` to its state and writes it to
+ * xn, vn, omn (the other way round with FLIP). Returns the team's largest squared displacement since the build,
+ * infinite when some sphere moved more than skin / 2 (as max_disp2_3). */
+template <bool FLIP, class Team, typename After>
+__device__ double force_pass3(const Dem3Args &a, Team &t, double dt, double *shd, After after) {
+  const DemState in = pass_state3<FLIP>(a), out = pass_state3<!FLIP>(a);
   const long long n = a.n;
   const int cur = int(ctl3(a, 0));
-  const long long np = ctl3(a, 1);
   const unsigned *pi = a.pi[cur], *pj = a.pj[cur];
   double *hist = a.hist[cur];
-  if (a.contacts) {
-    for (long long q = t.rank(); q < np; q += t.size()) {
-      const long long i = pi[q], j = pj[q];
-      double r[3];
-      separation3(a, i, j, r);
-      const double dist = sqrt(dot3(r, r));
-      const double delta = a.rad[i] + a.rad[j] - dist;
-      double *pf = a.pf + 10 * q;
-      if (delta <= 0.0 || dist == 0.0) {
-        for (int d = 0; d < 3; d++) hist[3 * q + d] = 0.0;
-        pf[9] = 0.0;
-        continue;
-      }
-      double nv[3];
-      for (int d = 0; d < 3; d++) nv[d] = r[d] / dist;
-      const bool fi = a.motion[i] == MOTION_FREE, fj = a.motion[j] == MOTION_FREE;
-      const double mi = fi ? mass3(a, i) : INFINITY, mj = fj ? mass3(a, j) : INFINITY;
-      const double m_eff = isinf(mi) ? mj : (isinf(mj) ? mi : mi * mj / (mi + mj));
-      double vrel[3], ri_n[3], rj_n[3], ci[3], cj[3];
-      for (int d = 0; d < 3; d++) {
-        vrel[d] = a.v[3 * j + d];
-        ri_n[d] = nv[d] * a.rad[i];
-        rj_n[d] = -nv[d] * a.rad[j];
-      }
-      for (int d = 0; d < 3; d++) vrel[d] += -1.0 * a.v[3 * i + d];
-      cross3(a.om + 3 * i, ri_n, ci);
-      cross3(a.om + 3 * j, rj_n, cj);
-      for (int d = 0; d < 3; d++) vrel[d] += 1.0 * cj[d];
-      for (int d = 0; d < 3; d++) vrel[d] += -1.0 * ci[d];
-      double xi[3] = {hist[3 * q], hist[3 * q + 1], hist[3 * q + 2]};
-      double f[3], ft[3], mft[3], ti[3], tj[3];
-      contact_force3(a, delta, vrel, nv, m_eff, xi, dt, f, ft);
-      for (int d = 0; d < 3; d++) {
-        hist[3 * q + d] = xi[d];
-        mft[d] = -ft[d];
-      }
-      cross3(ri_n, mft, ti);
-      cross3(rj_n, ft, tj);
-      for (int d = 0; d < 3; d++) {
-        pf[d] = f[d];
-        pf[3 + d] = ti[d];
-        pf[6 + d] = tj[d];
-      }
-      pf[9] = 1.0;
-    }
-    t.sync();
-  }
+  const double h = 0.5 * a.skin;
+  double m = 0.0;
   for (long long p = t.rank(); p < n; p += t.size()) {
     double cf[3] = {0.0, 0.0, 0.0}, ct[3] = {0.0, 0.0, 0.0};
     if (a.contacts) {
       /* (i, p): p is body j */
       for (unsigned s = a.joff[p]; s < a.joff[p + 1]; s++) {
-        const double *pf = a.pf + 10 * a.jlist[s];
-        if (pf[9] == 0.0) continue;
-        for (int d = 0; d < 3; d++) cf[d] += 1.0 * pf[d];
-        for (int d = 0; d < 3; d++) ct[d] += 1.0 * pf[6 + d];
+        const unsigned q = a.jlist[s];
+        double *xj = a.histj + 3 * q;
+        double xi[3] = {xj[0], xj[1], xj[2]}, f[3], ti[3], tj[3];
+        const bool touch = pair_force3(a, in, pi[q], p, dt, xi, f, ti, tj);
+        for (int d = 0; d < 3; d++) xj[d] = xi[d];
+        if (!touch) continue;
+        for (int d = 0; d < 3; d++) cf[d] += 1.0 * f[d];
+        for (int d = 0; d < 3; d++) ct[d] += 1.0 * tj[d];
       }
       /* (p, j): p is body i */
       for (unsigned q = a.off[p]; q < a.off[p + 1]; q++) {
-        const double *pf = a.pf + 10 * q;
-        if (pf[9] == 0.0) continue;
-        for (int d = 0; d < 3; d++) cf[d] += -1.0 * pf[d];
-        for (int d = 0; d < 3; d++) ct[d] += 1.0 * pf[3 + d];
+        double *xh = hist + 3 * q;
+        double xi[3] = {xh[0], xh[1], xh[2]}, f[3], ti[3], tj[3];
+        const bool touch = pair_force3(a, in, p, pj[q], dt, xi, f, ti, tj);
+        for (int d = 0; d < 3; d++) xh[d] = xi[d];
+        if (!touch) continue;
+        for (int d = 0; d < 3; d++) cf[d] += -1.0 * f[d];
+        for (int d = 0; d < 3; d++) ct[d] += 1.0 * ti[d];
       }
     }
+    Body3 b = load_body3(in, p);
     /* walls [y = 0, y = ny, z = 0, z = nz]: the sphere as body i, the wall as j */
     const double r = a.rad[p];
     for (int w = 0; w < 4; w++) {
@@ -350,7 +389,7 @@ __device__ void forces3(const Dem3Args &a, Team &t, double dt) {
       const double at = (w % 2 == 0) ? 0.0 : a.len[axis];
       const double normal = (w % 2 == 0) ? -1.0 : 1.0;
       double *xi = a.wall_hist + 12 * p + 3 * w;
-      const double gap = normal * (at - a.x[3 * p + axis]);
+      const double gap = normal * (at - b.x[axis]);
       const double delta = r - gap;
       if (delta <= 0.0) {
         xi[0] = xi[1] = xi[2] = 0.0;
@@ -359,9 +398,9 @@ __device__ void forces3(const Dem3Args &a, Team &t, double dt) {
       double nv[3] = {0.0, 0.0, 0.0}, vrel[3] = {0.0, 0.0, 0.0}, rn[3], c[3];
       nv[axis] = normal;
       if (axis == 1) vrel[0] = w == 0 ? a.uw0 : a.uw1;
-      for (int d = 0; d < 3; d++) vrel[d] += -1.0 * a.v[3 * p + d];
+      for (int d = 0; d < 3; d++) vrel[d] += -1.0 * b.v[d];
       for (int d = 0; d < 3; d++) rn[d] = nv[d] * r;
-      cross3(a.om + 3 * p, rn, c);
+      cross3(b.om, rn, c);
       for (int d = 0; d < 3; d++) vrel[d] += -1.0 * c[d];
       const double m_eff = a.motion[p] == MOTION_FREE ? mass3(a, p) : INFINITY;
       double x3[3] = {xi[0], xi[1], xi[2]};
@@ -379,8 +418,21 @@ __device__ void forces3(const Dem3Args &a, Team &t, double dt) {
       a.cf[3 * p + d] = cf[d];
       a.ct[3 * p + d] = ct[d];
     }
+    after(p, cf, ct, b);
+    store_body3(out, p, b);
+    /* the displacement since the build, as max_disp2_3 */
+    double dd[3];
+    for (int k = 0; k < 3; k++) {
+      const double e = b.x[k] - a.xb[3 * p + k];
+      dd[k] = a.periodic[k] ? e - a.len[k] * round(e / a.len[k]) : e;
+    }
+    const double d2 = dot3(dd, dd);
+    if (!(d2 <= h * h))
+      m = INFINITY;
+    else if (d2 > m)
+      m = d2;
   }
-  t.sync();
+  return team_max(t, m, shd);
 }
 
 /* Dem3::apply_pending_history: a restart's pair histories into the list just
@@ -397,7 +449,10 @@ __device__ void apply_pending3(const Dem3Args &a, Team &t) {
     const double *e = a.pending + 5 * q;
     const long long o = find_pair(pi, pj, npairs, unsigned(e[0]), unsigned(e[1]));
     if (o >= 0)
-      for (int d = 0; d < 3; d++) hist[3 * o + d] = e[2 + d];
+      for (int d = 0; d < 3; d++) {
+        hist[3 * o + d] = e[2 + d];
+        a.histj[3 * o + d] = e[2 + d];
+      }
   }
   t.sync();
   if (t.leader()) a.ctl[5] = -1;
@@ -427,22 +482,51 @@ __device__ void dem3_body(const Dem3Args &a, Team &t, unsigned *shu, double *shd
     }
   }
   t.sync();
-  update3(a, t, shu, shd);
-  if (ctl3(a, 4) != 0) return;
-  apply_pending3(a, t);
-  forces3(a, t, 0.0);
-  for (long long s = 0; s < ns; s++) {
-    for (long long i = t.rank(); i < n; i += t.size()) {
-      kick3(a, i, 0.5 * dt);
-      drift3(a, i, dt);
+  /* the state is in xn, vn, omn after an odd number of force passes (flip):
+   * copied back before a rebuild (which reads x) and at the end */
+  bool flip = false;
+  auto unflip = [&]() {
+    if (!flip) return;
+    for (long long i = t.rank(); i < n; i += t.size())
+      for (int k = 0; k < 3; k++) {
+        a.x[3 * i + k] = a.xn[3 * i + k];
+        a.v[3 * i + k] = a.vn[3 * i + k];
+        a.om[3 * i + k] = a.omn[3 * i + k];
+      }
+    flip = false;
+  };
+  /* one force pass; `first`: the one that starts the step (no kick before the drift) */
+  auto pass = [&](double h, bool first, bool more) {
+    auto after = [&](long long p, const double cf[3], const double ct[3], Body3 &b) {
+      if (!first) kick3(a, p, 0.5 * dt, cf, ct, b);
+      if (more) {
+        kick3(a, p, 0.5 * dt, cf, ct, b);
+        drift3(a, dt, b);
+      }
+    };
+    const double d2 = flip ? force_pass3<true>(a, t, h, shd, after) : force_pass3<false>(a, t, h, shd, after);
+    flip = !flip;
+    return d2;
+  };
+  auto list_update = [&](double d2) {
+    if (ctl3(a, 2) != 0 && !isinf(d2)) return;
+    if (flip) {
+      unflip();
+      t.sync();
     }
-    t.sync();
-    update3(a, t, shu, shd);
-    if (ctl3(a, 4) != 0) return;
-    forces3(a, t, dt);
-    for (long long i = t.rank(); i < n; i += t.size()) kick3(a, i, 0.5 * dt);
-    t.sync();
+    update3(a, t, shu, d2);
+  };
+  list_update(ctl3(a, 2) != 0 ? max_disp2_3(a, t, shd) : 0.0);
+  if (ctl3(a, 4) == 0) {
+    apply_pending3(a, t);
+    double d2 = pass(0.0, true, true);
+    for (long long k = 0; k < ns; k++) {
+      list_update(d2);
+      if (ctl3(a, 4) != 0) break;
+      d2 = pass(dt, false, k + 1 < ns);
+    }
   }
+  unflip();
 }
 
 /* The states the sphere PSC kernels read (spheres r0, r0 + rs, ...). */

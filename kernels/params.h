@@ -173,6 +173,11 @@ typedef struct DemArgs {
   PSC_PTR(double) x;      /* 2n */
   PSC_PTR(double) v;      /* 2n */
   PSC_PTR(double) om;     /* n */
+  /* the state a force pass writes (x, v, om of the next pass: the two sets
+   * swap after each pass, and the step ends with the result in x, v, om) */
+  PSC_PTR(double) xn;     /* 2n */
+  PSC_PTR(double) vn;     /* 2n */
+  PSC_PTR(double) omn;    /* n */
   PSC_PTR(const double) rad;
   PSC_PTR(const double) dens;
   PSC_PTR(const long long) motion; /* MOTION_* */
@@ -187,7 +192,8 @@ typedef struct DemArgs {
   PSC_PTR(unsigned) pi[2];
   PSC_PTR(unsigned) pj[2];
   PSC_PTR(double) hist[2];
-  PSC_PTR(double) pf; /* 4 per pair: fx, fy, f_t, touching */
+  PSC_PTR(double) histj; /* per pair of the current list: the history as the second particle keeps it (equal to hist) */
+  PSC_PTR(double) pf;    /* one block (dem_step): 4 per pair, fx, fy, f_t, touching */
   PSC_PTR(unsigned) cnt;    /* n: pairs (p, j) of p; then offsets */
   PSC_PTR(unsigned) off;    /* n + 1 */
   PSC_PTR(unsigned) jcnt;   /* n: pairs (i, p) of p */
@@ -219,6 +225,9 @@ typedef struct Dem3Args {
   PSC_PTR(double) x;      /* 3n */
   PSC_PTR(double) v;      /* 3n */
   PSC_PTR(double) om;     /* 3n */
+  PSC_PTR(double) xn;     /* 3n: as DemArgs::xn */
+  PSC_PTR(double) vn;     /* 3n */
+  PSC_PTR(double) omn;    /* 3n */
   PSC_PTR(const double) rad;
   PSC_PTR(const double) dens;
   PSC_PTR(const long long) motion; /* MOTION_* */
@@ -232,7 +241,7 @@ typedef struct Dem3Args {
   PSC_PTR(unsigned) pi[2];
   PSC_PTR(unsigned) pj[2];
   PSC_PTR(double) hist[2];  /* 3 per pair */
-  PSC_PTR(double) pf;       /* 10 per pair: force on j (3), torque on i (3), on j (3), touching */
+  PSC_PTR(double) histj;    /* 3 per pair: as DemArgs::histj */
   PSC_PTR(unsigned) cnt;    /* n */
   PSC_PTR(unsigned) off;    /* n + 1 */
   PSC_PTR(unsigned) jcnt;   /* n */

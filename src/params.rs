@@ -197,6 +197,9 @@ pub struct DemArgs {
     pub x: u64,
     pub v: u64,
     pub om: u64,
+    pub xn: u64,
+    pub vn: u64,
+    pub omn: u64,
     pub rad: u64,
     pub dens: u64,
     pub motion: u64,
@@ -210,6 +213,7 @@ pub struct DemArgs {
     pub pi: [u64; 2usize],
     pub pj: [u64; 2usize],
     pub hist: [u64; 2usize],
+    pub histj: u64,
     pub pf: u64,
     pub cnt: u64,
     pub off: u64,
@@ -251,62 +255,66 @@ pub struct DemArgs {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of DemArgs"][::std::mem::size_of::<DemArgs>() - 456usize];
+    ["Size of DemArgs"][::std::mem::size_of::<DemArgs>() - 488usize];
     ["Alignment of DemArgs"][::std::mem::align_of::<DemArgs>() - 8usize];
     ["Offset of field: DemArgs::x"][::std::mem::offset_of!(DemArgs, x) - 0usize];
     ["Offset of field: DemArgs::v"][::std::mem::offset_of!(DemArgs, v) - 8usize];
     ["Offset of field: DemArgs::om"][::std::mem::offset_of!(DemArgs, om) - 16usize];
-    ["Offset of field: DemArgs::rad"][::std::mem::offset_of!(DemArgs, rad) - 24usize];
-    ["Offset of field: DemArgs::dens"][::std::mem::offset_of!(DemArgs, dens) - 32usize];
-    ["Offset of field: DemArgs::motion"][::std::mem::offset_of!(DemArgs, motion) - 40usize];
-    ["Offset of field: DemArgs::presc"][::std::mem::offset_of!(DemArgs, presc) - 48usize];
-    ["Offset of field: DemArgs::hforce"][::std::mem::offset_of!(DemArgs, hforce) - 56usize];
-    ["Offset of field: DemArgs::htorque"][::std::mem::offset_of!(DemArgs, htorque) - 64usize];
-    ["Offset of field: DemArgs::cf"][::std::mem::offset_of!(DemArgs, cf) - 72usize];
-    ["Offset of field: DemArgs::ct"][::std::mem::offset_of!(DemArgs, ct) - 80usize];
-    ["Offset of field: DemArgs::wall_hist"][::std::mem::offset_of!(DemArgs, wall_hist) - 88usize];
-    ["Offset of field: DemArgs::state"][::std::mem::offset_of!(DemArgs, state) - 96usize];
-    ["Offset of field: DemArgs::pi"][::std::mem::offset_of!(DemArgs, pi) - 104usize];
-    ["Offset of field: DemArgs::pj"][::std::mem::offset_of!(DemArgs, pj) - 120usize];
-    ["Offset of field: DemArgs::hist"][::std::mem::offset_of!(DemArgs, hist) - 136usize];
-    ["Offset of field: DemArgs::pf"][::std::mem::offset_of!(DemArgs, pf) - 152usize];
-    ["Offset of field: DemArgs::cnt"][::std::mem::offset_of!(DemArgs, cnt) - 160usize];
-    ["Offset of field: DemArgs::off"][::std::mem::offset_of!(DemArgs, off) - 168usize];
-    ["Offset of field: DemArgs::jcnt"][::std::mem::offset_of!(DemArgs, jcnt) - 176usize];
-    ["Offset of field: DemArgs::joff"][::std::mem::offset_of!(DemArgs, joff) - 184usize];
-    ["Offset of field: DemArgs::jlist"][::std::mem::offset_of!(DemArgs, jlist) - 192usize];
-    ["Offset of field: DemArgs::xb"][::std::mem::offset_of!(DemArgs, xb) - 200usize];
-    ["Offset of field: DemArgs::bin_of"][::std::mem::offset_of!(DemArgs, bin_of) - 208usize];
-    ["Offset of field: DemArgs::bcount"][::std::mem::offset_of!(DemArgs, bcount) - 216usize];
-    ["Offset of field: DemArgs::bstart"][::std::mem::offset_of!(DemArgs, bstart) - 224usize];
-    ["Offset of field: DemArgs::bitems"][::std::mem::offset_of!(DemArgs, bitems) - 232usize];
-    ["Offset of field: DemArgs::ctl"][::std::mem::offset_of!(DemArgs, ctl) - 240usize];
-    ["Offset of field: DemArgs::pending"][::std::mem::offset_of!(DemArgs, pending) - 248usize];
-    ["Offset of field: DemArgs::red"][::std::mem::offset_of!(DemArgs, red) - 256usize];
-    ["Offset of field: DemArgs::part"][::std::mem::offset_of!(DemArgs, part) - 264usize];
-    ["Offset of field: DemArgs::bar"][::std::mem::offset_of!(DemArgs, bar) - 272usize];
-    ["Offset of field: DemArgs::nx"][::std::mem::offset_of!(DemArgs, nx) - 280usize];
-    ["Offset of field: DemArgs::ny"][::std::mem::offset_of!(DemArgs, ny) - 288usize];
-    ["Offset of field: DemArgs::skin"][::std::mem::offset_of!(DemArgs, skin) - 296usize];
-    ["Offset of field: DemArgs::stiffness"][::std::mem::offset_of!(DemArgs, stiffness) - 304usize];
-    ["Offset of field: DemArgs::cg"][::std::mem::offset_of!(DemArgs, cg) - 312usize];
-    ["Offset of field: DemArgs::kt"][::std::mem::offset_of!(DemArgs, kt) - 320usize];
-    ["Offset of field: DemArgs::mu"][::std::mem::offset_of!(DemArgs, mu) - 328usize];
-    ["Offset of field: DemArgs::gx"][::std::mem::offset_of!(DemArgs, gx) - 336usize];
-    ["Offset of field: DemArgs::gy"][::std::mem::offset_of!(DemArgs, gy) - 344usize];
-    ["Offset of field: DemArgs::wbx"][::std::mem::offset_of!(DemArgs, wbx) - 352usize];
-    ["Offset of field: DemArgs::wby"][::std::mem::offset_of!(DemArgs, wby) - 360usize];
-    ["Offset of field: DemArgs::uw0"][::std::mem::offset_of!(DemArgs, uw0) - 368usize];
-    ["Offset of field: DemArgs::uw1"][::std::mem::offset_of!(DemArgs, uw1) - 376usize];
-    ["Offset of field: DemArgs::n"][::std::mem::offset_of!(DemArgs, n) - 384usize];
-    ["Offset of field: DemArgs::cap"][::std::mem::offset_of!(DemArgs, cap) - 392usize];
-    ["Offset of field: DemArgs::nbx"][::std::mem::offset_of!(DemArgs, nbx) - 400usize];
-    ["Offset of field: DemArgs::nby"][::std::mem::offset_of!(DemArgs, nby) - 408usize];
-    ["Offset of field: DemArgs::substeps"][::std::mem::offset_of!(DemArgs, substeps) - 416usize];
-    ["Offset of field: DemArgs::periodic"][::std::mem::offset_of!(DemArgs, periodic) - 424usize];
-    ["Offset of field: DemArgs::walls"][::std::mem::offset_of!(DemArgs, walls) - 432usize];
-    ["Offset of field: DemArgs::contacts"][::std::mem::offset_of!(DemArgs, contacts) - 440usize];
-    ["Offset of field: DemArgs::buoyancy"][::std::mem::offset_of!(DemArgs, buoyancy) - 448usize];
+    ["Offset of field: DemArgs::xn"][::std::mem::offset_of!(DemArgs, xn) - 24usize];
+    ["Offset of field: DemArgs::vn"][::std::mem::offset_of!(DemArgs, vn) - 32usize];
+    ["Offset of field: DemArgs::omn"][::std::mem::offset_of!(DemArgs, omn) - 40usize];
+    ["Offset of field: DemArgs::rad"][::std::mem::offset_of!(DemArgs, rad) - 48usize];
+    ["Offset of field: DemArgs::dens"][::std::mem::offset_of!(DemArgs, dens) - 56usize];
+    ["Offset of field: DemArgs::motion"][::std::mem::offset_of!(DemArgs, motion) - 64usize];
+    ["Offset of field: DemArgs::presc"][::std::mem::offset_of!(DemArgs, presc) - 72usize];
+    ["Offset of field: DemArgs::hforce"][::std::mem::offset_of!(DemArgs, hforce) - 80usize];
+    ["Offset of field: DemArgs::htorque"][::std::mem::offset_of!(DemArgs, htorque) - 88usize];
+    ["Offset of field: DemArgs::cf"][::std::mem::offset_of!(DemArgs, cf) - 96usize];
+    ["Offset of field: DemArgs::ct"][::std::mem::offset_of!(DemArgs, ct) - 104usize];
+    ["Offset of field: DemArgs::wall_hist"][::std::mem::offset_of!(DemArgs, wall_hist) - 112usize];
+    ["Offset of field: DemArgs::state"][::std::mem::offset_of!(DemArgs, state) - 120usize];
+    ["Offset of field: DemArgs::pi"][::std::mem::offset_of!(DemArgs, pi) - 128usize];
+    ["Offset of field: DemArgs::pj"][::std::mem::offset_of!(DemArgs, pj) - 144usize];
+    ["Offset of field: DemArgs::hist"][::std::mem::offset_of!(DemArgs, hist) - 160usize];
+    ["Offset of field: DemArgs::histj"][::std::mem::offset_of!(DemArgs, histj) - 176usize];
+    ["Offset of field: DemArgs::pf"][::std::mem::offset_of!(DemArgs, pf) - 184usize];
+    ["Offset of field: DemArgs::cnt"][::std::mem::offset_of!(DemArgs, cnt) - 192usize];
+    ["Offset of field: DemArgs::off"][::std::mem::offset_of!(DemArgs, off) - 200usize];
+    ["Offset of field: DemArgs::jcnt"][::std::mem::offset_of!(DemArgs, jcnt) - 208usize];
+    ["Offset of field: DemArgs::joff"][::std::mem::offset_of!(DemArgs, joff) - 216usize];
+    ["Offset of field: DemArgs::jlist"][::std::mem::offset_of!(DemArgs, jlist) - 224usize];
+    ["Offset of field: DemArgs::xb"][::std::mem::offset_of!(DemArgs, xb) - 232usize];
+    ["Offset of field: DemArgs::bin_of"][::std::mem::offset_of!(DemArgs, bin_of) - 240usize];
+    ["Offset of field: DemArgs::bcount"][::std::mem::offset_of!(DemArgs, bcount) - 248usize];
+    ["Offset of field: DemArgs::bstart"][::std::mem::offset_of!(DemArgs, bstart) - 256usize];
+    ["Offset of field: DemArgs::bitems"][::std::mem::offset_of!(DemArgs, bitems) - 264usize];
+    ["Offset of field: DemArgs::ctl"][::std::mem::offset_of!(DemArgs, ctl) - 272usize];
+    ["Offset of field: DemArgs::pending"][::std::mem::offset_of!(DemArgs, pending) - 280usize];
+    ["Offset of field: DemArgs::red"][::std::mem::offset_of!(DemArgs, red) - 288usize];
+    ["Offset of field: DemArgs::part"][::std::mem::offset_of!(DemArgs, part) - 296usize];
+    ["Offset of field: DemArgs::bar"][::std::mem::offset_of!(DemArgs, bar) - 304usize];
+    ["Offset of field: DemArgs::nx"][::std::mem::offset_of!(DemArgs, nx) - 312usize];
+    ["Offset of field: DemArgs::ny"][::std::mem::offset_of!(DemArgs, ny) - 320usize];
+    ["Offset of field: DemArgs::skin"][::std::mem::offset_of!(DemArgs, skin) - 328usize];
+    ["Offset of field: DemArgs::stiffness"][::std::mem::offset_of!(DemArgs, stiffness) - 336usize];
+    ["Offset of field: DemArgs::cg"][::std::mem::offset_of!(DemArgs, cg) - 344usize];
+    ["Offset of field: DemArgs::kt"][::std::mem::offset_of!(DemArgs, kt) - 352usize];
+    ["Offset of field: DemArgs::mu"][::std::mem::offset_of!(DemArgs, mu) - 360usize];
+    ["Offset of field: DemArgs::gx"][::std::mem::offset_of!(DemArgs, gx) - 368usize];
+    ["Offset of field: DemArgs::gy"][::std::mem::offset_of!(DemArgs, gy) - 376usize];
+    ["Offset of field: DemArgs::wbx"][::std::mem::offset_of!(DemArgs, wbx) - 384usize];
+    ["Offset of field: DemArgs::wby"][::std::mem::offset_of!(DemArgs, wby) - 392usize];
+    ["Offset of field: DemArgs::uw0"][::std::mem::offset_of!(DemArgs, uw0) - 400usize];
+    ["Offset of field: DemArgs::uw1"][::std::mem::offset_of!(DemArgs, uw1) - 408usize];
+    ["Offset of field: DemArgs::n"][::std::mem::offset_of!(DemArgs, n) - 416usize];
+    ["Offset of field: DemArgs::cap"][::std::mem::offset_of!(DemArgs, cap) - 424usize];
+    ["Offset of field: DemArgs::nbx"][::std::mem::offset_of!(DemArgs, nbx) - 432usize];
+    ["Offset of field: DemArgs::nby"][::std::mem::offset_of!(DemArgs, nby) - 440usize];
+    ["Offset of field: DemArgs::substeps"][::std::mem::offset_of!(DemArgs, substeps) - 448usize];
+    ["Offset of field: DemArgs::periodic"][::std::mem::offset_of!(DemArgs, periodic) - 456usize];
+    ["Offset of field: DemArgs::walls"][::std::mem::offset_of!(DemArgs, walls) - 464usize];
+    ["Offset of field: DemArgs::contacts"][::std::mem::offset_of!(DemArgs, contacts) - 472usize];
+    ["Offset of field: DemArgs::buoyancy"][::std::mem::offset_of!(DemArgs, buoyancy) - 480usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
@@ -314,6 +322,9 @@ pub struct Dem3Args {
     pub x: u64,
     pub v: u64,
     pub om: u64,
+    pub xn: u64,
+    pub vn: u64,
+    pub omn: u64,
     pub rad: u64,
     pub dens: u64,
     pub motion: u64,
@@ -327,7 +338,7 @@ pub struct Dem3Args {
     pub pi: [u64; 2usize],
     pub pj: [u64; 2usize],
     pub hist: [u64; 2usize],
-    pub pf: u64,
+    pub histj: u64,
     pub cnt: u64,
     pub off: u64,
     pub jcnt: u64,
@@ -362,57 +373,61 @@ pub struct Dem3Args {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of Dem3Args"][::std::mem::size_of::<Dem3Args>() - 472usize];
+    ["Size of Dem3Args"][::std::mem::size_of::<Dem3Args>() - 496usize];
     ["Alignment of Dem3Args"][::std::mem::align_of::<Dem3Args>() - 8usize];
     ["Offset of field: Dem3Args::x"][::std::mem::offset_of!(Dem3Args, x) - 0usize];
     ["Offset of field: Dem3Args::v"][::std::mem::offset_of!(Dem3Args, v) - 8usize];
     ["Offset of field: Dem3Args::om"][::std::mem::offset_of!(Dem3Args, om) - 16usize];
-    ["Offset of field: Dem3Args::rad"][::std::mem::offset_of!(Dem3Args, rad) - 24usize];
-    ["Offset of field: Dem3Args::dens"][::std::mem::offset_of!(Dem3Args, dens) - 32usize];
-    ["Offset of field: Dem3Args::motion"][::std::mem::offset_of!(Dem3Args, motion) - 40usize];
-    ["Offset of field: Dem3Args::presc"][::std::mem::offset_of!(Dem3Args, presc) - 48usize];
-    ["Offset of field: Dem3Args::hforce"][::std::mem::offset_of!(Dem3Args, hforce) - 56usize];
-    ["Offset of field: Dem3Args::htorque"][::std::mem::offset_of!(Dem3Args, htorque) - 64usize];
-    ["Offset of field: Dem3Args::cf"][::std::mem::offset_of!(Dem3Args, cf) - 72usize];
-    ["Offset of field: Dem3Args::ct"][::std::mem::offset_of!(Dem3Args, ct) - 80usize];
-    ["Offset of field: Dem3Args::wall_hist"][::std::mem::offset_of!(Dem3Args, wall_hist) - 88usize];
-    ["Offset of field: Dem3Args::state"][::std::mem::offset_of!(Dem3Args, state) - 96usize];
-    ["Offset of field: Dem3Args::pi"][::std::mem::offset_of!(Dem3Args, pi) - 104usize];
-    ["Offset of field: Dem3Args::pj"][::std::mem::offset_of!(Dem3Args, pj) - 120usize];
-    ["Offset of field: Dem3Args::hist"][::std::mem::offset_of!(Dem3Args, hist) - 136usize];
-    ["Offset of field: Dem3Args::pf"][::std::mem::offset_of!(Dem3Args, pf) - 152usize];
-    ["Offset of field: Dem3Args::cnt"][::std::mem::offset_of!(Dem3Args, cnt) - 160usize];
-    ["Offset of field: Dem3Args::off"][::std::mem::offset_of!(Dem3Args, off) - 168usize];
-    ["Offset of field: Dem3Args::jcnt"][::std::mem::offset_of!(Dem3Args, jcnt) - 176usize];
-    ["Offset of field: Dem3Args::joff"][::std::mem::offset_of!(Dem3Args, joff) - 184usize];
-    ["Offset of field: Dem3Args::jlist"][::std::mem::offset_of!(Dem3Args, jlist) - 192usize];
-    ["Offset of field: Dem3Args::xb"][::std::mem::offset_of!(Dem3Args, xb) - 200usize];
-    ["Offset of field: Dem3Args::bin_of"][::std::mem::offset_of!(Dem3Args, bin_of) - 208usize];
-    ["Offset of field: Dem3Args::bcount"][::std::mem::offset_of!(Dem3Args, bcount) - 216usize];
-    ["Offset of field: Dem3Args::bstart"][::std::mem::offset_of!(Dem3Args, bstart) - 224usize];
-    ["Offset of field: Dem3Args::bitems"][::std::mem::offset_of!(Dem3Args, bitems) - 232usize];
-    ["Offset of field: Dem3Args::ctl"][::std::mem::offset_of!(Dem3Args, ctl) - 240usize];
-    ["Offset of field: Dem3Args::pending"][::std::mem::offset_of!(Dem3Args, pending) - 248usize];
-    ["Offset of field: Dem3Args::red"][::std::mem::offset_of!(Dem3Args, red) - 256usize];
-    ["Offset of field: Dem3Args::part"][::std::mem::offset_of!(Dem3Args, part) - 264usize];
-    ["Offset of field: Dem3Args::bar"][::std::mem::offset_of!(Dem3Args, bar) - 272usize];
-    ["Offset of field: Dem3Args::len"][::std::mem::offset_of!(Dem3Args, len) - 280usize];
-    ["Offset of field: Dem3Args::skin"][::std::mem::offset_of!(Dem3Args, skin) - 304usize];
+    ["Offset of field: Dem3Args::xn"][::std::mem::offset_of!(Dem3Args, xn) - 24usize];
+    ["Offset of field: Dem3Args::vn"][::std::mem::offset_of!(Dem3Args, vn) - 32usize];
+    ["Offset of field: Dem3Args::omn"][::std::mem::offset_of!(Dem3Args, omn) - 40usize];
+    ["Offset of field: Dem3Args::rad"][::std::mem::offset_of!(Dem3Args, rad) - 48usize];
+    ["Offset of field: Dem3Args::dens"][::std::mem::offset_of!(Dem3Args, dens) - 56usize];
+    ["Offset of field: Dem3Args::motion"][::std::mem::offset_of!(Dem3Args, motion) - 64usize];
+    ["Offset of field: Dem3Args::presc"][::std::mem::offset_of!(Dem3Args, presc) - 72usize];
+    ["Offset of field: Dem3Args::hforce"][::std::mem::offset_of!(Dem3Args, hforce) - 80usize];
+    ["Offset of field: Dem3Args::htorque"][::std::mem::offset_of!(Dem3Args, htorque) - 88usize];
+    ["Offset of field: Dem3Args::cf"][::std::mem::offset_of!(Dem3Args, cf) - 96usize];
+    ["Offset of field: Dem3Args::ct"][::std::mem::offset_of!(Dem3Args, ct) - 104usize];
+    ["Offset of field: Dem3Args::wall_hist"]
+        [::std::mem::offset_of!(Dem3Args, wall_hist) - 112usize];
+    ["Offset of field: Dem3Args::state"][::std::mem::offset_of!(Dem3Args, state) - 120usize];
+    ["Offset of field: Dem3Args::pi"][::std::mem::offset_of!(Dem3Args, pi) - 128usize];
+    ["Offset of field: Dem3Args::pj"][::std::mem::offset_of!(Dem3Args, pj) - 144usize];
+    ["Offset of field: Dem3Args::hist"][::std::mem::offset_of!(Dem3Args, hist) - 160usize];
+    ["Offset of field: Dem3Args::histj"][::std::mem::offset_of!(Dem3Args, histj) - 176usize];
+    ["Offset of field: Dem3Args::cnt"][::std::mem::offset_of!(Dem3Args, cnt) - 184usize];
+    ["Offset of field: Dem3Args::off"][::std::mem::offset_of!(Dem3Args, off) - 192usize];
+    ["Offset of field: Dem3Args::jcnt"][::std::mem::offset_of!(Dem3Args, jcnt) - 200usize];
+    ["Offset of field: Dem3Args::joff"][::std::mem::offset_of!(Dem3Args, joff) - 208usize];
+    ["Offset of field: Dem3Args::jlist"][::std::mem::offset_of!(Dem3Args, jlist) - 216usize];
+    ["Offset of field: Dem3Args::xb"][::std::mem::offset_of!(Dem3Args, xb) - 224usize];
+    ["Offset of field: Dem3Args::bin_of"][::std::mem::offset_of!(Dem3Args, bin_of) - 232usize];
+    ["Offset of field: Dem3Args::bcount"][::std::mem::offset_of!(Dem3Args, bcount) - 240usize];
+    ["Offset of field: Dem3Args::bstart"][::std::mem::offset_of!(Dem3Args, bstart) - 248usize];
+    ["Offset of field: Dem3Args::bitems"][::std::mem::offset_of!(Dem3Args, bitems) - 256usize];
+    ["Offset of field: Dem3Args::ctl"][::std::mem::offset_of!(Dem3Args, ctl) - 264usize];
+    ["Offset of field: Dem3Args::pending"][::std::mem::offset_of!(Dem3Args, pending) - 272usize];
+    ["Offset of field: Dem3Args::red"][::std::mem::offset_of!(Dem3Args, red) - 280usize];
+    ["Offset of field: Dem3Args::part"][::std::mem::offset_of!(Dem3Args, part) - 288usize];
+    ["Offset of field: Dem3Args::bar"][::std::mem::offset_of!(Dem3Args, bar) - 296usize];
+    ["Offset of field: Dem3Args::len"][::std::mem::offset_of!(Dem3Args, len) - 304usize];
+    ["Offset of field: Dem3Args::skin"][::std::mem::offset_of!(Dem3Args, skin) - 328usize];
     ["Offset of field: Dem3Args::stiffness"]
-        [::std::mem::offset_of!(Dem3Args, stiffness) - 312usize];
-    ["Offset of field: Dem3Args::cg"][::std::mem::offset_of!(Dem3Args, cg) - 320usize];
-    ["Offset of field: Dem3Args::kt"][::std::mem::offset_of!(Dem3Args, kt) - 328usize];
-    ["Offset of field: Dem3Args::mu"][::std::mem::offset_of!(Dem3Args, mu) - 336usize];
-    ["Offset of field: Dem3Args::g"][::std::mem::offset_of!(Dem3Args, g) - 344usize];
-    ["Offset of field: Dem3Args::uw0"][::std::mem::offset_of!(Dem3Args, uw0) - 368usize];
-    ["Offset of field: Dem3Args::uw1"][::std::mem::offset_of!(Dem3Args, uw1) - 376usize];
-    ["Offset of field: Dem3Args::n"][::std::mem::offset_of!(Dem3Args, n) - 384usize];
-    ["Offset of field: Dem3Args::cap"][::std::mem::offset_of!(Dem3Args, cap) - 392usize];
-    ["Offset of field: Dem3Args::substeps"][::std::mem::offset_of!(Dem3Args, substeps) - 400usize];
-    ["Offset of field: Dem3Args::contacts"][::std::mem::offset_of!(Dem3Args, contacts) - 408usize];
-    ["Offset of field: Dem3Args::buoyancy"][::std::mem::offset_of!(Dem3Args, buoyancy) - 416usize];
-    ["Offset of field: Dem3Args::nb"][::std::mem::offset_of!(Dem3Args, nb) - 424usize];
-    ["Offset of field: Dem3Args::periodic"][::std::mem::offset_of!(Dem3Args, periodic) - 448usize];
+        [::std::mem::offset_of!(Dem3Args, stiffness) - 336usize];
+    ["Offset of field: Dem3Args::cg"][::std::mem::offset_of!(Dem3Args, cg) - 344usize];
+    ["Offset of field: Dem3Args::kt"][::std::mem::offset_of!(Dem3Args, kt) - 352usize];
+    ["Offset of field: Dem3Args::mu"][::std::mem::offset_of!(Dem3Args, mu) - 360usize];
+    ["Offset of field: Dem3Args::g"][::std::mem::offset_of!(Dem3Args, g) - 368usize];
+    ["Offset of field: Dem3Args::uw0"][::std::mem::offset_of!(Dem3Args, uw0) - 392usize];
+    ["Offset of field: Dem3Args::uw1"][::std::mem::offset_of!(Dem3Args, uw1) - 400usize];
+    ["Offset of field: Dem3Args::n"][::std::mem::offset_of!(Dem3Args, n) - 408usize];
+    ["Offset of field: Dem3Args::cap"][::std::mem::offset_of!(Dem3Args, cap) - 416usize];
+    ["Offset of field: Dem3Args::substeps"][::std::mem::offset_of!(Dem3Args, substeps) - 424usize];
+    ["Offset of field: Dem3Args::contacts"][::std::mem::offset_of!(Dem3Args, contacts) - 432usize];
+    ["Offset of field: Dem3Args::buoyancy"][::std::mem::offset_of!(Dem3Args, buoyancy) - 440usize];
+    ["Offset of field: Dem3Args::nb"][::std::mem::offset_of!(Dem3Args, nb) - 448usize];
+    ["Offset of field: Dem3Args::periodic"][::std::mem::offset_of!(Dem3Args, periodic) - 472usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

@@ -18,6 +18,7 @@
 #define __device__
 #define __host__
 #define __forceinline__ inline
+#define __noinline__
 #define __launch_bounds__(...)
 #define __restrict__ __restrict
 #define __shared__ static thread_local
@@ -56,6 +57,11 @@ inline void __stcs(T *p, T v) {
   *p = v;
 }
 inline void __syncthreads() {}
+/* one thread a block on the host: a warp of one */
+template <typename T>
+inline T __shfl_xor_sync(unsigned, T v, int) {
+  return v;
+}
 inline void __threadfence() {}
 inline long long __double_as_longlong(double d) {
   long long r;

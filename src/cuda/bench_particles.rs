@@ -131,6 +131,18 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
         one_stream,
         "",
     ));
+    // the mapping in blocks of the box's power of two (64 threads) at every count
+    let box_blocks = CudaOptions {
+        map_warps: Some(false),
+        ..def
+    };
+    for phi in [0.10, 0.20] {
+        let label = format!(
+            "dense four-way {:.0} % (mapping in 64-thread blocks)",
+            100.0 * phi
+        );
+        cases.push((label, count_for(phi, nx, ny, d), box_blocks, ""));
+    }
     cases.push((
         "dense four-way 10 % (one-block DEM)".into(),
         dense,

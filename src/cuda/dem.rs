@@ -13,7 +13,7 @@ use anyhow::{bail, Result};
 use cudarc::driver::LaunchConfig;
 
 /// kernels/dem.cu DEM_STAGE_MAX.
-const STAGE_MAX: i64 = 240;
+const STAGE_MAX: i64 = 200;
 /// kernels/dem.cu DEM_GRID_THREADS.
 const GRID_THREADS: u32 = 256;
 /// Most blocks of the cooperative grid (size of the scan's partial sums).
@@ -33,6 +33,10 @@ pub(crate) struct DemBuffers<U, F, I, L> {
     pub x: F,
     pub v: F,
     pub om: F,
+    /// The state a force pass writes (kernels/dem.cu force_pass).
+    pub xn: F,
+    pub vn: F,
+    pub omn: F,
     pub rad: F,
     pub dens: F,
     pub motion: I,
@@ -46,6 +50,9 @@ pub(crate) struct DemBuffers<U, F, I, L> {
     pub pi: [U; 2],
     pub pj: [U; 2],
     pub hist: [F; 2],
+    /// The pairs' history as their second particle keeps it.
+    pub histj: F,
+    /// The pairs' forces of a force pass in one block (4 a pair).
     pub pf: F,
     pub cnt: U,
     pub off: U,
@@ -130,6 +137,9 @@ impl HostBuffers {
             x: flat2(&p.x),
             v: flat2(&p.v),
             om: pad(&p.omega, 0.0),
+            xn: z64(2 * n),
+            vn: z64(2 * n),
+            omn: z64(n),
             rad: pad(&p.radius, 1.0),
             dens: pad(&p.density, 1.0),
             motion,
@@ -142,6 +152,7 @@ impl HostBuffers {
             pi: [z32(cap), z32(cap)],
             pj: [z32(cap), z32(cap)],
             hist: [z64(cap), z64(cap)],
+            histj: z64(cap),
             pf: z64(4 * cap),
             cnt: z32(n),
             off: z32(n + 1),
@@ -204,6 +215,9 @@ impl<U, F, I, L> DemBuffers<U, F, I, L> {
             x: f(self.x)?,
             v: f(self.v)?,
             om: f(self.om)?,
+            xn: f(self.xn)?,
+            vn: f(self.vn)?,
+            omn: f(self.omn)?,
             rad: f(self.rad)?,
             dens: f(self.dens)?,
             motion: i(self.motion)?,
@@ -216,6 +230,7 @@ impl<U, F, I, L> DemBuffers<U, F, I, L> {
             pi: [u(pi0)?, u(pi1)?],
             pj: [u(pj0)?, u(pj1)?],
             hist: [f(h0)?, f(h1)?],
+            histj: f(self.histj)?,
             pf: f(self.pf)?,
             cnt: u(self.cnt)?,
             off: u(self.off)?,
@@ -247,6 +262,9 @@ impl<U, F, I, L> DemBuffers<U, F, I, L> {
         a.x = f(&self.x);
         a.v = f(&self.v);
         a.om = f(&self.om);
+        a.xn = f(&self.xn);
+        a.vn = f(&self.vn);
+        a.omn = f(&self.omn);
         a.rad = f(&self.rad);
         a.dens = f(&self.dens);
         a.motion = i(&self.motion);
@@ -259,6 +277,7 @@ impl<U, F, I, L> DemBuffers<U, F, I, L> {
         a.pi = [u(&self.pi[0]), u(&self.pi[1])];
         a.pj = [u(&self.pj[0]), u(&self.pj[1])];
         a.hist = [f(&self.hist[0]), f(&self.hist[1])];
+        a.histj = f(&self.histj);
         a.pf = f(&self.pf);
         a.cnt = u(&self.cnt);
         a.off = u(&self.off);
@@ -369,7 +388,7 @@ impl<L: Launcher> GpuDem<L> {
         let cfg = LaunchConfig {
             grid_dim: (1, 1, 1),
             block_dim: (self.threads, 1, 1),
-            shared_mem_bytes: if stage != 0 { 18 * 8 * a.n as u32 } else { 0 },
+            shared_mem_bytes: if stage != 0 { 23 * 8 * a.n as u32 } else { 0 },
         };
         // SAFETY: (DemArgs, int stage), the staging buffer sized for n particles
         unsafe {

@@ -88,6 +88,11 @@ pub struct CudaOptions {
     /// f, after the mapping) instead of a second kernel over the covered cells
     /// (PSC_LBM_CUDA_FUSED_PSC=1).
     pub fused_psc: bool,
+    /// `map_solid_fraction` in blocks of one warp (`Some(true)`,
+    /// PSC_LBM_CUDA_MAP_WARPS=1: twice the particles a multiprocessor holds at
+    /// its register count) or of the box's power of two (`Some(false)`, =0);
+    /// `None`: one warp from 1024 particles (docs/PERFORMANCE.md).
+    pub map_warps: Option<bool>,
     /// Threads per block along x of `stream_collide`, a multiple of 32 up to 256
     /// (PSC_LBM_CUDA_BLOCK).
     pub block: u32,
@@ -106,6 +111,7 @@ impl Default for CudaOptions {
             dem_stage: true,
             polygon_mirror: false,
             fused_psc: false,
+            map_warps: None,
             block: DEFAULT_BLOCK,
             streaming: DEFAULT_STREAMING,
             sync_each: false,
@@ -129,6 +135,11 @@ impl CudaOptions {
             dem_stage: var("PSC_LBM_DEM_STAGE").map_or(d.dem_stage, |v| v != "0"),
             polygon_mirror: var("PSC_LBM_POLYGON_MIRROR").map_or(d.polygon_mirror, |v| v == "1"),
             fused_psc: var("PSC_LBM_CUDA_FUSED_PSC").map_or(d.fused_psc, |v| v == "1"),
+            map_warps: match var("PSC_LBM_CUDA_MAP_WARPS").as_deref() {
+                Some("0") => Some(false),
+                Some("1") => Some(true),
+                _ => d.map_warps,
+            },
             block: var("PSC_LBM_CUDA_BLOCK")
                 .and_then(|s| s.parse().ok())
                 .filter(|&b: &u32| (32..=256).contains(&b) && b % 32 == 0)
@@ -610,13 +621,14 @@ mod tests {
                 dem_stage: true,
                 polygon_mirror: false,
                 fused_psc: false,
+                map_warps: None,
                 block: 128,
                 streaming: false,
                 sync_each: false,
             }
         );
         type Set = fn(&mut CudaOptions);
-        let cases: [(&str, &str, Set); 14] = [
+        let cases: [(&str, &str, Set); 16] = [
             ("PSC_LBM_HOST_DEM", "1", |o| o.host_dem = true),
             ("PSC_LBM_HOST_DEM", "0", |_| {}),
             ("PSC_LBM_CUDA_ONE_STREAM", "1", |o| o.one_stream = true),
@@ -626,6 +638,8 @@ mod tests {
             ("PSC_LBM_DEM_STAGE", "0", |o| o.dem_stage = false),
             ("PSC_LBM_POLYGON_MIRROR", "1", |o| o.polygon_mirror = true),
             ("PSC_LBM_CUDA_FUSED_PSC", "1", |o| o.fused_psc = true),
+            ("PSC_LBM_CUDA_MAP_WARPS", "1", |o| o.map_warps = Some(true)),
+            ("PSC_LBM_CUDA_MAP_WARPS", "0", |o| o.map_warps = Some(false)),
             ("PSC_LBM_CUDA_BLOCK", "64", |o| o.block = 64),
             ("PSC_LBM_CUDA_BLOCK", "100", |_| {}),
             ("PSC_LBM_CUDA_BLOCK", "512", |_| {}),

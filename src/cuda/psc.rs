@@ -34,6 +34,10 @@ pub(crate) const OVERFLOW_CAP: usize = 1 << 16;
 const MAX_SIDES: u32 = 128;
 /// Most threads per block of the per-particle kernels (kernels/psc.cu REDUCE_THREADS).
 const PART_THREADS: u32 = 256;
+/// From this many particles `map_solid_fraction` runs in blocks of one warp
+/// (CudaOptions::map_warps): 5 % faster at 10 %, 6 % at 20 % on the H200, 16 %
+/// slower for the paper's 64 particles.
+const MAP_WARPS_FROM: usize = 1024;
 
 /// Threads per block of the per-particle kernels (one block per particle, one
 /// thread per cell of its box): the box of the largest particle, as a power of
@@ -248,6 +252,9 @@ pub(crate) struct GpuParticles<T: Real, L: Launcher> {
     args: PscArgs,
     /// Threads per block of the per-particle kernels (`part_threads`).
     threads: u32,
+    /// Threads per block of `map_solid_fraction`: `threads`, or one warp
+    /// (CudaOptions::map_warps).
+    map_threads: u32,
     mapped: bool,
     /// The raw slots are all clear (reduce_particle_forces cleared them after the
     /// last mapping, or none was done): the next mapping needs no psc_clear.
@@ -315,6 +322,11 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
             frozen_u: pi.frozen_u,
             frozen_rho: pi.frozen_rho,
             threads,
+            map_threads: if opts.map_warps.unwrap_or(np >= MAP_WARPS_FROM) {
+                32
+            } else {
+                threads
+            },
             mapped: false,
             raw_clean: true,
             gpu,
@@ -375,7 +387,16 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             run(KERNEL_PSC_CLEAR)?;
         }
         cp.raw_clean = false;
-        run(KERNEL_MAP_SOLID_FRACTION)?;
+        let cfg_map = per_particle(np, cp.map_threads);
+        // SAFETY: as `run`
+        unsafe {
+            l.launch(
+                Lane::Particles,
+                Kernel::of::<T>(KERNEL_MAP_SOLID_FRACTION),
+                cfg_map,
+                &mut [arg(&a)],
+            )
+        }?;
         run(KERNEL_PSC_FINALIZE)?;
         cp.mapped = true;
         Ok(())

@@ -986,13 +986,19 @@ pub fn coupled_runs_follow_the_cpu() {
             fused_psc: true,
             ..gpu_dem()
         };
+        let warp = CudaOptions {
+            map_warps: Some(true),
+            ..gpu_dem()
+        };
         let mut engines = [
             ("f64 gpu-dem", mk("f64", gpu_dem()), 1e-8),
             ("f64 host-dem", mk("f64", host_dem()), 1e-8),
             ("f64 gpu-dem fused-psc", mk("f64", fused), 1e-8),
+            ("f64 gpu-dem map-warps", mk("f64", warp), 1e-8),
             ("f32 gpu-dem", mk("f32", gpu_dem()), 1e-3),
             ("f32 host-dem", mk("f32", host_dem()), 1e-3),
             ("f32 gpu-dem fused-psc", mk("f32", fused), 1e-3),
+            ("f32 gpu-dem map-warps", mk("f32", warp), 1e-3),
         ];
         let steps = 300;
         for s in 0..steps {
