@@ -521,7 +521,9 @@ __device__ __forceinline__ bool pair_force(const DemArgs &a, const DemState &st,
  * the caller's list update takes. */
 template <bool FLIP, class Team, typename After>
 __device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, After after) {
-  const DemState in = pass_state<FLIP>(a), out = pass_state<!FLIP>(a);
+  /* with the pair pass first nothing reads another particle's state after its
+   * barrier: one block updates the state in place */
+  const DemState in = pass_state<FLIP>(a), out = Team::pair_pass ? in : pass_state<!FLIP>(a);
   const long long n = a.n;
   const int cur = int(ctl(a, 0));
   const unsigned *pi = a.pi[cur], *pj = a.pj[cur];
@@ -700,7 +702,7 @@ __device__ void dem_body(const DemArgs &a, Team &t, unsigned *shu, double *shd) 
       if (more) kick_drift(a, p, dt, cfx, cfy, ct, b);
     };
     const double d2 = flip ? force_pass<true>(a, t, h, shd, after) : force_pass<false>(a, t, h, shd, after);
-    flip = !flip;
+    if (!Team::pair_pass) flip = !flip; /* one block updates in place */
     return d2;
   };
   /* PairList::update with the displacements d2 of the state in x (or xn) */

@@ -168,14 +168,26 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
             method,
         ));
     }
+    // the PSC pass fused into the fluid kernel below the engine's 7.5 %, and
+    // the two kernels above it
     let fused = CudaOptions {
-        fused_psc: true,
+        fused_psc: Some(true),
         ..def
     };
     cases.push(("paper four-way (fused PSC)".into(), 64, fused, ""));
-    for phi in [0.05, 0.10, 0.20] {
-        let label = format!("dense four-way {:.0} % (fused PSC)", 100.0 * phi);
-        cases.push((label, count_for(phi, nx, ny, d), fused, ""));
+    cases.push((
+        "dense four-way 5 % (fused PSC)".into(),
+        count_for(0.05, nx, ny, d),
+        fused,
+        "",
+    ));
+    let two = CudaOptions {
+        fused_psc: Some(false),
+        ..def
+    };
+    for phi in [0.10, 0.20] {
+        let label = format!("dense four-way {:.0} % (two PSC kernels)", 100.0 * phi);
+        cases.push((label, count_for(phi, nx, ny, d), two, ""));
     }
     cases.push((
         "dense four-way 10 % (polygon by the CPU's clipping)".into(),
@@ -203,7 +215,8 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
             four / fluid
         );
         if !opts.host_dem {
-            let b = breakdown(&mut e, steps.min(20), opts.fused_psc)?;
+            let fused = e.psc_fused();
+            let b = breakdown(&mut e, steps.min(20), fused)?;
             println!(
                 "  each phase alone (events): map {:.1} us, stream_collide {:.1} us, psc_collide {:.1} us, reduce {:.1} us, dem_step {:.1} us (sum {:.1} us; the particle stream's map, reduce and DEM overlap the next stream_collide)",
                 b[0], b[1], b[2], b[3], b[4], b.iter().sum::<f64>()

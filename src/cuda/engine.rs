@@ -85,9 +85,11 @@ pub struct CudaOptions {
     /// sector form, equal to round-off (PSC_LBM_POLYGON_MIRROR=1).
     pub polygon_mirror: bool,
     /// The PSC pass inside the fluid kernel (`stream_collide_psc`: one pass over
-    /// f, after the mapping) instead of a second kernel over the covered cells
-    /// (PSC_LBM_CUDA_FUSED_PSC=1).
-    pub fused_psc: bool,
+    /// f, after the mapping; `Some(true)`, PSC_LBM_CUDA_FUSED_PSC=1) or a second
+    /// kernel over the covered cells (`Some(false)`, =0); `None`: fused for
+    /// disks covering at least 7.5 % of the lattice, two kernels otherwise and
+    /// for spheres (docs/PERFORMANCE.md).
+    pub fused_psc: Option<bool>,
     /// `map_solid_fraction` in blocks of one warp (`Some(true)`,
     /// PSC_LBM_CUDA_MAP_WARPS=1: twice the particles a multiprocessor holds at
     /// its register count) or of the box's power of two (`Some(false)`, =0);
@@ -110,7 +112,7 @@ impl Default for CudaOptions {
             dem_grid: None,
             dem_stage: true,
             polygon_mirror: false,
-            fused_psc: false,
+            fused_psc: None,
             map_warps: None,
             block: DEFAULT_BLOCK,
             streaming: DEFAULT_STREAMING,
@@ -134,7 +136,11 @@ impl CudaOptions {
             },
             dem_stage: var("PSC_LBM_DEM_STAGE").map_or(d.dem_stage, |v| v != "0"),
             polygon_mirror: var("PSC_LBM_POLYGON_MIRROR").map_or(d.polygon_mirror, |v| v == "1"),
-            fused_psc: var("PSC_LBM_CUDA_FUSED_PSC").map_or(d.fused_psc, |v| v == "1"),
+            fused_psc: match var("PSC_LBM_CUDA_FUSED_PSC").as_deref() {
+                Some("0") => Some(false),
+                Some("1") => Some(true),
+                _ => d.fused_psc,
+            },
             map_warps: match var("PSC_LBM_CUDA_MAP_WARPS").as_deref() {
                 Some("0") => Some(false),
                 Some("1") => Some(true),
@@ -620,7 +626,7 @@ mod tests {
                 dem_grid: None,
                 dem_stage: true,
                 polygon_mirror: false,
-                fused_psc: false,
+                fused_psc: None,
                 map_warps: None,
                 block: 128,
                 streaming: false,
@@ -628,7 +634,7 @@ mod tests {
             }
         );
         type Set = fn(&mut CudaOptions);
-        let cases: [(&str, &str, Set); 16] = [
+        let cases: [(&str, &str, Set); 17] = [
             ("PSC_LBM_HOST_DEM", "1", |o| o.host_dem = true),
             ("PSC_LBM_HOST_DEM", "0", |_| {}),
             ("PSC_LBM_CUDA_ONE_STREAM", "1", |o| o.one_stream = true),
@@ -637,7 +643,8 @@ mod tests {
             ("PSC_LBM_DEM_GRID", "auto", |_| {}),
             ("PSC_LBM_DEM_STAGE", "0", |o| o.dem_stage = false),
             ("PSC_LBM_POLYGON_MIRROR", "1", |o| o.polygon_mirror = true),
-            ("PSC_LBM_CUDA_FUSED_PSC", "1", |o| o.fused_psc = true),
+            ("PSC_LBM_CUDA_FUSED_PSC", "1", |o| o.fused_psc = Some(true)),
+            ("PSC_LBM_CUDA_FUSED_PSC", "0", |o| o.fused_psc = Some(false)),
             ("PSC_LBM_CUDA_MAP_WARPS", "1", |o| o.map_warps = Some(true)),
             ("PSC_LBM_CUDA_MAP_WARPS", "0", |o| o.map_warps = Some(false)),
             ("PSC_LBM_CUDA_BLOCK", "64", |o| o.block = 64),

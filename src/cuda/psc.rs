@@ -34,6 +34,17 @@ pub(crate) const OVERFLOW_CAP: usize = 1 << 16;
 const MAX_SIDES: u32 = 128;
 /// Most threads per block of the per-particle kernels (kernels/psc.cu REDUCE_THREADS).
 const PART_THREADS: u32 = 256;
+/// From this fraction of the lattice covered by disks the engine fuses the PSC
+/// pass into the fluid kernel (CudaOptions::fused_psc): at 10 and 20 % the
+/// fused step is 9-16 % faster on the H100 and 3-13 % on the H200, at 5 %
+/// equal on the H100 and 6 % slower on the H200.
+const FUSED_PSC_FROM: f64 = 0.075;
+
+/// The disks' area pi r^2, summed.
+fn solid_area(p: &Particles) -> f64 {
+    p.radius.iter().map(|r| std::f64::consts::PI * r * r).sum()
+}
+
 /// From this many particles `map_solid_fraction` runs in blocks of one warp
 /// (CudaOptions::map_warps): 5 % faster at 10 %, 6 % at 20 % on the H200, 16 %
 /// slower for the paper's 64 particles.
@@ -279,6 +290,9 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
         let method = kernel_method(pi.model.method, opts.polygon_mirror)?;
         let np = pi.particles.len().max(1);
         let threads = part_threads(&pi.particles);
+        let fused = opts
+            .fused_psc
+            .unwrap_or(solid_area(&pi.particles) >= FUSED_PSC_FROM * (p.nx as f64 * p.ny as f64));
         let mut dem = Dem::new(pi.dem);
         if !pi.dem_history.is_empty() {
             dem.set_history(&pi.dem_history);
@@ -322,7 +336,12 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
             frozen_u: pi.frozen_u,
             frozen_rho: pi.frozen_rho,
             threads,
-            map_threads: if opts.map_warps.unwrap_or(np >= MAP_WARPS_FROM) {
+            // (not the CPU's clipping, whose polygons live in local memory: 643
+            // -> 1088 us at 10 % in one warp on the H200)
+            map_threads: if opts
+                .map_warps
+                .unwrap_or(np >= MAP_WARPS_FROM && method.0 != FRACTION_POLYGON)
+            {
                 32
             } else {
                 threads
@@ -331,7 +350,7 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
             raw_clean: true,
             gpu,
             host_stale: false,
-            fused: opts.fused_psc,
+            fused,
         })
     }
 
@@ -429,6 +448,12 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
         }
         // rho and u of the covered cells: stream_collide wrote them from the same
         // pull, as the CPU engine rewrites them.
+    }
+
+    /// Whether the disks' PSC pass runs inside the fluid kernel
+    /// (CudaOptions::fused_psc).
+    pub(crate) fn psc_fused(&self) -> bool {
+        self.parts.as_ref().is_some_and(|cp| cp.fused)
     }
 
     /// `stream_collide_psc` kernel (CudaOptions::fused_psc): the fluid step with

@@ -340,7 +340,8 @@ impl<T: Real, L: Launcher> EngineSpheres<T, L> {
             mapped: false,
             drag: (d.law, d.cd, d.nu),
             frozen,
-            fused: opts.fused_psc,
+            // (the fused pass wins at 10 % on the H100, loses on the H200)
+            fused: opts.fused_psc.unwrap_or(false),
         })
     }
 }

@@ -853,7 +853,7 @@ pub fn psc_collide_and_reduce_match_cpu() {
             let mut gs: Vec<(&str, Box<dyn Engine>)> = Vec::new();
             for fused in [false, true] {
                 let opts = CudaOptions {
-                    fused_psc: fused,
+                    fused_psc: Some(fused),
                     ..CudaOptions::from_env()
                 };
                 let i = || init(p, f.clone(), Some(pi.clone()));
@@ -983,7 +983,7 @@ pub fn coupled_runs_follow_the_cpu() {
         };
         let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
         let fused = CudaOptions {
-            fused_psc: true,
+            fused_psc: Some(true),
             ..gpu_dem()
         };
         let warp = CudaOptions {
@@ -2202,7 +2202,7 @@ pub fn sphere_runs_follow_the_cpu() {
             let init = sphere_box(walls_z, coupling);
             let mut cpu = CpuEngine::new(init.clone()).unwrap();
             let fused = CudaOptions {
-                fused_psc: true,
+                fused_psc: Some(true),
                 ..gpu_dem()
             };
             let mut engines: [(&str, Box<dyn Engine>, f64, f64); 3] = [
