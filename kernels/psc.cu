@@ -544,7 +544,7 @@ __device__ bool finalize_cell(const PscArgs &a, const PscReal<T> &r, size_t c, u
 }
 
 /* Final slots of each covered cell, written by the block of the cell's lowest-id
- * candidate (finalize_cell); with list_covered (spheres) the block also appends
+ * candidate (finalize_cell); with list_covered = 1 (spheres) the block also appends
  * the cell to psc_collide3's list: in rounds of blockDim.x cells, a block's
  * covered cells get their places by one integer atomicAdd (the order of the
  * list decides nothing). */
@@ -567,11 +567,11 @@ __device__ void psc_finalize_impl(const PscArgs &a) {
     if (k < cells) {
       const size_t c = box_cell(b, a, k);
       const unsigned rc = a.raw_count[c];
-      if (rc > 0 && finalize_cell<T>(a, r, c, rc, p, no) && a.list_covered)
+      if (rc > 0 && finalize_cell<T>(a, r, c, rc, p, no) && a.list_covered == 1)
         cov[atomicAdd(&ncov, 1u)] = unsigned(c);
     }
     __syncthreads();
-    if (!a.list_covered) continue;
+    if (a.list_covered != 1) continue;
     if (threadIdx.x == 0 && ncov > 0) cov_base = atomicAdd(&a.ovf_n[2], ncov);
     __syncthreads();
     for (unsigned q = threadIdx.x; q < ncov; q += blockDim.x) a.covered[cov_base + q] = cov[q];
@@ -729,6 +729,54 @@ __device__ void stream_collide_psc_impl(const LbmParams &prm, const T *__restric
       stream_collide_psc_row<T, I, true>(p, prm, f, g, rho_out, u_out, a, x, y);
     else
       stream_collide_psc_row<T, I, false>(p, prm, f, g, rho_out, u_out, a, x, y);
+  }
+}
+
+/* ---- the covered cells in lattice order ---- */
+
+/* Threads of psc_list_covered and cells each thread reads (one 16-byte load). */
+#define LIST_THREADS 256
+#define LIST_PER_THREAD 16
+
+/* The cells of the last mapping with count > 0, in `covered` (ovf_n[2] of
+ * them, zeroed by the mapping), for a thread per covered cell (psc_collide3;
+ * for disks psc_collide_cells): each block takes chunks of blockDim.x *
+ * LIST_PER_THREAD cells, lists a chunk's covered cells in lattice order at a
+ * place claimed with one integer atomicAdd (the order of the chunks decides
+ * nothing: every covered cell is listed once). */
+extern "C" __global__ void __launch_bounds__(LIST_THREADS) psc_list_covered(const PscArgs a) {
+  __shared__ unsigned sh[LIST_THREADS];
+  __shared__ unsigned base;
+  const uint64_t n = uint64_t(a.nx) * uint64_t(a.ny) * uint64_t(a.nz > 1 ? a.nz : 1);
+  const uint64_t chunk = uint64_t(blockDim.x) * LIST_PER_THREAD;
+  for (uint64_t c0 = uint64_t(blockIdx.x) * chunk; c0 < n; c0 += uint64_t(gridDim.x) * chunk) {
+    const uint64_t s = c0 + uint64_t(threadIdx.x) * LIST_PER_THREAD;
+    unsigned char v[LIST_PER_THREAD];
+#ifdef __CUDA_ARCH__
+    if (s + LIST_PER_THREAD <= n) {
+      const uint4 w = *reinterpret_cast<const uint4 *>(a.count + s); /* cudaMalloc'd: 16-byte aligned */
+      const unsigned ws[4] = {w.x, w.y, w.z, w.w};
+      for (int k = 0; k < LIST_PER_THREAD; k++) v[k] = (unsigned char)(ws[k / 4] >> (8 * (k % 4)));
+    } else
+#endif
+      for (int k = 0; k < LIST_PER_THREAD; k++) v[k] = s + k < n ? a.count[s + k] : 0;
+    unsigned m = 0;
+    for (int k = 0; k < LIST_PER_THREAD; k++) m += v[k] != 0;
+    /* inclusive scan of m over the block (Hillis-Steele) */
+    sh[threadIdx.x] = m;
+    __syncthreads();
+    for (unsigned d = 1; d < blockDim.x; d <<= 1) {
+      const unsigned add = threadIdx.x >= d ? sh[threadIdx.x - d] : 0u;
+      __syncthreads();
+      sh[threadIdx.x] += add;
+      __syncthreads();
+    }
+    if (threadIdx.x == blockDim.x - 1) base = atomicAdd(&a.ovf_n[2], sh[threadIdx.x]);
+    __syncthreads();
+    unsigned w = base + sh[threadIdx.x] - m;
+    for (int k = 0; k < LIST_PER_THREAD; k++)
+      if (v[k]) a.covered[w++] = unsigned(s + k);
+    __syncthreads();
   }
 }
 

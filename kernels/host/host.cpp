@@ -99,6 +99,7 @@ extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned
     case KERNEL_DEM3_STEP_GRID: launch(one, one, dem3_step_grid, A(0, Dem3Args)); break;
     case KERNEL_DRAG_FORCE3: TYPED(RUN_DRAG_FORCE3) break;
     case KERNEL_STREAM_COLLIDE3_PSC: TYPED(RUN_STREAM_COLLIDE3_PSC) break;
+    case KERNEL_PSC_LIST_COVERED: launch(g, one, psc_list_covered, A(0, PscArgs)); break;
     default: return -1;
   }
   return 0;

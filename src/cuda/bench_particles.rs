@@ -298,6 +298,18 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
             e.synchronize()?;
             acc[2] += super::bench::time_ms(&part_stream, || sp.reduce_kernel(&e.l))?;
         }
+        // psc_collide3 over the list box by box, as psc_finalize finds the cells
+        sp.set_lattice_order(false);
+        sp.map_uploaded(&e.l)?;
+        let mut boxed = 0.0;
+        for _ in 0..reps {
+            e.synchronize()?;
+            let (f, g) = (e.l.addr(&e.f), e.l.addr(&e.f_next));
+            boxed += super::bench::time_ms(&fluid_stream, || sp.collide(&e.l, &p, f, g, f))?;
+        }
+        sp.set_lattice_order(true);
+        sp.map_uploaded(&e.l)?;
+        let boxed_us = boxed * 1e3 / reps as f64;
         let us = acc.map(|t| t * 1e3 / reps as f64);
         let psc: f64 = us.iter().sum();
         // the fused pass: the fluid step and the PSC of the covered cells in one kernel
@@ -371,6 +383,10 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
             "spheres3 f32 duct {n}^3, {count} spheres, fused pass (stream_collide3_psc {fused:.1} us for the fluid step and psc_collide3): fluid + PSC = {:.2}x, + DEM (grid) = {:.2}x",
             (fused + us[0] + us[2]) / fluid,
             (fused + us[0] + us[2] + dem_us[1]) / fluid
+        );
+        println!(
+            "spheres3 f32 duct {n}^3, {count} spheres: psc_collide3 over the covered cells in lattice order {:.1} us, box by box {boxed_us:.1} us",
+            us[1]
         );
     }
     Ok(())

@@ -60,6 +60,7 @@ pub const KERNEL_NAMES: [(&str, bool); KERNEL_COUNT as usize] = [
     ("dem3_step_grid", false),
     ("drag_force3", true),
     ("stream_collide3_psc", true),
+    ("psc_list_covered", false),
 ];
 
 /// Every kernel symbol of the fatbin (and of the compute_61 PTX).
@@ -699,6 +700,7 @@ mod tests {
             (KERNEL_DEM3_STEP_GRID, "dem3_step_grid"),
             (KERNEL_DRAG_FORCE3, "drag_force3_f32"),
             (KERNEL_STREAM_COLLIDE3_PSC, "stream_collide3_psc_f32"),
+            (KERNEL_PSC_LIST_COVERED, "psc_list_covered"),
         ];
         assert_eq!(by_number.len(), KERNEL_COUNT as usize);
         for (id, name) in by_number {

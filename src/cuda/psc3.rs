@@ -14,11 +14,12 @@ use crate::engine::SphereInit;
 use crate::params::{
     LbmParams, PscArgs, SphereState, FRACTION_PLANE, FRACTION_SUPERSAMPLE,
     KERNEL_MAP_SOLID_FRACTION3, KERNEL_PSC_CLEAR, KERNEL_PSC_COLLIDE3, KERNEL_PSC_FINALIZE,
-    KERNEL_REDUCE_PARTICLE_FORCES3, KERNEL_STREAM_COLLIDE3_PSC,
+    KERNEL_PSC_LIST_COVERED, KERNEL_REDUCE_PARTICLE_FORCES3, KERNEL_STREAM_COLLIDE3_PSC,
 };
 use crate::particles::dem3::Spheres;
 use crate::particles::sphere::SphereFractionMethod;
 use anyhow::{bail, Result};
+use cudarc::driver::LaunchConfig;
 
 /// Most threads per block of the per-sphere kernels (kernels/psc.cu REDUCE_THREADS).
 const PART_THREADS: u32 = 256;
@@ -52,6 +53,8 @@ pub struct GpuSpheres<T: Real, L: Launcher> {
     threads: u32,
     /// The most cells a mapping covers: every sphere's box, at most the lattice's.
     covered_max: usize,
+    /// Cells of the lattice.
+    cells: usize,
     np: usize,
     /// The raw slots are clear (a reduction since the last mapping, or none yet).
     raw_clean: bool,
@@ -69,7 +72,9 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         let (dims, periodic) = axes(p);
         let n = dims.iter().product();
         let b = PscBuffers::new(l, n, np.max(1), true, kernel_method3(method))?;
-        let args = b.args(l, p, np, kernel_method3(method), periodic, None);
+        let mut args = b.args(l, p, np, kernel_method3(method), periodic, None);
+        // the covered cells in lattice order (psc_list_covered)
+        args.list_covered = 2;
         Ok(Self {
             b,
             args,
@@ -78,9 +83,16 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
                 .pow(3)
                 .saturating_mul(np)
                 .min(n),
+            cells: n,
             np,
             raw_clean: true,
         })
+    }
+
+    /// `psc_collide3`'s list of covered cells in lattice order (`psc_list_covered`
+    /// after the mapping, the default) or box by box as `psc_finalize` finds them.
+    pub fn set_lattice_order(&mut self, on: bool) {
+        self.args.list_covered = if on { 2 } else { 1 };
     }
 
     /// The mapping and the collision read the sphere states at this address of
@@ -154,7 +166,25 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         }
         self.raw_clean = false;
         run(KERNEL_MAP_SOLID_FRACTION3)?;
-        run(KERNEL_PSC_FINALIZE)
+        run(KERNEL_PSC_FINALIZE)?;
+        if a.list_covered != 2 {
+            return Ok(());
+        }
+        let n = self.cells;
+        let cfg = LaunchConfig {
+            grid_dim: (n.div_ceil(256 * 16).clamp(1, 4096) as u32, 1, 1),
+            block_dim: (256, 1, 1),
+            shared_mem_bytes: 0,
+        };
+        // SAFETY: (PscArgs), the addresses of self.b
+        unsafe {
+            l.launch(
+                Lane::Particles,
+                Kernel::of::<T>(KERNEL_PSC_LIST_COVERED),
+                cfg,
+                &mut [arg(&a)],
+            )
+        }
     }
 
     /// Redoes the covered cells from `f` into `g` (which `stream_collide3`
