@@ -596,7 +596,7 @@ mod tests {
                 assert_eq!(image_for(90, true).unwrap(), Image::Ptx61);
                 assert!(ptx.contains(".target sm_61"));
                 let names = crate::cuda::launch::kernel_symbols();
-                assert_eq!(names.len(), 45, "{names:?}");
+                assert_eq!(names.len(), 46, "{names:?}");
                 for name in names {
                     assert!(
                         ptx.contains(&format!(".entry {name}(")),
