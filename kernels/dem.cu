@@ -193,14 +193,19 @@ __device__ double team_max(GridTeam &t, double m, double *shd) {
   return __longlong_as_double((long long)*(volatile unsigned long long *)slot);
 }
 
+/* The squared displacement of particle i, now at (x, y), since the list's build. */
+__device__ __forceinline__ double moved2(const DemArgs &a, long long i, double x, double y) {
+  const double dx = min_image(x - a.xb[2 * i], a);
+  const double dy = y - a.xb[2 * i + 1];
+  return dx * dx + dy * dy;
+}
+
 /* Largest squared displacement since the build (NaN: infinite), team-wide. */
 template <class Team>
 __device__ double max_disp2(const DemArgs &a, Team &t, double *shd) {
   double m = 0.0;
   for (long long i = t.rank(); i < a.n; i += t.size()) {
-    const double dx = min_image(a.x[2 * i] - a.xb[2 * i], a);
-    const double dy = a.x[2 * i + 1] - a.xb[2 * i + 1];
-    const double d2 = dx * dx + dy * dy;
+    const double d2 = moved2(a, i, a.x[2 * i], a.x[2 * i + 1]);
     if (isnan(d2))
       m = INFINITY;
     else if (d2 > m)
@@ -509,6 +514,16 @@ __device__ __forceinline__ bool pair_force(const DemArgs &a, const DemState &st,
   return true;
 }
 
+/* Pair q's contact as the pair pass stored it (DemArgs::pf): false when they
+ * do not touch; else the force on j and its tangential part. */
+__device__ __forceinline__ bool pass_pair(const DemArgs &a, unsigned q, double &fx, double &fy, double &ft) {
+  const double *f = a.pf + 4 * q;
+  fx = f[0];
+  fy = f[1];
+  ft = f[2];
+  return f[3] != 0.0;
+}
+
 /* Dem::compute_forces and the kicks and drift after it, one pass ending in one
  * team barrier: each particle computes the contacts of its own pairs (each pair
  * twice, once by each particle, with the same bits: pair_force; the second
@@ -552,11 +567,7 @@ __device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, 
         const unsigned q = a.jlist[s];
         double fx, fy, ft;
         if (Team::pair_pass) {
-          const double *f = a.pf + 4 * q;
-          if (f[3] == 0.0) continue;
-          fx = f[0];
-          fy = f[1];
-          ft = f[2];
+          if (!pass_pair(a, q, fx, fy, ft)) continue;
         } else {
           double xi = a.histj[q];
           const bool touch = pair_force(a, in, pi[q], p, dt, xi, fx, fy, ft);
@@ -570,11 +581,7 @@ __device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, 
       for (unsigned q = a.off[p]; q < a.off[p + 1]; q++) {
         double fx, fy, ft;
         if (Team::pair_pass) {
-          const double *f = a.pf + 4 * q;
-          if (f[3] == 0.0) continue;
-          fx = f[0];
-          fy = f[1];
-          ft = f[2];
+          if (!pass_pair(a, q, fx, fy, ft)) continue;
         } else {
           double xi = hist[q];
           const bool touch = pair_force(a, in, p, pj[q], dt, xi, fx, fy, ft);
@@ -614,9 +621,7 @@ __device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, 
     after(p, cfx, cfy, ct, b);
     store_body(out, p, b);
     /* the displacement since the build, as max_disp2 */
-    const double dx = min_image(b.x - a.xb[2 * p], a);
-    const double dy = b.y - a.xb[2 * p + 1];
-    const double d2 = dx * dx + dy * dy;
+    const double d2 = moved2(a, p, b.x, b.y);
     if (isnan(d2))
       m = INFINITY;
     else if (d2 > m)

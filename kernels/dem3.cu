@@ -90,6 +90,16 @@ __device__ void contact_force3(const Dem3Args &a, double delta, const double vre
 
 /* ---- pair list ---- */
 
+/* The squared displacement of sphere i, now at x, since the list's build. */
+__device__ __forceinline__ double moved2_3(const Dem3Args &a, long long i, const double x[3]) {
+  double d[3];
+  for (int k = 0; k < 3; k++) {
+    const double dd = x[k] - a.xb[3 * i + k];
+    d[k] = a.periodic[k] ? dd - a.len[k] * round(dd / a.len[k]) : dd;
+  }
+  return dot3(d, d);
+}
+
 template <class Team>
 __device__ double max_disp2_3(const Dem3Args &a, Team &t, double *shd) {
   /* infinity when some sphere moved more than skin / 2 (or is NaN): Dem3's test
@@ -97,12 +107,7 @@ __device__ double max_disp2_3(const Dem3Args &a, Team &t, double *shd) {
   const double h = 0.5 * a.skin;
   double m = 0.0;
   for (long long i = t.rank(); i < a.n; i += t.size()) {
-    double d[3];
-    for (int k = 0; k < 3; k++) {
-      const double dd = a.x[3 * i + k] - a.xb[3 * i + k];
-      d[k] = a.periodic[k] ? dd - a.len[k] * round(dd / a.len[k]) : dd;
-    }
-    const double d2 = dot3(d, d);
+    const double d2 = moved2_3(a, i, a.x + 3 * i);
     /* !(d2 <= h^2): a NaN counts as moved */
     if (!(d2 <= h * h))
       m = INFINITY;
@@ -421,12 +426,7 @@ __device__ double force_pass3(const Dem3Args &a, Team &t, double dt, double *shd
     after(p, cf, ct, b);
     store_body3(out, p, b);
     /* the displacement since the build, as max_disp2_3 */
-    double dd[3];
-    for (int k = 0; k < 3; k++) {
-      const double e = b.x[k] - a.xb[3 * p + k];
-      dd[k] = a.periodic[k] ? e - a.len[k] * round(e / a.len[k]) : e;
-    }
-    const double d2 = dot3(dd, dd);
+    const double d2 = moved2_3(a, p, b.x);
     if (!(d2 <= h * h))
       m = INFINITY;
     else if (d2 > m)
