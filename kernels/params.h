@@ -98,8 +98,9 @@ typedef unsigned long long uint64_t;
 #define KERNEL_DEM3_STEP_GRID 22        /* one form (dem3.cu) */
 #define KERNEL_DRAG_FORCE3 23           /* spheres (drag.cu) */
 #define KERNEL_STREAM_COLLIDE3_PSC 24   /* the fluid step and the sphere PSC pass in one (psc3.cu) */
-#define KERNEL_PSC_LIST_COVERED 25      /* one form: the covered cells in lattice order (psc.cu) */
-#define KERNEL_COUNT 26
+#define KERNEL_PSC_FINALIZE_CELLS 25    /* psc_finalize over the lattice, the covered cells in lattice order (psc.cu) */
+#define KERNEL_PSC_COLLIDE_CELLS 26     /* psc_collide over psc_finalize_cells' list (disks) */
+#define KERNEL_COUNT 27
 
 /* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {
@@ -306,8 +307,10 @@ typedef struct PscArgs {
   int32_t method;     /* FRACTION_* */
   uint32_t method_arg; /* polygon sides or sub-samples per side */
   uint32_t ovf_cap;
-  int32_t list_covered; /* spheres: the covered cells in `covered` for psc_collide3, listed by
-                           psc_finalize box by box (1) or by psc_list_covered in lattice order (2) */
+  int32_t list_covered; /* 2: psc_finalize_cells finalizes the lattice and lists the covered
+                           cells in `covered` in lattice order (psc_collide_cells, psc_collide3);
+                           else psc_finalize a box per particle, which with 1 (spheres) lists
+                           them box by box */
 } PscArgs;
 
 /* The one-way drag (kernels/drag.cu drag_force for disks, drag_force3 for

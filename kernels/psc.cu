@@ -414,10 +414,15 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
   const PscReal<T> r(a);
   const int p = blockIdx.x;
   if (p >= a.np) return;
-  /* the final counts of the previous box (only psc_finalize, next, writes them) */
-  const PscBox ob = load_box(a, p);
-  for (int k = threadIdx.x; k < box_cells(ob); k += blockDim.x) a.count[box_cell(ob, a, k)] = 0;
-  __syncthreads();
+  /* psc_finalize_cells counts the covered cells */
+  if (p == 0 && threadIdx.x == 0) a.ovf_n[2] = 0;
+  /* the final counts of the previous box (psc_finalize, next, writes only the
+   * covered cells'; psc_finalize_cells writes every cell's) */
+  if (a.list_covered != 2) {
+    const PscBox ob = load_box(a, p);
+    for (int k = threadIdx.x; k < box_cells(ob); k += blockDim.x) a.count[box_cell(ob, a, k)] = 0;
+    __syncthreads();
+  }
   const ParticleState s = a.state[p];
   const PscBox b = disk_box(s, a.nx, a.ny, a.periodic);
   if (threadIdx.x == 0) store_box(a, p, b);
@@ -442,15 +447,18 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
     inner = s.radius;
   }
   /* The cells wholly outside or inside take no area; those on the rim are
-   * queued in shared memory, then computed by the first threads of the block,
-   * so that the rim's costly areas run on full warps (a cell's fraction and
-   * its slot do not depend on the order; psc_finalize sorts a cell's slots). */
+   * queued in shared memory, then computed by the first threads of the block
+   * once the box is done or the queue could not take another round, so that
+   * the rim's costly areas run on full warps (a cell's fraction and its slot
+   * do not depend on the order; the finalize sorts a cell's slots). */
   __shared__ int rim[REDUCE_THREADS];
   __shared__ unsigned n_rim;
+  if (threadIdx.x == 0) n_rim = 0;
+  __syncthreads();
   const int cells = box_cells(b);
+  /* the cells queued at most since the queue was last emptied */
+  unsigned queued = 0;
   for (int base = 0; base < cells; base += blockDim.x) {
-    if (threadIdx.x == 0) n_rim = 0;
-    __syncthreads();
     const int k = base + int(threadIdx.x);
     if (k < cells) {
       const double e = cell_trivial(inner, s.x, s.y, s.radius, double(b.x0 + k % b.w), double(b.y0 + k / b.w));
@@ -460,6 +468,8 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
         add_raw_slot<T>(a, r, box_cell(b, a, k), p, e);
     }
     __syncthreads();
+    queued += blockDim.x;
+    if (base + int(blockDim.x) < cells && queued + blockDim.x <= REDUCE_THREADS) continue;
     for (unsigned j = threadIdx.x; j < n_rim; j += blockDim.x) {
       const int kr = rim[j];
       /* cell_trivial found it on the rim: its area */
@@ -468,14 +478,49 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
       if (e >= PSC_MIN_FRACTION) add_raw_slot<T>(a, r, box_cell(b, a, kr), p, e);
     }
     __syncthreads();
+    if (threadIdx.x == 0) n_rim = 0;
+    __syncthreads();
+    queued = 0;
   }
 }
 
-/* The final slots of cell c (raw_count rc > 0) if particle p is its lowest-id
- * candidate: the candidates sorted by id, inserted with
- * cpu::psc::map_solid_fraction's rule. Whether p wrote them. */
+/* The final slots of cell c (raw_count rc > 0): the candidates sorted by id,
+ * inserted with cpu::psc::map_solid_fraction's rule; their count (at least 1),
+ * which the caller stores. With p >= 0 only if particle p is the cell's
+ * lowest-id candidate (psc_finalize: a block per particle), -1 otherwise. */
 template <typename T>
-__device__ bool finalize_cell(const PscArgs &a, const PscReal<T> &r, size_t c, unsigned rc, int p, unsigned no) {
+__device__ int finalize_slots(const PscArgs &a, const PscReal<T> &r, size_t c, unsigned rc, unsigned no, int p) {
+  if (rc <= PSC_SLOTS) {
+    /* all of them fit (most cells have one): sorted by id in registers, the
+     * empty slots (id 0xffffffff) last, as the general rule below leaves them */
+    unsigned qp[PSC_SLOTS];
+    T qe[PSC_SLOTS];
+#pragma unroll
+    for (int s = 0; s < PSC_SLOTS; s++) {
+      const bool has = unsigned(s) < rc;
+      qp[s] = has ? a.raw_pid[PSC_SLOTS * c + s] : 0xffffffffu;
+      qe[s] = has ? r.raw_eps[PSC_SLOTS * c + s] : T(0);
+    }
+#pragma unroll
+    for (int i = 0; i + 1 < PSC_SLOTS; i++)
+#pragma unroll
+      for (int j = 0; j + 1 < PSC_SLOTS - i; j++)
+        if (qp[j] > qp[j + 1]) {
+          const unsigned tp = qp[j];
+          qp[j] = qp[j + 1];
+          qp[j + 1] = tp;
+          const T te = qe[j];
+          qe[j] = qe[j + 1];
+          qe[j + 1] = te;
+        }
+    if (p >= 0 && qp[0] != unsigned(p)) return -1;
+#pragma unroll
+    for (int s = 0; s < PSC_SLOTS; s++) {
+      a.pid[PSC_SLOTS * c + s] = qp[s];
+      r.eps[PSC_SLOTS * c + s] = qe[s];
+    }
+    return int(rc);
+  }
   unsigned cp[PSC_CAND];
   T ce[PSC_CAND];
   int nc = 0;
@@ -495,7 +540,7 @@ __device__ bool finalize_cell(const PscArgs &a, const PscReal<T> &r, size_t c, u
   }
   unsigned lowest = 0xffffffffu;
   for (int i = 0; i < nc; i++) lowest = min(lowest, cp[i]);
-  if (lowest != unsigned(p)) return false;
+  if (p >= 0 && lowest != unsigned(p)) return -1;
   /* sort by id */
   for (int i = 1; i < nc; i++) {
     const unsigned vp = cp[i];
@@ -535,16 +580,15 @@ __device__ bool finalize_cell(const PscArgs &a, const PscReal<T> &r, size_t c, u
       }
     }
   }
-  a.count[c] = (unsigned char)ns;
   for (int s = 0; s < PSC_SLOTS; s++) {
     a.pid[PSC_SLOTS * c + s] = s < ns ? sp[s] : 0xffffffffu;
     r.eps[PSC_SLOTS * c + s] = s < ns ? se[s] : T(0);
   }
-  return true;
+  return ns;
 }
 
 /* Final slots of each covered cell, written by the block of the cell's lowest-id
- * candidate (finalize_cell); with list_covered = 1 (spheres) the block also appends
+ * candidate (finalize_slots); with list_covered = 1 (spheres) the block also appends
  * the cell to psc_collide3's list: in rounds of blockDim.x cells, a block's
  * covered cells get their places by one integer atomicAdd (the order of the
  * list decides nothing). */
@@ -567,8 +611,13 @@ __device__ void psc_finalize_impl(const PscArgs &a) {
     if (k < cells) {
       const size_t c = box_cell(b, a, k);
       const unsigned rc = a.raw_count[c];
-      if (rc > 0 && finalize_cell<T>(a, r, c, rc, p, no) && a.list_covered == 1)
-        cov[atomicAdd(&ncov, 1u)] = unsigned(c);
+      if (rc > 0) {
+        const int ns = finalize_slots<T>(a, r, c, rc, no, p);
+        if (ns > 0) {
+          a.count[c] = (unsigned char)ns;
+          if (a.list_covered == 1) cov[atomicAdd(&ncov, 1u)] = unsigned(c);
+        }
+      }
     }
     __syncthreads();
     if (a.list_covered != 1) continue;
@@ -690,6 +739,22 @@ __device__ void psc_collide_impl(const LbmParams &prm, const T *__restrict__ f, 
   }
 }
 
+/* psc_collide over the covered cells in lattice order (psc_finalize_cells,
+ * PscArgs::list_covered = 2): a thread per listed cell, grid-stride. */
+template <typename T>
+__device__ void psc_collide_cells_impl(const LbmParams &prm, const T *__restrict__ f, T *__restrict__ g,
+                                       const PscArgs &a) {
+  const Lp<T> p(prm);
+  const unsigned ncov = a.ovf_n[2];
+  for (unsigned i = blockIdx.x * blockDim.x + threadIdx.x; i < ncov; i += gridDim.x * blockDim.x) {
+    const uint64_t c = a.covered[i];
+    const int kc = a.count[c];
+    const int x = int(c % uint64_t(p.nx)), y = int(c / uint64_t(p.nx));
+    T fi[Q];
+    psc_cell<T, uint64_t>(p, prm, f, g, a, x, y, c, kc, fi);
+  }
+}
+
 /* The fluid step and the PSC pass in one kernel (stream_collide_psc, the
  * engine's `fused_psc` option): a thread per cell as stream_collide, which
  * collides an uncovered cell as stream_collide does and a covered one as
@@ -734,48 +799,69 @@ __device__ void stream_collide_psc_impl(const LbmParams &prm, const T *__restric
 
 /* ---- the covered cells in lattice order ---- */
 
-/* Threads of psc_list_covered and cells each thread reads (one 16-byte load). */
+/* Threads of psc_finalize_cells and the rounds of a block's chunk. */
 #define LIST_THREADS 256
-#define LIST_PER_THREAD 16
+#define LIST_ROUNDS 4
 
-/* The cells of the last mapping with count > 0, in `covered` (ovf_n[2] of
- * them, zeroed by the mapping), for a thread per covered cell (psc_collide3;
- * for disks psc_collide_cells): each block takes chunks of blockDim.x *
- * LIST_PER_THREAD cells, lists a chunk's covered cells in lattice order at a
- * place claimed with one integer atomicAdd (the order of the chunks decides
- * nothing: every covered cell is listed once). */
-extern "C" __global__ void __launch_bounds__(LIST_THREADS) psc_list_covered(const PscArgs a) {
-  __shared__ unsigned sh[LIST_THREADS];
-  __shared__ unsigned base;
+/* The final slots of every cell, in lattice order (PscArgs::list_covered = 2,
+ * after map_solid_fraction or map_solid_fraction3; psc_finalize's work, and no
+ * box is cleared): a block takes chunks of LIST_ROUNDS rounds of blockDim.x
+ * consecutive cells, a thread a cell a round. It finalizes a cell with
+ * candidates (finalize_slots, psc_finalize's rule), clears its raw count for
+ * the next mapping and stores every cell's count (0 for none: the last
+ * mapping's are overwritten); the chunk's covered cells go to `covered` in
+ * lattice order (ovf_n[2] of them, zeroed by the mapping), at a place claimed
+ * with one integer atomicAdd, each cell's rank in the chunk from the warps'
+ * ballots (the order of the chunks decides nothing: every covered cell is
+ * listed once), for a thread per covered cell (psc_collide_cells,
+ * psc_collide3). */
+template <typename T>
+__device__ void psc_finalize_cells_impl(const PscArgs &a) {
+  __shared__ unsigned before[LIST_ROUNDS][LIST_THREADS / 32], base;
+  const PscReal<T> r(a);
   const uint64_t n = uint64_t(a.nx) * uint64_t(a.ny) * uint64_t(a.nz > 1 ? a.nz : 1);
-  const uint64_t chunk = uint64_t(blockDim.x) * LIST_PER_THREAD;
+  const unsigned no = min(a.ovf_n[0], a.ovf_cap);
+  /* the entry count of this mapping, for the host's overflow check (ovf_n[0] is
+   * zeroed by the reduction or psc_clear before the next mapping) */
+  if (blockIdx.x == 0 && threadIdx.x == 0) a.ovf_n[1] = a.ovf_n[0];
+  const unsigned lane = threadIdx.x % 32, warp = threadIdx.x / 32, warps = (blockDim.x + 31) / 32;
+  const uint64_t chunk = uint64_t(blockDim.x) * LIST_ROUNDS;
   for (uint64_t c0 = uint64_t(blockIdx.x) * chunk; c0 < n; c0 += uint64_t(gridDim.x) * chunk) {
-    const uint64_t s = c0 + uint64_t(threadIdx.x) * LIST_PER_THREAD;
-    unsigned char v[LIST_PER_THREAD];
-#ifdef __CUDA_ARCH__
-    if (s + LIST_PER_THREAD <= n) {
-      const uint4 w = *reinterpret_cast<const uint4 *>(a.count + s); /* cudaMalloc'd: 16-byte aligned */
-      const unsigned ws[4] = {w.x, w.y, w.z, w.w};
-      for (int k = 0; k < LIST_PER_THREAD; k++) v[k] = (unsigned char)(ws[k / 4] >> (8 * (k % 4)));
-    } else
-#endif
-      for (int k = 0; k < LIST_PER_THREAD; k++) v[k] = s + k < n ? a.count[s + k] : 0;
-    unsigned m = 0;
-    for (int k = 0; k < LIST_PER_THREAD; k++) m += v[k] != 0;
-    /* inclusive scan of m over the block (Hillis-Steele) */
-    sh[threadIdx.x] = m;
-    __syncthreads();
-    for (unsigned d = 1; d < blockDim.x; d <<= 1) {
-      const unsigned add = threadIdx.x >= d ? sh[threadIdx.x - d] : 0u;
-      __syncthreads();
-      sh[threadIdx.x] += add;
-      __syncthreads();
+    unsigned rc[LIST_ROUNDS], vote[LIST_ROUNDS];
+#pragma unroll
+    for (int q = 0; q < LIST_ROUNDS; q++) {
+      const uint64_t c = c0 + uint64_t(q) * blockDim.x + threadIdx.x;
+      rc[q] = c < n ? a.raw_count[c] : 0u;
     }
-    if (threadIdx.x == blockDim.x - 1) base = atomicAdd(&a.ovf_n[2], sh[threadIdx.x]);
+    for (int q = 0; q < LIST_ROUNDS; q++) {
+      const uint64_t c = c0 + uint64_t(q) * blockDim.x + threadIdx.x;
+      if (rc[q] != 0) {
+        a.raw_count[c] = 0;
+        a.count[c] = (unsigned char)finalize_slots<T>(a, r, c, rc[q], no, -1);
+      } else if (c < n) {
+        a.count[c] = 0;
+      }
+      vote[q] = __ballot_sync(0xffffffffu, rc[q] != 0);
+      if (lane == 0) before[q][warp] = __popc(vote[q]);
+    }
     __syncthreads();
-    unsigned w = base + sh[threadIdx.x] - m;
-    for (int k = 0; k < LIST_PER_THREAD; k++)
-      if (v[k]) a.covered[w++] = unsigned(s + k);
+    /* the chunk's covered cells before each (round, warp), in lattice order */
+    if (threadIdx.x == 0) {
+      unsigned sum = 0;
+      for (int q = 0; q < LIST_ROUNDS; q++)
+        for (unsigned w = 0; w < warps; w++) {
+          const unsigned m = before[q][w];
+          before[q][w] = sum;
+          sum += m;
+        }
+      base = atomicAdd(&a.ovf_n[2], sum);
+    }
+    __syncthreads();
+    const unsigned below = (1u << lane) - 1u;
+    for (int q = 0; q < LIST_ROUNDS; q++)
+      if (rc[q] != 0)
+        a.covered[base + before[q][warp] + __popc(vote[q] & below)] =
+            unsigned(c0 + uint64_t(q) * blockDim.x + threadIdx.x);
     __syncthreads();
   }
 }
@@ -793,13 +879,14 @@ __device__ void reduce_particle_forces_impl(const PscArgs &a) {
   if (q >= a.np) return;
   const PscBox b = load_box(a, q);
   const int cells = box_cells(b);
-  /* the raw slots were consumed by psc_finalize: clear them for the next mapping */
+  /* the raw slots were consumed by psc_finalize: clear them for the next mapping
+   * (psc_finalize_cells cleared them itself) */
   if (q == 0 && threadIdx.x == 0) a.ovf_n[0] = 0; /* psc_finalize published it in ovf_n[1] */
   double v[K];
   for (int d = 0; d < K; d++) v[d] = 0.0;
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const size_t c = box_cell(b, a, k);
-    a.raw_count[c] = 0;
+    if (a.list_covered != 2) a.raw_count[c] = 0;
     const int kc = a.count[c];
     for (int s = 0; s < kc; s++) {
       if (a.pid[PSC_SLOTS * c + s] == unsigned(q)) {
@@ -808,18 +895,26 @@ __device__ void reduce_particle_forces_impl(const PscArgs &a) {
       }
     }
   }
+  /* the tree: v of thread t += that of t + w, w = blockDim.x / 2, ..., 1; in
+   * shared memory down to the last warp, then by shuffles (the same pairs) */
   for (int d = 0; d < K; d++) sh[d][threadIdx.x] = v[d];
   __syncthreads();
-  for (unsigned w = blockDim.x / 2; w > 0; w >>= 1) {
+  unsigned w = blockDim.x / 2;
+  for (; w >= 32; w >>= 1) {
     if (threadIdx.x < w)
       for (int d = 0; d < K; d++) sh[d][threadIdx.x] += sh[d][threadIdx.x + w];
     __syncthreads();
   }
+  if (threadIdx.x >= 2 * w && threadIdx.x > 0) return;
+  const unsigned lanes = 2 * w >= 32 ? 0xffffffffu : (1u << (2 * w)) - 1u;
+  for (int d = 0; d < K; d++) v[d] = sh[d][threadIdx.x];
+  for (; w > 0; w >>= 1)
+    for (int d = 0; d < K; d++) v[d] += __shfl_down_sync(lanes, v[d], w);
   if (threadIdx.x == 0) {
     /* 2D: force (2 np), torque (np); 3D: force (3 np), torque (3 np) */
     const int nf = K == 3 ? 2 : 3, nt = K - nf;
-    for (int d = 0; d < nf; d++) a.force[nf * q + d] = sh[d][0];
-    for (int d = 0; d < nt; d++) a.torque[nt * q + d] = sh[nf + d][0];
+    for (int d = 0; d < nf; d++) a.force[nf * q + d] = v[d];
+    for (int d = 0; d < nt; d++) a.torque[nt * q + d] = v[nf + d];
   }
 }
 
@@ -831,8 +926,14 @@ __device__ void reduce_particle_forces_impl(const PscArgs &a) {
     map_solid_fraction_impl<T>(a);                                                                                  \
   }                                                                                                                 \
   extern "C" __global__ void psc_finalize_##SUF(const PscArgs a) { psc_finalize_impl<T>(a); }                       \
+  extern "C" __global__ void __launch_bounds__(LIST_THREADS) psc_finalize_cells_##SUF(const PscArgs a) {            \
+    psc_finalize_cells_impl<T>(a);                                                                                  \
+  }                                                                                                                 \
   extern "C" __global__ void psc_collide_##SUF(const LbmParams p, const T *f, T *g, const PscArgs a) {              \
     psc_collide_impl<T>(p, f, g, a);                                                                                \
+  }                                                                                                                 \
+  extern "C" __global__ void psc_collide_cells_##SUF(const LbmParams p, const T *f, T *g, const PscArgs a) {        \
+    psc_collide_cells_impl<T>(p, f, g, a);                                                                          \
   }                                                                                                                 \
   extern "C" __global__ void __launch_bounds__(256, 3)                                                              \
       stream_collide_psc_##SUF(const LbmParams p, const T *f, T *g, T *rho_out, T *u_out, const PscArgs a) {        \

@@ -133,13 +133,16 @@ __device__ void map_solid_fraction3_impl(const PscArgs &a) {
   const PscReal<T> r(a);
   const int p = blockIdx.x;
   if (p >= a.np) return;
-  /* psc_finalize, next, lists the covered cells (psc_collide3 of the last
-   * mapping is done: the engine waits for it) */
+  /* psc_finalize(_cells), next, lists the covered cells (psc_collide3 of the
+   * last mapping is done: the engine waits for it) */
   if (p == 0 && threadIdx.x == 0) a.ovf_n[2] = 0;
-  /* the final counts of the previous box (only psc_finalize, next, writes them) */
-  const PscBox ob = load_box(a, p);
-  for (int k = threadIdx.x; k < box_cells(ob); k += blockDim.x) a.count[box_cell(ob, a, k)] = 0;
-  __syncthreads();
+  /* the final counts of the previous box (psc_finalize, next, writes only the
+   * covered cells'; psc_finalize_cells writes every cell's) */
+  if (a.list_covered != 2) {
+    const PscBox ob = load_box(a, p);
+    for (int k = threadIdx.x; k < box_cells(ob); k += blockDim.x) a.count[box_cell(ob, a, k)] = 0;
+    __syncthreads();
+  }
   const SphereState s = a.sphere[p];
   const PscBox b = sphere_box(s, a);
   if (threadIdx.x == 0) store_box(a, p, b);

@@ -57,8 +57,9 @@ pub const KERNEL_DEM3_STEP: i32 = 21;
 pub const KERNEL_DEM3_STEP_GRID: i32 = 22;
 pub const KERNEL_DRAG_FORCE3: i32 = 23;
 pub const KERNEL_STREAM_COLLIDE3_PSC: i32 = 24;
-pub const KERNEL_PSC_LIST_COVERED: i32 = 25;
-pub const KERNEL_COUNT: i32 = 26;
+pub const KERNEL_PSC_FINALIZE_CELLS: i32 = 25;
+pub const KERNEL_PSC_COLLIDE_CELLS: i32 = 26;
+pub const KERNEL_COUNT: i32 = 27;
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct LbmParams {

@@ -51,7 +51,10 @@
 #define RUN_ABSORB(S) launch(g, b, absorb_##S, A(0, LbmParams), A(1, T *));
 #define RUN_MAP_SOLID_FRACTION(S) launch(g, one, map_solid_fraction_##S, A(0, PscArgs));
 #define RUN_PSC_FINALIZE(S) launch(g, one, psc_finalize_##S, A(0, PscArgs));
+#define RUN_PSC_FINALIZE_CELLS(S) launch(g, one, psc_finalize_cells_##S, A(0, PscArgs));
 #define RUN_PSC_COLLIDE(S) launch(g, one, psc_collide_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, PscArgs));
+#define RUN_PSC_COLLIDE_CELLS(S) \
+  launch(g, b, psc_collide_cells_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, PscArgs));
 #define RUN_STREAM_COLLIDE_PSC(S)                                                                             \
   launch(g, b, stream_collide_psc_##S, A(0, LbmParams), A(1, const T *), A(2, T *), A(3, T *), A(4, T *), \
          A(5, PscArgs));
@@ -99,7 +102,8 @@ extern "C" int host_launch(int id, int f64, const unsigned *grid, const unsigned
     case KERNEL_DEM3_STEP_GRID: launch(one, one, dem3_step_grid, A(0, Dem3Args)); break;
     case KERNEL_DRAG_FORCE3: TYPED(RUN_DRAG_FORCE3) break;
     case KERNEL_STREAM_COLLIDE3_PSC: TYPED(RUN_STREAM_COLLIDE3_PSC) break;
-    case KERNEL_PSC_LIST_COVERED: launch(g, one, psc_list_covered, A(0, PscArgs)); break;
+    case KERNEL_PSC_FINALIZE_CELLS: TYPED(RUN_PSC_FINALIZE_CELLS) break;
+    case KERNEL_PSC_COLLIDE_CELLS: TYPED(RUN_PSC_COLLIDE_CELLS) break;
     default: return -1;
   }
   return 0;

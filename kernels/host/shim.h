@@ -62,6 +62,13 @@ template <typename T>
 inline T __shfl_xor_sync(unsigned, T v, int) {
   return v;
 }
+template <typename T>
+inline T __shfl_down_sync(unsigned, T v, unsigned) {
+  return v;
+}
+/* a warp of one: the predicate's bit 0 */
+inline unsigned __ballot_sync(unsigned, int pred) { return pred ? 1u : 0u; }
+inline int __popc(unsigned v) { return __builtin_popcount(v); }
 inline void __threadfence() {}
 inline long long __double_as_longlong(double d) {
   long long r;

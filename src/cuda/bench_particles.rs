@@ -168,6 +168,23 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
             method,
         ));
     }
+    // the mapping finalized box by box and psc_collide a block per disk over its
+    // box, or finalized over the lattice and psc_collide over its list of
+    // covered cells (the engine's choice from PSC_CELLS_FROM of the lattice)
+    for (cells, how) in [
+        (false, "finalized box by box"),
+        (true, "finalized over the lattice"),
+    ] {
+        let o = CudaOptions {
+            psc_cells: Some(cells),
+            ..def
+        };
+        cases.push((format!("paper four-way ({how})"), 64, o, ""));
+        for phi in [0.01, 0.05, 0.10, 0.20] {
+            let label = format!("dense four-way {:.0} % ({how})", 100.0 * phi);
+            cases.push((label, count_for(phi, nx, ny, d), o, ""));
+        }
+    }
     // the PSC pass fused into the fluid kernel below the engine's 7.5 %, and
     // the two kernels above it
     let fused = CudaOptions {
@@ -299,17 +316,22 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
             acc[2] += super::bench::time_ms(&part_stream, || sp.reduce_kernel(&e.l))?;
         }
         // psc_collide3 over the list box by box, as psc_finalize finds the cells
+        // (and the mapping finalized box by box, psc_finalize)
         sp.set_lattice_order(false);
-        sp.map_uploaded(&e.l)?;
-        let mut boxed = 0.0;
+        let (mut boxed, mut boxed_map) = (0.0, 0.0);
         for _ in 0..reps {
+            e.synchronize()?;
+            boxed_map += super::bench::time_ms(&part_stream, || sp.map_uploaded(&e.l))?;
             e.synchronize()?;
             let (f, g) = (e.l.addr(&e.f), e.l.addr(&e.f_next));
             boxed += super::bench::time_ms(&fluid_stream, || sp.collide(&e.l, &p, f, g, f))?;
+            e.synchronize()?;
+            sp.reduce_kernel(&e.l)?;
         }
         sp.set_lattice_order(true);
         sp.map_uploaded(&e.l)?;
         let boxed_us = boxed * 1e3 / reps as f64;
+        let boxed_map_us = boxed_map * 1e3 / reps as f64;
         let us = acc.map(|t| t * 1e3 / reps as f64);
         let psc: f64 = us.iter().sum();
         // the fused pass: the fluid step and the PSC of the covered cells in one kernel
@@ -385,8 +407,8 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
             (fused + us[0] + us[2] + dem_us[1]) / fluid
         );
         println!(
-            "spheres3 f32 duct {n}^3, {count} spheres: psc_collide3 over the covered cells in lattice order {:.1} us, box by box {boxed_us:.1} us",
-            us[1]
+            "spheres3 f32 duct {n}^3, {count} spheres: psc_collide3 over the covered cells in lattice order {:.1} us, box by box {boxed_us:.1} us; the mapping finalized over the lattice {:.1} us, box by box {boxed_map_us:.1} us",
+            us[1], us[0]
         );
     }
     Ok(())

@@ -90,6 +90,13 @@ pub struct CudaOptions {
     /// disks covering at least 7.5 % of the lattice, two kernels otherwise and
     /// for spheres (docs/PERFORMANCE.md).
     pub fused_psc: Option<bool>,
+    /// The disks' mapping finalized over the lattice with the covered cells
+    /// listed in lattice order (`psc_finalize_cells`), and `psc_collide` a
+    /// thread per listed cell (`psc_collide_cells`): `Some(true)`,
+    /// PSC_LBM_CUDA_PSC_CELLS=1; or `psc_finalize` and `psc_collide` a block
+    /// per disk over its box (`Some(false)`, =0); `None`: over the lattice for
+    /// disks covering 2.5 % of it (docs/PERFORMANCE.md).
+    pub psc_cells: Option<bool>,
     /// `map_solid_fraction` in blocks of one warp (`Some(true)`,
     /// PSC_LBM_CUDA_MAP_WARPS=1: twice the particles a multiprocessor holds at
     /// its register count) or of the box's power of two (`Some(false)`, =0);
@@ -114,6 +121,7 @@ impl Default for CudaOptions {
             polygon_mirror: false,
             fused_psc: None,
             map_warps: None,
+            psc_cells: None,
             block: DEFAULT_BLOCK,
             streaming: DEFAULT_STREAMING,
             sync_each: false,
@@ -140,6 +148,11 @@ impl CudaOptions {
                 Some("0") => Some(false),
                 Some("1") => Some(true),
                 _ => d.fused_psc,
+            },
+            psc_cells: match var("PSC_LBM_CUDA_PSC_CELLS").as_deref() {
+                Some("0") => Some(false),
+                Some("1") => Some(true),
+                _ => d.psc_cells,
             },
             map_warps: match var("PSC_LBM_CUDA_MAP_WARPS").as_deref() {
                 Some("0") => Some(false),
@@ -596,7 +609,7 @@ mod tests {
                 assert_eq!(image_for(90, true).unwrap(), Image::Ptx61);
                 assert!(ptx.contains(".target sm_61"));
                 let names = crate::cuda::launch::kernel_symbols();
-                assert_eq!(names.len(), 46, "{names:?}");
+                assert_eq!(names.len(), 49, "{names:?}");
                 for name in names {
                     assert!(
                         ptx.contains(&format!(".entry {name}(")),
@@ -628,13 +641,14 @@ mod tests {
                 polygon_mirror: false,
                 fused_psc: None,
                 map_warps: None,
+                psc_cells: None,
                 block: 128,
                 streaming: false,
                 sync_each: false,
             }
         );
         type Set = fn(&mut CudaOptions);
-        let cases: [(&str, &str, Set); 17] = [
+        let cases: [(&str, &str, Set); 19] = [
             ("PSC_LBM_HOST_DEM", "1", |o| o.host_dem = true),
             ("PSC_LBM_HOST_DEM", "0", |_| {}),
             ("PSC_LBM_CUDA_ONE_STREAM", "1", |o| o.one_stream = true),
@@ -645,6 +659,8 @@ mod tests {
             ("PSC_LBM_POLYGON_MIRROR", "1", |o| o.polygon_mirror = true),
             ("PSC_LBM_CUDA_FUSED_PSC", "1", |o| o.fused_psc = Some(true)),
             ("PSC_LBM_CUDA_FUSED_PSC", "0", |o| o.fused_psc = Some(false)),
+            ("PSC_LBM_CUDA_PSC_CELLS", "1", |o| o.psc_cells = Some(true)),
+            ("PSC_LBM_CUDA_PSC_CELLS", "0", |o| o.psc_cells = Some(false)),
             ("PSC_LBM_CUDA_MAP_WARPS", "1", |o| o.map_warps = Some(true)),
             ("PSC_LBM_CUDA_MAP_WARPS", "0", |o| o.map_warps = Some(false)),
             ("PSC_LBM_CUDA_BLOCK", "64", |o| o.block = 64),

@@ -60,7 +60,8 @@ pub const KERNEL_NAMES: [(&str, bool); KERNEL_COUNT as usize] = [
     ("dem3_step_grid", false),
     ("drag_force3", true),
     ("stream_collide3_psc", true),
-    ("psc_list_covered", false),
+    ("psc_finalize_cells", true),
+    ("psc_collide_cells", true),
 ];
 
 /// Every kernel symbol of the fatbin (and of the compute_61 PTX).
@@ -700,7 +701,8 @@ mod tests {
             (KERNEL_DEM3_STEP_GRID, "dem3_step_grid"),
             (KERNEL_DRAG_FORCE3, "drag_force3_f32"),
             (KERNEL_STREAM_COLLIDE3_PSC, "stream_collide3_psc_f32"),
-            (KERNEL_PSC_LIST_COVERED, "psc_list_covered"),
+            (KERNEL_PSC_FINALIZE_CELLS, "psc_finalize_cells_f32"),
+            (KERNEL_PSC_COLLIDE_CELLS, "psc_collide_cells_f32"),
         ];
         assert_eq!(by_number.len(), KERNEL_COUNT as usize);
         for (id, name) in by_number {

@@ -18,8 +18,8 @@ use crate::engine::ParticleInit;
 use crate::params::{
     LbmParams, ParticleState, PscArgs, SphereState, BOUNDARY_X_PERIODIC, FRACTION_EXACT,
     FRACTION_POLYGON, FRACTION_POLYGON_SECTORS, FRACTION_SUPERSAMPLE, KERNEL_MAP_SOLID_FRACTION,
-    KERNEL_PSC_CLEAR, KERNEL_PSC_COLLIDE, KERNEL_PSC_FINALIZE, KERNEL_REDUCE_PARTICLE_FORCES,
-    KERNEL_STREAM_COLLIDE_PSC, PSC_SLOTS,
+    KERNEL_PSC_CLEAR, KERNEL_PSC_COLLIDE, KERNEL_PSC_COLLIDE_CELLS, KERNEL_PSC_FINALIZE,
+    KERNEL_PSC_FINALIZE_CELLS, KERNEL_REDUCE_PARTICLE_FORCES, KERNEL_STREAM_COLLIDE_PSC, PSC_SLOTS,
 };
 use crate::particles::dem::{Dem, Domain, Particles};
 use crate::particles::geometry::SolidFractionMethod;
@@ -39,6 +39,10 @@ const PART_THREADS: u32 = 256;
 /// fused step is 9-16 % faster on the H100 and 3-13 % on the H200, at 5 %
 /// equal on the H100 and 6 % slower on the H200.
 const FUSED_PSC_FROM: f64 = 0.075;
+/// From this fraction of the lattice covered by disks the engine finalizes the
+/// mapping over the lattice and runs `psc_collide` over the covered cells in
+/// lattice order (CudaOptions::psc_cells); below it box by box.
+const PSC_CELLS_FROM: f64 = 0.025;
 
 /// The disks' area pi r^2, summed.
 fn solid_area(p: &Particles) -> f64 {
@@ -68,6 +72,17 @@ fn box_side(r: f64) -> usize {
 
 /// A thread per covered cell (psc_collide3: grid-stride over the mapping's
 /// list of at most `cells`).
+/// `psc_finalize_cells` over a lattice of `cells`: blocks of 256 threads, a
+/// chunk of 4 rounds of 256 cells each (kernels/psc.cu LIST_THREADS,
+/// LIST_ROUNDS), grid-stride beyond 8192 blocks.
+pub(super) fn per_lattice_chunk(cells: usize) -> LaunchConfig {
+    LaunchConfig {
+        grid_dim: (cells.div_ceil(256 * 4).clamp(1, 8192) as u32, 1, 1),
+        block_dim: (256, 1, 1),
+        shared_mem_bytes: 0,
+    }
+}
+
 pub(super) fn per_covered_cell(cells: usize) -> LaunchConfig {
     LaunchConfig {
         grid_dim: (cells.div_ceil(256).clamp(1, 4096) as u32, 1, 1),
@@ -181,7 +196,7 @@ impl<L: Launcher, T: Real> PscBuffers<L, T> {
             slot_force: s.zeros(k * SLOTS * n, "PSC forces")?,
             force: s.zeros(nf * np, "particle forces")?,
             torque: s.zeros(nt * np, "particle forces")?,
-            covered: s.zeros(if spheres { n } else { 1 }, m)?,
+            covered: s.zeros(n, m)?,
             poly: pb,
             poly_inner: (std::f64::consts::PI / f64::from(sides.max(3))).cos(),
             spheres,
@@ -276,12 +291,18 @@ pub(crate) struct GpuParticles<T: Real, L: Launcher> {
     pub(super) host_stale: bool,
     /// CudaOptions::fused_psc.
     fused: bool,
+    /// The mapping finalized over the lattice, the covered cells listed in
+    /// lattice order (`psc_finalize_cells`) and `psc_collide` over them
+    /// (`psc_collide_cells`; CudaOptions::psc_cells).
+    cells: bool,
+    /// Cells of the lattice.
+    n: usize,
 }
 
 impl<T: Real, L: Launcher> GpuParticles<T, L> {
     pub fn bytes_needed(n: usize, np: usize) -> usize {
         let t = std::mem::size_of::<T>();
-        n * (4 + 4 * SLOTS + t * SLOTS + 1 + 4 * SLOTS + t * SLOTS + 3 * t * SLOTS)
+        n * (4 + 4 * SLOTS + t * SLOTS + 1 + 4 * SLOTS + t * SLOTS + 3 * t * SLOTS + 4)
             + OVERFLOW_CAP * (8 + t)
             + np.max(1) * (48 + 32 + 24)
     }
@@ -318,7 +339,7 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
             .as_ref()
             .map(|g| (l.addr(&g.b.hforce), l.addr(&g.b.htorque)));
         let periodic = p.boundary_x == BOUNDARY_X_PERIODIC;
-        let args = b.args(
+        let mut args = b.args(
             l,
             &p,
             pi.particles.len(),
@@ -326,6 +347,12 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
             [periodic, false, false],
             sums,
         );
+        let cells = opts
+            .psc_cells
+            .unwrap_or(solid_area(&pi.particles) >= PSC_CELLS_FROM * (p.nx as f64 * p.ny as f64));
+        if cells {
+            args.list_covered = 2;
+        }
         Ok(Self {
             states,
             b,
@@ -351,6 +378,8 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
             gpu,
             host_stale: false,
             fused,
+            cells,
+            n,
         })
     }
 
@@ -416,7 +445,19 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
                 &mut [arg(&a)],
             )
         }?;
-        run(KERNEL_PSC_FINALIZE)?;
+        if cp.cells {
+            // SAFETY: as `run`
+            unsafe {
+                l.launch(
+                    Lane::Particles,
+                    Kernel::of::<T>(KERNEL_PSC_FINALIZE_CELLS),
+                    per_lattice_chunk(cp.n),
+                    &mut [arg(&a)],
+                )
+            }?;
+        } else {
+            run(KERNEL_PSC_FINALIZE)?;
+        }
         cp.mapped = true;
         Ok(())
     }
@@ -437,12 +478,21 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
         self.psc_unseen = true;
         let cp = self.parts.as_ref().expect("particles");
         let (f, g) = (self.l.addr(&self.f), self.l.addr(&self.f_next));
+        let (id, cfg) = if cp.cells {
+            let most = (cp.threads as usize * cp.particles.len()).min(cp.n);
+            (KERNEL_PSC_COLLIDE_CELLS, per_covered_cell(most))
+        } else {
+            (
+                KERNEL_PSC_COLLIDE,
+                per_particle(cp.particles.len(), cp.threads),
+            )
+        };
         // SAFETY: (LbmParams, f, g of 9 n, PscArgs)
         unsafe {
             self.l.launch(
                 Lane::Fluid,
-                Kernel::of::<T>(KERNEL_PSC_COLLIDE),
-                per_particle(cp.particles.len(), cp.threads),
+                Kernel::of::<T>(id),
+                cfg,
                 &mut [arg(&p), arg(&f), arg(&g), arg(&cp.args)],
             )
         }

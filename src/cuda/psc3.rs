@@ -7,19 +7,20 @@
 use super::dem3::GpuDem3;
 use super::engine::CudaEngine;
 use super::launch::{arg, Kernel, Lane, Launcher};
-use super::psc::{per_covered_cell, per_particle, PscBuffers, PscSlots, OVERFLOW_CAP, SLOTS};
+use super::psc::{
+    per_covered_cell, per_lattice_chunk, per_particle, PscBuffers, PscSlots, OVERFLOW_CAP, SLOTS,
+};
 use super::Real;
 use crate::cpu::psc3::axes;
 use crate::engine::SphereInit;
 use crate::params::{
     LbmParams, PscArgs, SphereState, FRACTION_PLANE, FRACTION_SUPERSAMPLE,
     KERNEL_MAP_SOLID_FRACTION3, KERNEL_PSC_CLEAR, KERNEL_PSC_COLLIDE3, KERNEL_PSC_FINALIZE,
-    KERNEL_PSC_LIST_COVERED, KERNEL_REDUCE_PARTICLE_FORCES3, KERNEL_STREAM_COLLIDE3_PSC,
+    KERNEL_PSC_FINALIZE_CELLS, KERNEL_REDUCE_PARTICLE_FORCES3, KERNEL_STREAM_COLLIDE3_PSC,
 };
 use crate::particles::dem3::Spheres;
 use crate::particles::sphere::SphereFractionMethod;
 use anyhow::{bail, Result};
-use cudarc::driver::LaunchConfig;
 
 /// Most threads per block of the per-sphere kernels (kernels/psc.cu REDUCE_THREADS).
 const PART_THREADS: u32 = 256;
@@ -73,7 +74,8 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         let n = dims.iter().product();
         let b = PscBuffers::new(l, n, np.max(1), true, kernel_method3(method))?;
         let mut args = b.args(l, p, np, kernel_method3(method), periodic, None);
-        // the covered cells in lattice order (psc_list_covered)
+        // finalized over the lattice, the covered cells in lattice order
+        // (psc_finalize_cells)
         args.list_covered = 2;
         Ok(Self {
             b,
@@ -89,8 +91,8 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         })
     }
 
-    /// `psc_collide3`'s list of covered cells in lattice order (`psc_list_covered`
-    /// after the mapping, the default) or box by box as `psc_finalize` finds them.
+    /// `psc_collide3`'s list of covered cells in lattice order (`psc_finalize_cells`,
+    /// the default) or box by box as `psc_finalize` finds them.
     pub fn set_lattice_order(&mut self, on: bool) {
         self.args.list_covered = if on { 2 } else { 1 };
     }
@@ -166,22 +168,15 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         }
         self.raw_clean = false;
         run(KERNEL_MAP_SOLID_FRACTION3)?;
-        run(KERNEL_PSC_FINALIZE)?;
         if a.list_covered != 2 {
-            return Ok(());
+            return run(KERNEL_PSC_FINALIZE);
         }
-        let n = self.cells;
-        let cfg = LaunchConfig {
-            grid_dim: (n.div_ceil(256 * 16).clamp(1, 4096) as u32, 1, 1),
-            block_dim: (256, 1, 1),
-            shared_mem_bytes: 0,
-        };
-        // SAFETY: (PscArgs), the addresses of self.b
+        // SAFETY: as `run`
         unsafe {
             l.launch(
                 Lane::Particles,
-                Kernel::of::<T>(KERNEL_PSC_LIST_COVERED),
-                cfg,
+                Kernel::of::<T>(KERNEL_PSC_FINALIZE_CELLS),
+                per_lattice_chunk(self.cells),
                 &mut [arg(&a)],
             )
         }

@@ -642,7 +642,8 @@ pub fn map_solid_fraction_matches_cpu() {
 /// mapping (map_solid_fraction, psc_finalize) against cpu::psc's, for every
 /// method, with a disk across the periodic seam and cells that three disks
 /// reach (the overflow rule), mapped twice (the second clears the first), the
-/// second time after the disks moved.
+/// second time after the disks moved; finalized box by box (psc_finalize) and
+/// over the lattice (psc_finalize_cells).
 pub fn mapping_slots_match_cpu() {
     let _g = gpu();
     let (nx, ny) = (90, 40);
@@ -661,12 +662,13 @@ pub fn mapping_slots_match_cpu() {
         placed.push((x, [0.37, -0.21], 0.0, 3.0));
     }
     for method in methods() {
-        for mirror in [false, true] {
+        for (mirror, cells) in [(false, false), (true, false), (false, true)] {
             let mut pi = particle_init(p, method, Coupling::TwoWay, &placed);
             pi.dem.gravity = [0.0, 0.0];
             let opts = CudaOptions {
                 polygon_mirror: mirror,
                 host_dem: true,
+                psc_cells: Some(cells),
                 ..CudaOptions::from_env()
             };
             let f = random_f(n, 3);
@@ -711,7 +713,7 @@ pub fn mapping_slots_match_cpu() {
                     "the test set must reach the overflow rule"
                 );
                 eprintln!(
-                    "{method:?} mirror {mirror} pass {pass}: slots equal, eps to {worst:.1e}; {} overflow entries, CPU {}",
+                    "{method:?} mirror {mirror} cells {cells} pass {pass}: slots equal, eps to {worst:.1e}; {} overflow entries, CPU {}",
                     slots.overflow_entries, cpu_map.overflows
                 );
             }
@@ -982,23 +984,29 @@ pub fn coupled_runs_follow_the_cpu() {
             }
         };
         let mut cpu = CpuEngine::new(init(p, f.clone(), Some(pi.clone()))).unwrap();
+        // (these few disks take the box-by-box mapping and psc_collide by
+        // default; the lattice's with the fused pass and the one-warp blocks)
         let fused = CudaOptions {
             fused_psc: Some(true),
+            psc_cells: Some(true),
             ..gpu_dem()
         };
+        // the mapping in one-warp blocks, finalized over the lattice,
+        // psc_collide over the covered cells
         let warp = CudaOptions {
             map_warps: Some(true),
+            psc_cells: Some(true),
             ..gpu_dem()
         };
         let mut engines = [
             ("f64 gpu-dem", mk("f64", gpu_dem()), 1e-8),
             ("f64 host-dem", mk("f64", host_dem()), 1e-8),
-            ("f64 gpu-dem fused-psc", mk("f64", fused), 1e-8),
-            ("f64 gpu-dem map-warps", mk("f64", warp), 1e-8),
+            ("f64 gpu-dem fused-psc psc-cells", mk("f64", fused), 1e-8),
+            ("f64 gpu-dem map-warps psc-cells", mk("f64", warp), 1e-8),
             ("f32 gpu-dem", mk("f32", gpu_dem()), 1e-3),
             ("f32 host-dem", mk("f32", host_dem()), 1e-3),
-            ("f32 gpu-dem fused-psc", mk("f32", fused), 1e-3),
-            ("f32 gpu-dem map-warps", mk("f32", warp), 1e-3),
+            ("f32 gpu-dem fused-psc psc-cells", mk("f32", fused), 1e-3),
+            ("f32 gpu-dem map-warps psc-cells", mk("f32", warp), 1e-3),
         ];
         let steps = 300;
         for s in 0..steps {
