@@ -617,9 +617,10 @@ pub struct ParticlesSpec {
     #[serde(default = "default_velocity_fraction")]
     pub velocity_fraction: f64,
     /// Initial velocity (m/s) of every drawn particle, instead of
-    /// `velocity_fraction` of the local fluid's.
+    /// `velocity_fraction` of the local fluid's: [vx, vy], for spheres (with
+    /// `physical.depth`) [vx, vy, vz].
     #[serde(default)]
-    pub initial_velocity: Option<[f64; 2]>,
+    pub initial_velocity: Option<Vec<f64>>,
     /// Initial spin of the drawn particles: "none" (default), "flow" (half the
     /// local vorticity of the fluid, the torque-free rate of a small disk in a
     /// shear), or a number (rad/s, counter-clockwise).
@@ -956,13 +957,6 @@ impl Case {
                 "particles.recycle",
                 "false".into(),
                 "moving spheres with an inlet and outlet that are not recycled; keep particles.recycle = true, hold every sphere (placed, motion = \"fixed\") or use numerical.boundary_x = \"periodic\"",
-            );
-        }
-        if let Some(v) = sp.initial_velocity {
-            return not_yet(
-                "particles.initial_velocity",
-                format!("{v:?}"),
-                "an initial velocity of the drawn ones (they start at particles.velocity_fraction of the fluid's)",
             );
         }
         if sp.spin != Spin::Named(SpinFrom::None) {
@@ -1562,9 +1556,19 @@ impl ParticlesSpec {
         if let Some(g) = self.gap {
             in_range("particles.gap", g, 0.0, true, 1.0)?;
         }
-        if let Some(v) = self.initial_velocity {
-            finite("particles.initial_velocity[0]", v[0])?;
-            finite("particles.initial_velocity[1]", v[1])?;
+        if let Some(v) = &self.initial_velocity {
+            if v.len() != dims {
+                return Err(invalid(
+                    "particles.initial_velocity",
+                    format!("{v:?}"),
+                    format!(
+                        "must have {dims} components (m/s): [vx, vy] on the 2D lattice, [vx, vy, vz] with physical.depth"
+                    ),
+                ));
+            }
+            for (c, &x) in v.iter().enumerate() {
+                finite(&format!("particles.initial_velocity[{c}]"), x)?;
+            }
         }
         if let Spin::Rate(w) = self.spin {
             finite("particles.spin", w)?;

@@ -760,7 +760,7 @@ pub fn particles(
         }
     }
     // the drawn particles' velocity and spin where given
-    if let Some(v) = spec.initial_velocity {
+    if let Some(v) = &spec.initial_velocity {
         for k in 0..count {
             p.v[k] = [u.velocity_lb(v[0]), u.velocity_lb(v[1])];
         }
@@ -1032,10 +1032,24 @@ pub fn spheres(
             }
         }
     }
-    // the drawn spheres and the placed ones given no velocity move with the fluid
+    // the drawn spheres at particles.initial_velocity where given; they and the
+    // placed ones given no velocity move with the fluid otherwise
+    if let Some(v) = &spec.initial_velocity {
+        for k in 0..count {
+            s.v[k] = [
+                u.velocity_lb(v[0]),
+                u.velocity_lb(v[1]),
+                u.velocity_lb(v[2]),
+            ];
+        }
+    }
     if let Some(vel) = vel {
         for k in 0..s.len() {
-            let given = k >= count && !spec.placed[k - count].v.is_empty();
+            let given = if k < count {
+                spec.initial_velocity.is_some()
+            } else {
+                !spec.placed[k - count].v.is_empty()
+            };
             if s.motion[k] == Motion3::Free && !given {
                 let uf = interpolate3(vel, [u.nx, u.ny, u.nz], s.x[k]);
                 s.v[k] = uf.map(|c| spec.velocity_fraction * c);

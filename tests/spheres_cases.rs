@@ -175,30 +175,58 @@ diameter = 1.5e-4
     assert!((s.omega[1][2] - 1000.0 * u.dt).abs() < 1e-15);
 }
 
+/// The drawn spheres start at `particles.initial_velocity` (m/s, three
+/// components on the 3D lattice), in lattice units to round-off, instead of
+/// the fluid's; two components are refused for spheres, three on the 2D
+/// lattice, naming the key and what is allowed.
+#[test]
+fn drawn_spheres_take_the_initial_velocity() {
+    let text = BOX.replace(
+        "density = 2000.0",
+        "density = 2000.0\ncount = 3\ninitial_velocity = [0.1, -0.02, 0.03]",
+    );
+    let (s, u) = spheres_of(&text);
+    assert_eq!(s.len(), 3);
+    for k in 0..3 {
+        for (got, want) in s.v[k].iter().zip([0.1, -0.02, 0.03]) {
+            assert!((got - u.velocity_lb(want)).abs() < 1e-15, "{:?}", s.v[k]);
+        }
+    }
+    let e = refused(&BOX.replace(
+        "density = 2000.0",
+        "density = 2000.0\ncount = 3\ninitial_velocity = [0.1, 0.0]",
+    ));
+    assert!(
+        e.contains("particles.initial_velocity") && e.contains("3 components"),
+        "{e}"
+    );
+    let flat = BOX
+        .replace("depth = 0.5e-3\n", "")
+        .replace("boundary_z = \"walls\"\n", "")
+        .replace(
+            "density = 2000.0",
+            "density = 2000.0\ncount = 3\ninitial_velocity = [0.1, 0.0, 0.0]",
+        );
+    let e = refused(&flat);
+    assert!(
+        e.contains("particles.initial_velocity") && e.contains("2 components"),
+        "{e}"
+    );
+}
+
 /// What spheres do not run yet, and a placed particle of the wrong
 /// dimension, are refused naming the key and what is allowed.
 #[test]
 fn sphere_cases_refuse_what_they_lack() {
     let placed = "\n[[particles.placed]]\nx = [0.5e-3, 0.5e-3, 0.25e-3]\n";
-    for (edit, key, says) in [
-        ("boundary_x = \"periodic\"", "particles.recycle", "recycle"),
-        (
-            "density = 2000.0",
-            "particles.initial_velocity",
-            "initial velocity",
-        ),
-    ] {
-        let replaced = match key {
-            "particles.recycle" => BOX
-                .replace(edit, "boundary_x = \"inlet-outlet\"")
-                .replace("density = 2000.0", "density = 2000.0\nrecycle = false"),
-            _ => BOX.replace(edit, "density = 2000.0\ninitial_velocity = [0.1, 0.0]"),
-        };
-        let text = format!("{replaced}{placed}");
-        let e = refused(&text);
-        eprintln!("{key}: {e}");
-        assert!(e.contains(key) && e.contains(says), "{key}: {e}");
-    }
+    let replaced = BOX
+        .replace("boundary_x = \"periodic\"", "boundary_x = \"inlet-outlet\"")
+        .replace("density = 2000.0", "density = 2000.0\nrecycle = false");
+    let e = refused(&format!("{replaced}{placed}"));
+    assert!(
+        e.contains("particles.recycle") && e.contains("not yet for spheres"),
+        "{e}"
+    );
     let e = refused(&format!(
         "{BOX}\n[[particles.placed]]\nx = [0.5e-3, 0.5e-3]\n"
     ));
