@@ -186,11 +186,11 @@ __device__ __forceinline__ void clip_range(double pv, double inv, double qv, dou
  * side, counts once, as a polygon edge). The convex polygon holds its centre, so a point in the
  * angular sector of edge k is inside it iff on the inner side of edge k: a cell
  * (relative to the centre) that does not hold the centre needs only the edges of
- * the sectors its corners span (one more on each side for round-off; an extra
- * edge changes nothing), a few instead of all of them. Equal to the CPU's
+ * the sectors its corners span (widened by a thousandth of a sector on each side
+ * for round-off; an extra edge changes nothing), a few instead of all of them. Equal to the CPU's
  * Sutherland-Hodgman clipping (clipped_polygon_area) up to round-off. The sector
- * indices come from single-precision angles: their error (~1e-7 rad) is far inside
- * the one-sector margin (2 pi / nv); the areas themselves are double. `edge` holds
+ * indices come from single-precision angles: their error (~1e-6 rad) is far inside
+ * the margin (1e-3 of 2 pi / nv); the areas themselves are double. `edge` holds
  * each edge's vector (ex, ey) and `inv` its reciprocals (1/ex, 1/ey). */
 __device__ double polygon_cell_area(const double2 *verts, const double2 *edge, const double2 *inv, int nv, double x0,
                                     double y0, double x1, double y1) {
@@ -209,8 +209,10 @@ __device__ double polygon_cell_area(const double2 *verts, const double2 *edge, c
       lo = fminf(lo, d);
       hi = fmaxf(hi, d);
     }
-    const int a = int(floorf((tc + lo) / dphi)) - 1;
-    const int b = int(floorf((tc + hi) / dphi)) + 1;
+    /* a thousandth of a sector either side: the float angles err by about
+     * 1e-6 rad (1e-5 of a sector at 128 sides), a sector is 2 pi / nv */
+    const int a = int(floorf((tc + lo) / dphi - 1e-3f));
+    const int b = int(floorf((tc + hi) / dphi + 1e-3f));
     if (b - a + 1 < nv) {
       k0 = a;
       k1 = b;
