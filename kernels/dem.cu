@@ -434,10 +434,6 @@ struct Body2 {
   double x, y, vx, vy, om;
 };
 
-__device__ __forceinline__ Body2 load_body(const DemState &s, long long i) {
-  return Body2{s.x[2 * i], s.x[2 * i + 1], s.v[2 * i], s.v[2 * i + 1], s.om[i]};
-}
-
 __device__ __forceinline__ void store_body(const DemState &s, long long i, const Body2 &b) {
   s.x[2 * i] = b.x;
   s.x[2 * i + 1] = b.y;
@@ -446,32 +442,69 @@ __device__ __forceinline__ void store_body(const DemState &s, long long i, const
   s.om[i] = b.om;
 }
 
+/* What a contact reads of one of its two particles: its state in the pass,
+ * its radius and, with the dashpot, its mass and whether it is free. A force
+ * pass loads these for all of a batch of pairs before it computes any, so the
+ * loads overlap instead of waiting on one another. */
+struct Side {
+  Body2 b;
+  double r, m;
+  bool free;
+};
+
+__device__ __forceinline__ Side load_side(const DemArgs &a, const DemState &s, long long i) {
+  Side o;
+  o.b = Body2{s.x[2 * i], s.x[2 * i + 1], s.v[2 * i], s.v[2 * i + 1], s.om[i]};
+  o.r = a.rad[i];
+  o.m = 0.0;
+  o.free = false;
+  if (a.cg > 0.0) {
+    o.m = mass(a, i);
+    o.free = a.motion[i] == MOTION_FREE;
+  }
+  return o;
+}
+
+/* A particle's words that do not change within the LBM step, for its kicks
+ * and walls (read once a pass, before any of the pass's stores). */
+struct Own {
+  double r, m, inertia, body, hfx, hfy, ht;
+  long long mo;
+};
+
+__device__ __forceinline__ Own load_own(const DemArgs &a, long long i) {
+  Own o;
+  o.r = a.rad[i];
+  o.m = mass(a, i);
+  o.inertia = 0.5 * o.m * o.r * o.r;
+  o.body = a.buoyancy ? (a.dens[i] - 1.0) * M_PI * o.r * o.r : o.m;
+  o.hfx = a.hforce[2 * i];
+  o.hfy = a.hforce[2 * i + 1];
+  o.ht = a.htorque[i];
+  o.mo = a.motion[i];
+  return o;
+}
+
 /* Dem::kick, with the contact force (cfx, cfy) and torque ct just summed */
-__device__ __forceinline__ void kick(const DemArgs &a, long long i, double h, double cfx, double cfy, double ct,
+__device__ __forceinline__ void kick(const DemArgs &a, const Own &o, double h, double cfx, double cfy, double ct,
                                      Body2 &b) {
-  const double r = a.rad[i];
-  const double m = mass(a, i);
-  const double inertia = 0.5 * m * r * r;
-  const long long mo = a.motion[i];
-  if (mo == MOTION_ROTATING) {
-    b.om += h * (ct + a.htorque[i]) / inertia;
+  if (o.mo == MOTION_ROTATING) {
+    b.om += h * (ct + o.ht) / o.inertia;
     return;
   }
-  if (mo != MOTION_FREE) return;
-  const double body = a.buoyancy ? (a.dens[i] - 1.0) * M_PI * r * r : m;
-  const double fx = cfx + a.hforce[2 * i] + body * a.gx;
-  const double fy = cfy + a.hforce[2 * i + 1] + body * a.gy;
-  b.vx += h * fx / m;
-  b.vy += h * fy / m;
-  b.om += h * (ct + a.htorque[i]) / inertia;
+  if (o.mo != MOTION_FREE) return;
+  const double fx = cfx + o.hfx + o.body * a.gx;
+  const double fy = cfy + o.hfy + o.body * a.gy;
+  b.vx += h * fx / o.m;
+  b.vy += h * fy / o.m;
+  b.om += h * (ct + o.ht) / o.inertia;
 }
 
 /* Half kick, then the drift over a full sub-step (Dem::step_with's first half). */
-__device__ __forceinline__ void kick_drift(const DemArgs &a, long long i, double dt, double cfx, double cfy,
+__device__ __forceinline__ void kick_drift(const DemArgs &a, const Own &o, double dt, double cfx, double cfy,
                                            double ct, Body2 &b) {
-  kick(a, i, 0.5 * dt, cfx, cfy, ct, b);
-  const long long mo = a.motion[i];
-  if (mo == MOTION_FIXED || mo == MOTION_ROTATING) return;
+  kick(a, o, 0.5 * dt, cfx, cfy, ct, b);
+  if (o.mo == MOTION_FIXED || o.mo == MOTION_ROTATING) return;
   b.x = dem_wrap_x(b.x + dt * b.vx, a);
   b.y += dt * b.vy;
 }
@@ -480,11 +513,11 @@ __device__ __forceinline__ void kick_drift(const DemArgs &a, long long i, double
  * not touch (the history xi zeroed); else the force on j (fx, fy) and its
  * tangential part ft, xi updated. The same operations whichever of the two
  * particles calls it, so both get the same bits. */
-__device__ __forceinline__ bool pair_force(const DemArgs &a, const DemState &st, long long i, long long j, double dt,
-                                           double &xi, double &fx, double &fy, double &ft) {
-  const double sx = min_image(st.x[2 * j] - st.x[2 * i], a), sy = st.x[2 * j + 1] - st.x[2 * i + 1];
+__device__ __forceinline__ bool pair_force(const DemArgs &a, const Side &i, const Side &j, double dt, double &xi,
+                                           double &fx, double &fy, double &ft) {
+  const double sx = min_image(j.b.x - i.b.x, a), sy = j.b.y - i.b.y;
   const double d2 = sx * sx + sy * sy;
-  const double ri = a.rad[i], rj = a.rad[j];
+  const double ri = i.r, rj = j.r;
   const double rs = ri + rj;
   if (!(d2 < rs * rs)) {
     xi = 0.0;
@@ -497,17 +530,17 @@ __device__ __forceinline__ bool pair_force(const DemArgs &a, const DemState &st,
     ny = sy / dist;
   }
   const double tx = -ny, ty = nx;
-  const double vrx = st.v[2 * j] - st.v[2 * i], vry = st.v[2 * j + 1] - st.v[2 * i + 1];
+  const double vrx = j.b.vx - i.b.vx, vry = j.b.vy - i.b.vy;
   const double vn = vrx * nx + vry * ny;
   const double k = a.stiffness;
   double f_n = k * (rs - dist);
   if (a.cg > 0.0) {
-    const double mi = mass(a, i), mj = mass(a, j);
-    const bool fi = a.motion[i] == MOTION_FREE, fj = a.motion[j] == MOTION_FREE;
+    const double mi = i.m, mj = j.m;
+    const bool fi = i.free, fj = j.free;
     const double me = (fi && !fj) ? mi : ((!fi && fj) ? mj : mi * mj / (mi + mj));
     f_n -= a.cg * sqrt(me * k) * vn;
   }
-  const double vt = vrx * tx + vry * ty - st.om[i] * ri - st.om[j] * rj;
+  const double vt = vrx * tx + vry * ty - i.b.om * ri - j.b.om * rj;
   ft = tangential_force(a.kt, a.mu, f_n, xi, vt, dt);
   fx = f_n * nx + ft * tx;
   fy = f_n * ny + ft * ty;
@@ -524,6 +557,56 @@ __device__ __forceinline__ bool pass_pair(const DemArgs &a, unsigned q, double &
   return f[3] != 0.0;
 }
 
+/* Pairs a batch of a force pass: their list entries, then both sides of each,
+ * then the contacts in list order. */
+#define DEM_BATCH 2
+
+/* Particle p's contacts with the pairs s in [s0, s1) of one of its two lists,
+ * summed in list order into (cfx, cfy, ct): with SECOND, the pairs (i, p) of
+ * jlist (pair q = jlist[s], p second: its history copy in histj, the force on
+ * p added), else the pairs (p, j) at q = s (the history in hist, the force on
+ * p subtracted). Batches of DEM_BATCH: all loads of a batch are issued before
+ * its first contact (nothing the batch loads is stored by another thread in
+ * the pass, and this thread's stores go to other words). */
+template <bool SECOND>
+__device__ __forceinline__ void own_pairs(const DemArgs &a, const DemState &in, const Side &me, unsigned s0,
+                                          unsigned s1, const unsigned *pi, const unsigned *pj, double *hist,
+                                          double dt, double &cfx, double &cfy, double &ct) {
+  for (unsigned sb = s0; sb < s1; sb += DEM_BATCH) {
+    unsigned q[DEM_BATCH];
+    Side o[DEM_BATCH];
+    double xi[DEM_BATCH];
+#pragma unroll
+    for (int k = 0; k < DEM_BATCH; k++) q[k] = sb + k < s1 ? (SECOND ? a.jlist[sb + k] : sb + k) : 0u;
+#pragma unroll
+    for (int k = 0; k < DEM_BATCH; k++)
+      if (sb + k < s1) {
+        o[k] = load_side(a, in, SECOND ? pi[q[k]] : pj[q[k]]);
+        xi[k] = SECOND ? a.histj[q[k]] : hist[q[k]];
+      }
+#pragma unroll
+    for (int k = 0; k < DEM_BATCH; k++)
+      if (sb + k < s1) {
+        double fx, fy, ft;
+        const bool touch = SECOND ? pair_force(a, o[k], me, dt, xi[k], fx, fy, ft)
+                                  : pair_force(a, me, o[k], dt, xi[k], fx, fy, ft);
+        if (SECOND)
+          a.histj[q[k]] = xi[k];
+        else
+          hist[q[k]] = xi[k];
+        if (!touch) continue;
+        if (SECOND) {
+          cfx += fx;
+          cfy += fy;
+        } else {
+          cfx -= fx;
+          cfy -= fy;
+        }
+        ct -= me.r * ft;
+      }
+  }
+}
+
 /* Dem::compute_forces and the kicks and drift after it, one pass ending in one
  * team barrier: each particle computes the contacts of its own pairs (each pair
  * twice, once by each particle, with the same bits: pair_force; the second
@@ -531,7 +614,9 @@ __device__ __forceinline__ bool pass_pair(const DemArgs &a, unsigned q, double &
  * are computed once each in parallel first, into pf, then a barrier), sums them in list order
  * (pairs (i, p), then (p, j)), then its walls, then applies `after` to its state
  * read from x, v, om and writes it to xn, vn, omn (the other way round with
- * FLIP). The barrier is the team max
+ * FLIP). A particle's own words are read first, in one round, then its pairs in
+ * batches (own_pairs): the pass waits on memory a few times, not a few times a
+ * pair. The barrier is the team max
  * of the squared displacements since the list's build (NaN: infinite), which
  * the caller's list update takes. */
 template <bool FLIP, class Team, typename After>
@@ -549,7 +634,7 @@ __device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, 
     const long long np = ctl(a, 1);
     for (long long q = t.rank(); q < np; q += t.size()) {
       double xi = hist[q], fx = 0.0, fy = 0.0, ft = 0.0;
-      const bool touch = pair_force(a, in, pi[q], pj[q], dt, xi, fx, fy, ft);
+      const bool touch = pair_force(a, load_side(a, in, pi[q]), load_side(a, in, pj[q]), dt, xi, fx, fy, ft);
       hist[q] = xi;
       double *f = a.pf + 4 * q;
       f[0] = fx;
@@ -560,40 +645,39 @@ __device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, 
     t.sync();
   }
   for (long long p = t.rank(); p < n; p += t.size()) {
+    /* the particle's own words, in one round */
+    const Side me = load_side(a, in, p);
+    const Own own = load_own(a, p);
+    const unsigned j0 = a.contacts ? a.joff[p] : 0u, j1 = a.contacts ? a.joff[p + 1] : 0u;
+    const unsigned o0 = a.contacts ? a.off[p] : 0u, o1 = a.contacts ? a.off[p + 1] : 0u;
+    const double xb0 = a.xb[2 * p], xb1 = a.xb[2 * p + 1];
+    double wh[2] = {0.0, 0.0};
+    if (a.walls) {
+      wh[0] = a.wall_hist[2 * p];
+      wh[1] = a.wall_hist[2 * p + 1];
+    }
     double cfx = 0.0, cfy = 0.0, ct = 0.0;
-    const double r = a.rad[p];
-    if (a.contacts) {
-      for (unsigned s = a.joff[p]; s < a.joff[p + 1]; s++) {
-        const unsigned q = a.jlist[s];
+    const double r = own.r;
+    if (Team::pair_pass) {
+      for (unsigned s = j0; s < j1; s++) {
         double fx, fy, ft;
-        if (Team::pair_pass) {
-          if (!pass_pair(a, q, fx, fy, ft)) continue;
-        } else {
-          double xi = a.histj[q];
-          const bool touch = pair_force(a, in, pi[q], p, dt, xi, fx, fy, ft);
-          a.histj[q] = xi;
-          if (!touch) continue;
-        }
+        if (!pass_pair(a, a.jlist[s], fx, fy, ft)) continue;
         cfx += fx;
         cfy += fy;
         ct -= r * ft;
       }
-      for (unsigned q = a.off[p]; q < a.off[p + 1]; q++) {
+      for (unsigned q = o0; q < o1; q++) {
         double fx, fy, ft;
-        if (Team::pair_pass) {
-          if (!pass_pair(a, q, fx, fy, ft)) continue;
-        } else {
-          double xi = hist[q];
-          const bool touch = pair_force(a, in, p, pj[q], dt, xi, fx, fy, ft);
-          hist[q] = xi;
-          if (!touch) continue;
-        }
+        if (!pass_pair(a, q, fx, fy, ft)) continue;
         cfx -= fx;
         cfy -= fy;
         ct -= r * ft;
       }
+    } else {
+      own_pairs<true>(a, in, me, j0, j1, pi, pj, hist, dt, cfx, cfy, ct);
+      own_pairs<false>(a, in, me, o0, o1, pi, pj, hist, dt, cfx, cfy, ct);
     }
-    Body2 b = load_body(in, p);
+    Body2 b = me.b;
     if (a.walls) {
       for (int w = 0; w < 2; w++) {
         const double y = b.y;
@@ -605,9 +689,9 @@ __device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, 
         }
         const double vn = nys * b.vy;
         double f_n = k * delta;
-        if (a.cg > 0.0) f_n -= a.cg * sqrt(mass(a, p) * k) * vn;
+        if (a.cg > 0.0) f_n -= a.cg * sqrt(own.m * k) * vn;
         const double vt = -nys * (b.vx - (w == 0 ? a.uw0 : a.uw1)) - b.om * r; /* relative to the moving wall */
-        double xi = a.wall_hist[2 * p + w];
+        double xi = wh[w];
         const double f_t = tangential_force(a.kt, a.mu, f_n, xi, vt, dt);
         a.wall_hist[2 * p + w] = xi;
         cfx += -nys * f_t;
@@ -618,10 +702,12 @@ __device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, 
     a.cf[2 * p] = cfx;
     a.cf[2 * p + 1] = cfy;
     a.ct[p] = ct;
-    after(p, cfx, cfy, ct, b);
+    after(own, cfx, cfy, ct, b);
     store_body(out, p, b);
-    /* the displacement since the build, as max_disp2 */
-    const double d2 = moved2(a, p, b.x, b.y);
+    /* the displacement since the build, as max_disp2 (moved2) */
+    const double dx = min_image(b.x - xb0, a);
+    const double dy = b.y - xb1;
+    const double d2 = dx * dx + dy * dy;
     if (isnan(d2))
       m = INFINITY;
     else if (d2 > m)
@@ -651,9 +737,6 @@ __device__ void apply_pending(const DemArgs &a, Team &t) {
   t.sync();
 }
 
-#define DEM_THREADS 512
-/* Threads per block of dem_step_grid (src/cuda/dem.rs GRID_THREADS). */
-#define DEM_GRID_THREADS 256
 /* Largest particle count whose per-particle arrays the kernel stages in shared
  * memory (23 words each, dynamic shared memory below 48 KB with the static part). */
 #define DEM_STAGE_MAX 200
@@ -702,9 +785,9 @@ __device__ void dem_body(const DemArgs &a, Team &t, unsigned *shu, double *shd) 
   };
   /* one force pass; `first`: the one that starts the step (no kick before the drift) */
   auto pass = [&](double h, bool first, bool more) {
-    auto after = [&](long long p, double cfx, double cfy, double ct, Body2 &b) {
-      if (!first) kick(a, p, 0.5 * dt, cfx, cfy, ct, b);
-      if (more) kick_drift(a, p, dt, cfx, cfy, ct, b);
+    auto after = [&](const Own &o, double cfx, double cfy, double ct, Body2 &b) {
+      if (!first) kick(a, o, 0.5 * dt, cfx, cfy, ct, b);
+      if (more) kick_drift(a, o, dt, cfx, cfy, ct, b);
     };
     const double d2 = flip ? force_pass<true>(a, t, h, shd, after) : force_pass<false>(a, t, h, shd, after);
     if (!Team::pair_pass) flip = !flip; /* one block updates in place */
@@ -824,8 +907,10 @@ extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemA
 }
 
 /* The same step on a cooperative grid of DEM_GRID_THREADS-thread blocks, all
- * resident (the host sizes the grid from the occupancy). */
-extern "C" __global__ void __launch_bounds__(DEM_GRID_THREADS) dem_step_grid(const DemArgs a) {
+ * resident (the host sizes the grid from the occupancy): at most 168 registers,
+ * three blocks of 128 a multiprocessor, so that a card holds a thread a
+ * particle up to about 50 000 particles. */
+extern "C" __global__ void __launch_bounds__(DEM_GRID_THREADS, 3) dem_step_grid(const DemArgs a) {
   __shared__ unsigned shu[DEM_GRID_THREADS];
   __shared__ double shd[DEM_GRID_THREADS];
   GridTeam t{a.red, a.part, a.bar, 0};

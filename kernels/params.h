@@ -102,6 +102,14 @@ typedef unsigned long long uint64_t;
 #define KERNEL_PSC_COLLIDE_CELLS 26     /* psc_collide over psc_finalize_cells' list (disks) */
 #define KERNEL_COUNT 27
 
+/* Block shapes the kernels count on (shared arrays, tree sums, chunks), which
+ * the launchers in src/cuda take from here. */
+#define PART_THREADS 256     /* most threads of a per-particle block (psc.cu, psc3.cu) */
+#define DEM_THREADS 512      /* the one block of dem_step and dem3_step */
+#define DEM_GRID_THREADS 128 /* a block of dem_step_grid and dem3_step_grid */
+#define LIST_THREADS 256     /* a block of psc_finalize_cells */
+#define LIST_ROUNDS 4        /* its chunk: LIST_ROUNDS rounds of LIST_THREADS cells */
+
 /* One lattice Boltzmann step: stream_collide, psc_collide and absorb. */
 typedef struct LbmParams {
   int32_t nx;          /* cells along the channel */

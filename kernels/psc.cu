@@ -28,8 +28,6 @@
 #define PSC_MIN_FRACTION 1e-14
 #define PSC_MAX_SIDES 128
 #define PSC_CAND 8
-/* most threads of a per-particle block (src/cuda/psc.rs PART_THREADS) */
-#define REDUCE_THREADS 256
 
 /* ---- geometry (double precision, as src/particles/geometry.rs) ---- */
 
@@ -453,7 +451,7 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
    * once the box is done or the queue could not take another round, so that
    * the rim's costly areas run on full warps (a cell's fraction and its slot
    * do not depend on the order; the finalize sorts a cell's slots). */
-  __shared__ int rim[REDUCE_THREADS];
+  __shared__ int rim[PART_THREADS];
   __shared__ unsigned n_rim;
   if (threadIdx.x == 0) n_rim = 0;
   __syncthreads();
@@ -471,7 +469,7 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
     }
     __syncthreads();
     queued += blockDim.x;
-    if (base + int(blockDim.x) < cells && queued + blockDim.x <= REDUCE_THREADS) continue;
+    if (base + int(blockDim.x) < cells && queued + blockDim.x <= PART_THREADS) continue;
     for (unsigned j = threadIdx.x; j < n_rim; j += blockDim.x) {
       const int kr = rim[j];
       /* cell_trivial found it on the rim: its area */
@@ -596,7 +594,7 @@ __device__ int finalize_slots(const PscArgs &a, const PscReal<T> &r, size_t c, u
  * list decides nothing). */
 template <typename T>
 __device__ void psc_finalize_impl(const PscArgs &a) {
-  __shared__ unsigned cov[REDUCE_THREADS], ncov, cov_base;
+  __shared__ unsigned cov[PART_THREADS], ncov, cov_base;
   const PscReal<T> r(a);
   const int p = blockIdx.x;
   if (p >= a.np) return;
@@ -801,10 +799,6 @@ __device__ void stream_collide_psc_impl(const LbmParams &prm, const T *__restric
 
 /* ---- the covered cells in lattice order ---- */
 
-/* Threads of psc_finalize_cells and the rounds of a block's chunk. */
-#define LIST_THREADS 256
-#define LIST_ROUNDS 4
-
 /* The final slots of every cell, in lattice order (PscArgs::list_covered = 2,
  * after map_solid_fraction or map_solid_fraction3; psc_finalize's work, and no
  * box is cleared): a block takes chunks of LIST_ROUNDS rounds of blockDim.x
@@ -870,12 +864,12 @@ __device__ void psc_finalize_cells_impl(const PscArgs &a) {
 
 /* ---- per-particle sums ---- */
 
-/* at most REDUCE_THREADS threads per block, a power of two (the tree below) */
+/* at most PART_THREADS threads per block, a power of two (the tree below) */
 /* K values a slot: (fx, fy, torque) in 2D, force and torque vectors in 3D
  * (psc3.cu); the sums go to force (2 or 3 per particle) and torque (1 or 3). */
 template <typename T, int K>
 __device__ void reduce_particle_forces_impl(const PscArgs &a) {
-  __shared__ double sh[K][REDUCE_THREADS];
+  __shared__ double sh[K][PART_THREADS];
   const PscReal<T> r(a);
   const int q = blockIdx.x;
   if (q >= a.np) return;
@@ -923,7 +917,7 @@ __device__ void reduce_particle_forces_impl(const PscArgs &a) {
 #define PSC_KERNELS(SUF, T)                                                                                         \
   /* at most 64 registers (four blocks of 256 a multiprocessor): 84 without the \
    * bound, 30 % occupancy; 11 % faster with it on the H100 */                 \
-  extern "C" __global__ void __launch_bounds__(REDUCE_THREADS, 4)                                                   \
+  extern "C" __global__ void __launch_bounds__(PART_THREADS, 4)                                                   \
       map_solid_fraction_##SUF(const PscArgs a) {                                                                   \
     map_solid_fraction_impl<T>(a);                                                                                  \
   }                                                                                                                 \
@@ -941,7 +935,7 @@ __device__ void reduce_particle_forces_impl(const PscArgs &a) {
       stream_collide_psc_##SUF(const LbmParams p, const T *f, T *g, T *rho_out, T *u_out, const PscArgs a) {        \
     stream_collide_psc_impl<T, uint32_t>(p, f, g, rho_out, u_out, a);                                               \
   }                                                                                                                 \
-  extern "C" __global__ void __launch_bounds__(REDUCE_THREADS) reduce_particle_forces_##SUF(const PscArgs a) {      \
+  extern "C" __global__ void __launch_bounds__(PART_THREADS) reduce_particle_forces_##SUF(const PscArgs a) {      \
     reduce_particle_forces_impl<T, 3>(a);                                                                              \
   }
 PSC_KERNELS(f32, float)

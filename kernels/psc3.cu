@@ -310,7 +310,7 @@ __device__ void stream_collide3_psc_impl(const LbmParams &prm, const T *__restri
                                 const PscArgs a) {                                                               \
     stream_collide3_psc_impl<T>(p, f, g, rho_out, u_out, inlet, a);                                              \
   }                                                                                                              \
-  extern "C" __global__ void __launch_bounds__(REDUCE_THREADS) reduce_particle_forces3_##SUF(const PscArgs a) {    \
+  extern "C" __global__ void __launch_bounds__(PART_THREADS) reduce_particle_forces3_##SUF(const PscArgs a) {    \
     reduce_particle_forces_impl<T, 6>(a);                                                                          \
   }
 PSC3_KERNELS(f32, float)

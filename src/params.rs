@@ -60,6 +60,11 @@ pub const KERNEL_STREAM_COLLIDE3_PSC: i32 = 24;
 pub const KERNEL_PSC_FINALIZE_CELLS: i32 = 25;
 pub const KERNEL_PSC_COLLIDE_CELLS: i32 = 26;
 pub const KERNEL_COUNT: i32 = 27;
+pub const PART_THREADS: i32 = 256;
+pub const DEM_THREADS: i32 = 512;
+pub const DEM_GRID_THREADS: i32 = 128;
+pub const LIST_THREADS: i32 = 256;
+pub const LIST_ROUNDS: i32 = 4;
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]
 pub struct LbmParams {

@@ -38,7 +38,7 @@ fn bindings_match_header() {
         .allowlist_type("LbmParams|ParticleState|SphereState|DemArgs|Dem3Args|PscArgs|DragArgs")
         .clang_arg("-DPSC_LBM_BINDGEN")
         .allowlist_var(
-            "PSC_.*|COLLISION_.*|BOUNDARY_.*|INLET_.*|FLAG_.*|FRACTION_.*|MOTION_.*|DRAG_.*|KERNEL_.*",
+            "PSC_.*|COLLISION_.*|BOUNDARY_.*|INLET_.*|FLAG_.*|FRACTION_.*|MOTION_.*|DRAG_.*|KERNEL_.*|.*_THREADS|LIST_ROUNDS",
         )
         .default_macro_constant_type(bindgen::MacroTypeVariation::Signed)
         .derive_default(true)

@@ -14,8 +14,8 @@ use cudarc::driver::LaunchConfig;
 
 /// kernels/dem.cu DEM_STAGE_MAX.
 const STAGE_MAX: i64 = 200;
-/// kernels/dem.cu DEM_GRID_THREADS.
-const GRID_THREADS: u32 = 256;
+/// A block of `dem_step_grid` (kernels/params.h).
+const GRID_THREADS: u32 = crate::params::DEM_GRID_THREADS as u32;
 /// Most blocks of the cooperative grid (size of the scan's partial sums).
 const GRID_MAX_BLOCKS: usize = 4096;
 /// From this many particles the DEM runs on a cooperative grid (`dem_step_grid`)
@@ -347,7 +347,7 @@ impl<L: Launcher> GpuDem<L> {
             args,
             grid: opts.dem_grid.unwrap_or(n as i64 >= GRID_MIN_PARTICLES),
             grid_blocks: 0,
-            threads: (n.max(64).next_power_of_two() as u32).min(512),
+            threads: (n.max(64).next_power_of_two() as u32).min(crate::params::DEM_THREADS as u32),
             stage: opts.dem_stage,
             frozen: match frozen {
                 Some((u, rho)) => Some((

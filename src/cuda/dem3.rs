@@ -12,10 +12,10 @@ use crate::particles::dem3::{pair_list_bins3, Dem3Params, Domain3, Motion3, Sphe
 use anyhow::{bail, Result};
 use cudarc::driver::LaunchConfig;
 
-/// kernels/dem.cu DEM_THREADS (the one block of `dem3_step`).
-const THREADS: u32 = 512;
-/// kernels/dem.cu DEM_GRID_THREADS (the blocks of `dem3_step_grid`).
-const GRID_THREADS: u32 = 256;
+/// The one block of `dem3_step` (kernels/params.h).
+const THREADS: u32 = crate::params::DEM_THREADS as u32;
+/// A block of `dem3_step_grid` (kernels/params.h).
+const GRID_THREADS: u32 = crate::params::DEM_GRID_THREADS as u32;
 /// Most blocks of the cooperative grid (size of the scan's partial sums).
 const GRID_MAX_BLOCKS: usize = 4096;
 /// From this many spheres the DEM runs on a cooperative grid, unless

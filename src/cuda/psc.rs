@@ -32,8 +32,8 @@ pub(super) const SLOTS: usize = PSC_SLOTS as usize;
 pub(crate) const OVERFLOW_CAP: usize = 1 << 16;
 /// Largest polygon the kernels clip (kernels/psc.cu PSC_MAX_SIDES).
 const MAX_SIDES: u32 = 128;
-/// Most threads per block of the per-particle kernels (kernels/psc.cu REDUCE_THREADS).
-const PART_THREADS: u32 = 256;
+/// Most threads per block of the per-particle kernels (kernels/params.h).
+const PART_THREADS: u32 = crate::params::PART_THREADS as u32;
 /// From this fraction of the lattice covered by disks the engine fuses the PSC
 /// pass into the fluid kernel (CudaOptions::fused_psc): at 10 and 20 % the
 /// fused step is 9-16 % faster on the H100 and 3-13 % on the H200, at 5 %
@@ -72,14 +72,25 @@ fn box_side(r: f64) -> usize {
 
 /// A thread per covered cell (psc_collide3: grid-stride over the mapping's
 /// list of at most `cells`).
-/// `psc_finalize_cells` over a lattice of `cells`: blocks of 256 threads, a
-/// chunk of 4 rounds of 256 cells each (kernels/psc.cu LIST_THREADS,
-/// LIST_ROUNDS), grid-stride beyond 8192 blocks.
-pub(super) fn per_lattice_chunk(cells: usize) -> LaunchConfig {
-    LaunchConfig {
-        grid_dim: (cells.div_ceil(256 * 4).clamp(1, 8192) as u32, 1, 1),
-        block_dim: (256, 1, 1),
+/// `psc_finalize_cells` over a lattice of `cells` (particle lane), disks and
+/// spheres: blocks of LIST_THREADS, a chunk of LIST_ROUNDS rounds of
+/// LIST_THREADS cells each (kernels/params.h), grid-stride beyond 8192 blocks.
+pub(super) fn finalize_cells<T: Real, L: Launcher>(l: &L, a: &PscArgs, cells: usize) -> Result<()> {
+    use crate::params::{LIST_ROUNDS, LIST_THREADS};
+    let chunk = (LIST_THREADS * LIST_ROUNDS) as usize;
+    let cfg = LaunchConfig {
+        grid_dim: (cells.div_ceil(chunk).clamp(1, 8192) as u32, 1, 1),
+        block_dim: (LIST_THREADS as u32, 1, 1),
         shared_mem_bytes: 0,
+    };
+    // SAFETY: (PscArgs), the addresses of the caller's PSC buffers
+    unsafe {
+        l.launch(
+            Lane::Particles,
+            Kernel::of::<T>(KERNEL_PSC_FINALIZE_CELLS),
+            cfg,
+            &mut [arg(a)],
+        )
     }
 }
 
@@ -446,15 +457,7 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
             )
         }?;
         if cp.cells {
-            // SAFETY: as `run`
-            unsafe {
-                l.launch(
-                    Lane::Particles,
-                    Kernel::of::<T>(KERNEL_PSC_FINALIZE_CELLS),
-                    per_lattice_chunk(cp.n),
-                    &mut [arg(&a)],
-                )
-            }?;
+            finalize_cells::<T, L>(l, &a, cp.n)?;
         } else {
             run(KERNEL_PSC_FINALIZE)?;
         }

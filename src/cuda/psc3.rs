@@ -8,7 +8,7 @@ use super::dem3::GpuDem3;
 use super::engine::CudaEngine;
 use super::launch::{arg, Kernel, Lane, Launcher};
 use super::psc::{
-    per_covered_cell, per_lattice_chunk, per_particle, PscBuffers, PscSlots, OVERFLOW_CAP, SLOTS,
+    finalize_cells, per_covered_cell, per_particle, PscBuffers, PscSlots, OVERFLOW_CAP, SLOTS,
 };
 use super::Real;
 use crate::cpu::psc3::axes;
@@ -16,14 +16,14 @@ use crate::engine::SphereInit;
 use crate::params::{
     LbmParams, PscArgs, SphereState, FRACTION_PLANE, FRACTION_SUPERSAMPLE,
     KERNEL_MAP_SOLID_FRACTION3, KERNEL_PSC_CLEAR, KERNEL_PSC_COLLIDE3, KERNEL_PSC_FINALIZE,
-    KERNEL_PSC_FINALIZE_CELLS, KERNEL_REDUCE_PARTICLE_FORCES3, KERNEL_STREAM_COLLIDE3_PSC,
+    KERNEL_REDUCE_PARTICLE_FORCES3, KERNEL_STREAM_COLLIDE3_PSC,
 };
 use crate::particles::dem3::Spheres;
 use crate::particles::sphere::SphereFractionMethod;
 use anyhow::{bail, Result};
 
-/// Most threads per block of the per-sphere kernels (kernels/psc.cu REDUCE_THREADS).
-const PART_THREADS: u32 = 256;
+/// Most threads per block of the per-sphere kernels (kernels/params.h).
+const PART_THREADS: u32 = crate::params::PART_THREADS as u32;
 
 /// The kernels' (method, argument) of a sphere's solid-fraction method.
 pub fn kernel_method3(method: SphereFractionMethod) -> (i32, u32) {
@@ -171,15 +171,7 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         if a.list_covered != 2 {
             return run(KERNEL_PSC_FINALIZE);
         }
-        // SAFETY: as `run`
-        unsafe {
-            l.launch(
-                Lane::Particles,
-                Kernel::of::<T>(KERNEL_PSC_FINALIZE_CELLS),
-                per_lattice_chunk(self.cells),
-                &mut [arg(&a)],
-            )
-        }
+        finalize_cells::<T, L>(l, &a, self.cells)
     }
 
     /// Redoes the covered cells from `f` into `g` (which `stream_collide3`
