@@ -959,13 +959,6 @@ impl Case {
                 "moving spheres with an inlet and outlet that are not recycled; keep particles.recycle = true, hold every sphere (placed, motion = \"fixed\") or use numerical.boundary_x = \"periodic\"",
             );
         }
-        if sp.spin != Spin::Named(SpinFrom::None) {
-            return not_yet(
-                "particles.spin",
-                format!("{:?}", sp.spin),
-                "an initial spin",
-            );
-        }
         if !sp.wall_contacts {
             return not_yet(
                 "particles.wall_contacts",

@@ -1043,6 +1043,27 @@ pub fn spheres(
             ];
         }
     }
+    // the drawn spheres' spin: a rate about z (counter-clockwise in x-y, as a
+    // disk's), or half the fluid's vorticity at the centre
+    let periodic = [
+        case.numerical.boundary_x == BoundaryX::Periodic,
+        case.numerical.boundary_y == BoundaryY::Periodic,
+        case.numerical.boundary_z == BoundaryZ::Periodic,
+    ];
+    match spec.spin {
+        Spin::Rate(w) => s.omega[..count]
+            .iter_mut()
+            .for_each(|o| *o = [0.0, 0.0, w * u.dt]),
+        Spin::Named(SpinFrom::Flow) => {
+            if let Some(vel) = vel {
+                for k in 0..count {
+                    let c = curl3(vel, [u.nx, u.ny, u.nz], periodic, s.x[k]);
+                    s.omega[k] = c.map(|w| 0.5 * w);
+                }
+            }
+        }
+        Spin::Named(SpinFrom::None) => {}
+    }
     if let Some(vel) = vel {
         for k in 0..s.len() {
             let given = if k < count {
@@ -1103,6 +1124,49 @@ pub fn spheres(
 /// units), trilinear between the centres, clamped to the outermost ones.
 fn interpolate3(vel: &[f64], dims: [usize; 3], x: [f64; 3]) -> [f64; 3] {
     let idx = |c: [usize; 3]| (c[2] * dims[1] + c[1]) * dims[0] + c[0];
+    trilinear(dims, x, |c| std::array::from_fn(|k| vel[3 * idx(c) + k]))
+}
+
+/// The curl of a cell-centred velocity field (`vel`, 3 per cell interleaved,
+/// z slowest) at the point `x` (lattice units): at each of the eight cells
+/// around it by central differences, or on the first and last layer of an axis
+/// that is not periodic one-sided second-order ones (exact for a quadratic
+/// field), as `vorticity` in 2D; then interpolated as `interpolate3`.
+fn curl3(vel: &[f64], dims: [usize; 3], periodic: [bool; 3], x: [f64; 3]) -> [f64; 3] {
+    let idx = |c: [usize; 3]| (c[2] * dims[1] + c[1]) * dims[0] + c[0];
+    // d u_comp / d x_a at cell c (unit spacing)
+    let d = |c: [usize; 3], a: usize, comp: usize| -> f64 {
+        let n = dims[a];
+        if n < 3 {
+            return 0.0;
+        }
+        let at = |k: usize| {
+            let mut q = c;
+            q[a] = k;
+            vel[3 * idx(q) + comp]
+        };
+        let k = c[a];
+        if periodic[a] {
+            return 0.5 * (at((k + 1) % n) - at((k + n - 1) % n));
+        }
+        match k {
+            0 => 0.5 * (-3.0 * at(0) + 4.0 * at(1) - at(2)),
+            k if k == n - 1 => 0.5 * (3.0 * at(n - 1) - 4.0 * at(n - 2) + at(n - 3)),
+            k => 0.5 * (at(k + 1) - at(k - 1)),
+        }
+    };
+    trilinear(dims, x, |c| {
+        [
+            d(c, 1, 2) - d(c, 2, 1),
+            d(c, 2, 0) - d(c, 0, 2),
+            d(c, 0, 1) - d(c, 1, 0),
+        ]
+    })
+}
+
+/// A cell-centred vector field `at(cell)` trilinearly interpolated at the
+/// point `x` (lattice units), clamped to the cell centres of each axis.
+fn trilinear(dims: [usize; 3], x: [f64; 3], at: impl Fn([usize; 3]) -> [f64; 3]) -> [f64; 3] {
     let mut lo = [0usize; 3];
     let mut t = [0.0; 3];
     for a in 0..3 {
@@ -1121,8 +1185,9 @@ fn interpolate3(vel: &[f64], dims: [usize; 3], x: [f64; 3]) -> [f64; 3] {
             }
             w *= if up { t[a] } else { 1.0 - t[a] };
         }
+        let v = at(c);
         for (k, o) in out.iter_mut().enumerate() {
-            *o += w * vel[3 * idx(c) + k];
+            *o += w * v[k];
         }
     }
     out

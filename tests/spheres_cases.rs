@@ -657,3 +657,60 @@ fn spheres_are_drawn_in_size_classes_and_distributions() {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+/// The drawn spheres' `particles.spin`: a rate (rad/s) turns each about z, in
+/// lattice units to round-off; `"flow"` gives each half the fluid's curl at
+/// its centre. The field here is linear in y and z, u = (a y + b z, c z,
+/// e y) in cells, whose curl (e - c, b, -a) the differences (central, or
+/// one-sided of second order next to the walls) and the trilinear weights
+/// give exactly: so to round-off (1e-12 of the rates, which are 1e-3 a step).
+#[test]
+fn drawn_spheres_take_the_spin() {
+    let text = BOX.replace(
+        "density = 2000.0",
+        "density = 2000.0\ncount = 4\nspin = 250.0",
+    );
+    let (s, u) = spheres_of(&text);
+    assert_eq!(s.len(), 4);
+    for w in &s.omega {
+        assert_eq!(w[0], 0.0);
+        assert_eq!(w[1], 0.0);
+        assert!(
+            (w[2] - 250.0 * u.dt).abs() < 1e-15 * (250.0 * u.dt),
+            "{w:?}"
+        );
+    }
+    let text = BOX.replace(
+        "density = 2000.0",
+        "density = 2000.0\ncount = 4\nspin = \"flow\"",
+    );
+    let case = Case::parse(&text).unwrap();
+    let u = psc_lbm::units::Units::new(&case).unwrap();
+    let (a, b, c, e) = (2.0e-3, -1.0e-3, 0.5e-3, 1.5e-3);
+    let mut vel = vec![0.0; 3 * u.nx * u.ny * u.nz];
+    for z in 0..u.nz {
+        for y in 0..u.ny {
+            for x in 0..u.nx {
+                let (yc, zc) = (y as f64 + 0.5, z as f64 + 0.5);
+                let k = 3 * ((z * u.ny + y) * u.nx + x);
+                vel[k] = a * yc + b * zc;
+                vel[k + 1] = c * zc;
+                vel[k + 2] = e * yc;
+            }
+        }
+    }
+    let s = psc_lbm::model::spheres(&case, &u, Some(&vel))
+        .unwrap()
+        .unwrap()
+        .spheres;
+    let want = [0.5 * (e - c), 0.5 * b, -0.5 * a];
+    for (k, w) in s.omega.iter().enumerate() {
+        for d in 0..3 {
+            assert!(
+                (w[d] - want[d]).abs() < 1e-12 * a.abs(),
+                "sphere {k} at {:?}: omega {w:?}, want {want:?}",
+                s.x[k]
+            );
+        }
+    }
+}
