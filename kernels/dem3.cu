@@ -390,7 +390,7 @@ __device__ double force_pass3(const Dem3Args &a, Team &t, double dt, double *shd
     const double r = a.rad[p];
     for (int w = 0; w < 4; w++) {
       const int axis = w < 2 ? 1 : 2;
-      if (a.periodic[axis]) continue;
+      if (a.periodic[axis] || !a.walls) continue;
       const double at = (w % 2 == 0) ? 0.0 : a.len[axis];
       const double normal = (w % 2 == 0) ? -1.0 : 1.0;
       double *xi = a.wall_hist + 12 * p + 3 * w;

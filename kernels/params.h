@@ -272,6 +272,7 @@ typedef struct Dem3Args {
   double g[3];              /* gravity */
   double uw0, uw1;          /* x velocities of the walls y = 0 and y = ny */
   long long n, cap, substeps, contacts, buoyancy;
+  long long walls;          /* 1: the closed walls touch the spheres, 0: they do not */
   long long nb[3];          /* bins per axis */
   long long periodic[3];
 } Dem3Args;

@@ -959,13 +959,6 @@ impl Case {
                 "moving spheres with an inlet and outlet that are not recycled; keep particles.recycle = true, hold every sphere (placed, motion = \"fixed\") or use numerical.boundary_x = \"periodic\"",
             );
         }
-        if !sp.wall_contacts {
-            return not_yet(
-                "particles.wall_contacts",
-                "false".into(),
-                "walls without contacts (the walls of y and, when closed, z always touch them)",
-            );
-        }
         if self.output.budget_every > 0 {
             return not_yet(
                 "output.budget_every",

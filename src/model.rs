@@ -1107,6 +1107,7 @@ pub fn spheres(
             buoyancy: spec.buoyancy,
             skin: spec.skin * 2.0 * r,
             substeps: spec.substeps,
+            walls: spec.wall_contacts,
         },
         dem_history: vec![],
         drag: crate::engine::SphereDrag {

@@ -375,12 +375,13 @@ pub struct Dem3Args {
     pub substeps: ::std::os::raw::c_longlong,
     pub contacts: ::std::os::raw::c_longlong,
     pub buoyancy: ::std::os::raw::c_longlong,
+    pub walls: ::std::os::raw::c_longlong,
     pub nb: [::std::os::raw::c_longlong; 3usize],
     pub periodic: [::std::os::raw::c_longlong; 3usize],
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of Dem3Args"][::std::mem::size_of::<Dem3Args>() - 496usize];
+    ["Size of Dem3Args"][::std::mem::size_of::<Dem3Args>() - 504usize];
     ["Alignment of Dem3Args"][::std::mem::align_of::<Dem3Args>() - 8usize];
     ["Offset of field: Dem3Args::x"][::std::mem::offset_of!(Dem3Args, x) - 0usize];
     ["Offset of field: Dem3Args::v"][::std::mem::offset_of!(Dem3Args, v) - 8usize];
@@ -433,8 +434,9 @@ const _: () = {
     ["Offset of field: Dem3Args::substeps"][::std::mem::offset_of!(Dem3Args, substeps) - 424usize];
     ["Offset of field: Dem3Args::contacts"][::std::mem::offset_of!(Dem3Args, contacts) - 432usize];
     ["Offset of field: Dem3Args::buoyancy"][::std::mem::offset_of!(Dem3Args, buoyancy) - 440usize];
-    ["Offset of field: Dem3Args::nb"][::std::mem::offset_of!(Dem3Args, nb) - 448usize];
-    ["Offset of field: Dem3Args::periodic"][::std::mem::offset_of!(Dem3Args, periodic) - 472usize];
+    ["Offset of field: Dem3Args::walls"][::std::mem::offset_of!(Dem3Args, walls) - 448usize];
+    ["Offset of field: Dem3Args::nb"][::std::mem::offset_of!(Dem3Args, nb) - 456usize];
+    ["Offset of field: Dem3Args::periodic"][::std::mem::offset_of!(Dem3Args, periodic) - 480usize];
 };
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone, PartialEq)]

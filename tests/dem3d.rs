@@ -34,6 +34,7 @@ fn params(k: f64, e: Option<f64>, kt: f64, mu: f64, substeps: u32) -> Dem3Params
         buoyancy: false,
         skin: 0.5,
         substeps,
+        walls: true,
     }
 }
 

@@ -714,3 +714,22 @@ fn drawn_spheres_take_the_spin() {
         }
     }
 }
+
+/// `particles.wall_contacts = false` reaches the sphere DEM (the walls then do
+/// not touch the spheres: tests/parity `dem3_matches_cpu`, on both engines);
+/// by default the walls touch them.
+#[test]
+fn sphere_wall_contacts_can_be_off() {
+    let init = |text: &str| {
+        let case = Case::parse(text).unwrap();
+        let u = psc_lbm::units::Units::new(&case).unwrap();
+        psc_lbm::model::spheres(&case, &u, None).unwrap().unwrap()
+    };
+    let on = init(&BOX.replace("density = 2000.0", "density = 2000.0\ncount = 2"));
+    assert!(on.dem.walls);
+    let off = init(&BOX.replace(
+        "density = 2000.0",
+        "density = 2000.0\ncount = 2\nwall_contacts = false",
+    ));
+    assert!(!off.dem.walls);
+}

@@ -375,6 +375,7 @@ pub fn spheres3(steps: u64, ordinal: usize) -> Result<()> {
             buoyancy: false,
             skin: 0.5,
             substeps: 10,
+            walls: true,
         };
         // one block (dem3_step) and the cooperative grid (dem3_step_grid)
         let mut dem_us = [0.0; 2];

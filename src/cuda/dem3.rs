@@ -230,6 +230,7 @@ impl<L: Launcher> GpuDem3<L> {
             substeps: prm.substeps.max(1) as i64,
             contacts: 1,
             buoyancy: prm.buoyancy as i64,
+            walls: prm.walls as i64,
             nb: nb.map(|v| v as i64),
             periodic: d.periodic.map(i64::from),
         };

@@ -141,6 +141,9 @@ pub struct Dem3Params {
     pub buoyancy: bool,
     pub skin: f64,
     pub substeps: u32,
+    /// Contacts with the closed walls (y, and z when closed); false: the walls
+    /// do not touch the spheres (`particles.wall_contacts = false`).
+    pub walls: bool,
 }
 
 /// The box `[0, n_x] x [0, n_y] x [0, n_z]`: each axis periodic or closed by
@@ -542,7 +545,7 @@ impl Dem3 {
             .into_iter()
             .enumerate()
             {
-                if d.periodic[axis] {
+                if d.periodic[axis] || !prm.walls {
                     continue;
                 }
                 let gap = normal * (at - s.x[p][axis]);
@@ -678,6 +681,7 @@ mod tests {
             buoyancy: false,
             skin: 0.5,
             substeps: 4,
+            walls: true,
         });
         dem.step(&mut s, &d);
         let (f, t) = dem.contact_force();

@@ -2031,7 +2031,9 @@ pub fn dem3_matches_cpu() {
         buoyancy: true,
         skin: 0.5,
         substeps: 10,
+        walls: true,
     };
+    let s0 = s.clone();
     let mut dem = Dem3::new(prm);
     let mut touching = 0;
     let gd = GpuDem3::<L>::new(&l, &s, &d, &prm).unwrap();
@@ -2079,6 +2081,28 @@ pub fn dem3_matches_cpu() {
         "grid and block sphere DEM differ by {team:e}"
     );
     assert!(touching > 500, "too few contacts to test them: {touching}");
+    // without wall contacts (particles.wall_contacts = false), 60 steps: the
+    // kernel as the CPU, and the spheres the walls pushed back before now
+    // elsewhere (the walls' absence is seen)
+    let off = Dem3Params {
+        walls: false,
+        ..prm
+    };
+    let (mut c_on, mut c_off, mut g_off) = (s0.clone(), s0.clone(), s0.clone());
+    let (mut d_on, mut d_off) = (Dem3::new(prm), Dem3::new(off));
+    let gd = GpuDem3::<L>::new(&l, &s0, &d, &off).unwrap();
+    for _ in 0..60 {
+        d_on.step(&mut c_on, &d);
+        d_off.step(&mut c_off, &d);
+        gd.step(&l).unwrap();
+    }
+    gd.download(&l, &mut g_off).unwrap();
+    let flat = |v: &[[f64; 3]]| -> Vec<f64> { v.iter().flatten().copied().collect() };
+    let e_off = rel_l2(&flat(&g_off.x), &flat(&c_off.x));
+    let seen = rel_l2(&flat(&c_on.x), &flat(&c_off.x));
+    eprintln!("dem3 without wall contacts, 60 steps: relative L2 x {e_off:.2e} to the CPU; {seen:.2e} from the walled run");
+    assert!(e_off <= tol(1e-9, 0.0), "{e_off}");
+    assert!(seen > 1e-6, "the walls made no difference: {seen}");
 }
 
 /// A box of 24 x 20 x 16 cells (x periodic, walls in y, z periodic or walled)
@@ -2177,6 +2201,7 @@ fn sphere_box(walls_z: bool, coupling: Coupling) -> EngineInit {
                 buoyancy: true,
                 skin: 0.5,
                 substeps: 8,
+                walls: true,
             },
             dem_history: vec![],
             drag: Default::default(),
@@ -2435,6 +2460,7 @@ fn sphere_drag_init(
                 buoyancy: false,
                 skin: 0.5,
                 substeps: 4,
+                walls: true,
             },
             dem_history: vec![],
             drag: SphereDrag {
