@@ -193,10 +193,11 @@ __device__ double team_max(GridTeam &t, double m, double *shd) {
   return __longlong_as_double((long long)*(volatile unsigned long long *)slot);
 }
 
-/* The squared displacement of particle i, now at (x, y), since the list's build. */
-__device__ __forceinline__ double moved2(const DemArgs &a, long long i, double x, double y) {
-  const double dx = min_image(x - a.xb[2 * i], a);
-  const double dy = y - a.xb[2 * i + 1];
+/* The squared displacement of a particle, now at (x, y), since the list's
+ * build, where it was at (xb0, xb1). */
+__device__ __forceinline__ double moved2(const DemArgs &a, double xb0, double xb1, double x, double y) {
+  const double dx = min_image(x - xb0, a);
+  const double dy = y - xb1;
   return dx * dx + dy * dy;
 }
 
@@ -205,7 +206,7 @@ template <class Team>
 __device__ double max_disp2(const DemArgs &a, Team &t, double *shd) {
   double m = 0.0;
   for (long long i = t.rank(); i < a.n; i += t.size()) {
-    const double d2 = moved2(a, i, a.x[2 * i], a.x[2 * i + 1]);
+    const double d2 = moved2(a, a.xb[2 * i], a.xb[2 * i + 1], a.x[2 * i], a.x[2 * i + 1]);
     if (isnan(d2))
       m = INFINITY;
     else if (d2 > m)
@@ -704,10 +705,8 @@ __device__ double force_pass(const DemArgs &a, Team &t, double dt, double *shd, 
     a.ct[p] = ct;
     after(own, cfx, cfy, ct, b);
     store_body(out, p, b);
-    /* the displacement since the build, as max_disp2 (moved2) */
-    const double dx = min_image(b.x - xb0, a);
-    const double dy = b.y - xb1;
-    const double d2 = dx * dx + dy * dy;
+    /* the displacement since the build, as max_disp2 */
+    const double d2 = moved2(a, xb0, xb1, b.x, b.y);
     if (isnan(d2))
       m = INFINITY;
     else if (d2 > m)

@@ -1137,24 +1137,12 @@ fn curl3(vel: &[f64], dims: [usize; 3], periodic: [bool; 3], x: [f64; 3]) -> [f6
     let idx = |c: [usize; 3]| (c[2] * dims[1] + c[1]) * dims[0] + c[0];
     // d u_comp / d x_a at cell c (unit spacing)
     let d = |c: [usize; 3], a: usize, comp: usize| -> f64 {
-        let n = dims[a];
-        if n < 3 {
-            return 0.0;
-        }
         let at = |k: usize| {
             let mut q = c;
             q[a] = k;
             vel[3 * idx(q) + comp]
         };
-        let k = c[a];
-        if periodic[a] {
-            return 0.5 * (at((k + 1) % n) - at((k + n - 1) % n));
-        }
-        match k {
-            0 => 0.5 * (-3.0 * at(0) + 4.0 * at(1) - at(2)),
-            k if k == n - 1 => 0.5 * (3.0 * at(n - 1) - 4.0 * at(n - 2) + at(n - 3)),
-            k => 0.5 * (at(k + 1) - at(k - 1)),
-        }
+        line_derivative(dims[a], c[a], periodic[a], &at)
     };
     trilinear(dims, x, |c| {
         [
@@ -1200,20 +1188,7 @@ fn trilinear(dims: [usize; 3], x: [f64; 3], at: impl Fn([usize; 3]) -> [f64; 3])
 /// columns (exact for a quadratic field: Poiseuille flow's parabola).
 pub fn vorticity(vel: &[f64], nx: usize, ny: usize, periodic_x: bool) -> Vec<f64> {
     let at = |i: usize, j: usize, c: usize| vel[2 * (j * nx + i) + c];
-    // d/ds of component c along a line of n points, at point k (unit spacing)
-    let d = |n: usize, k: usize, wrap: bool, g: &dyn Fn(usize) -> f64| -> f64 {
-        if n < 3 {
-            return 0.0;
-        }
-        if wrap {
-            return 0.5 * (g((k + 1) % n) - g((k + n - 1) % n));
-        }
-        match k {
-            0 => 0.5 * (-3.0 * g(0) + 4.0 * g(1) - g(2)),
-            k if k == n - 1 => 0.5 * (3.0 * g(n - 1) - 4.0 * g(n - 2) + g(n - 3)),
-            k => 0.5 * (g(k + 1) - g(k - 1)),
-        }
-    };
+    let d = |n, k, wrap, g: &dyn Fn(usize) -> f64| line_derivative(n, k, wrap, g);
     let mut w = vec![0.0; nx * ny];
     for j in 0..ny {
         for i in 0..nx {
@@ -1223,6 +1198,23 @@ pub fn vorticity(vel: &[f64], nx: usize, ny: usize, periodic_x: bool) -> Vec<f64
         }
     }
     w
+}
+
+/// d/ds of `g` along a line of `n` points at point `k` (unit spacing):
+/// central differences, wrapped when `wrap`, else one-sided second-order ones
+/// at the two ends (exact for a quadratic); 0 on lines of fewer than 3 points.
+fn line_derivative(n: usize, k: usize, wrap: bool, g: &dyn Fn(usize) -> f64) -> f64 {
+    if n < 3 {
+        return 0.0;
+    }
+    if wrap {
+        return 0.5 * (g((k + 1) % n) - g((k + n - 1) % n));
+    }
+    match k {
+        0 => 0.5 * (-3.0 * g(0) + 4.0 * g(1) - g(2)),
+        k if k == n - 1 => 0.5 * (3.0 * g(n - 1) - 4.0 * g(n - 2) + g(n - 3)),
+        k => 0.5 * (g(k + 1) - g(k - 1)),
+    }
 }
 
 /// Fewest DEM sub-steps a contact may last. Velocity Verlet on a linear spring
