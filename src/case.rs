@@ -778,7 +778,8 @@ pub struct OutputSpec {
     #[serde(default)]
     pub particle_history: bool,
     /// With `forces_every`: profiles_mean.csv, u(y) averaged over x and over
-    /// the forces rows after this step. Default: none.
+    /// the forces rows after this step (of spheres u(y, z), the duct's
+    /// cross-section). Default: none.
     #[serde(default)]
     pub average_after: Option<u64>,
     /// Datasets of each frame file, from "rho", "u", "u3" (u as f32 with a zero z,
@@ -964,13 +965,6 @@ impl Case {
                 "output.budget_every",
                 self.output.budget_every.to_string(),
                 "the momentum budget",
-            );
-        }
-        if let Some(a) = self.output.average_after {
-            return not_yet(
-                "output.average_after",
-                a.to_string(),
-                "the averaged profiles (profiles_mean.csv); forces.csv and particles.csv are written",
             );
         }
         Ok(())

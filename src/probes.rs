@@ -46,7 +46,10 @@
 //!   particle's position, velocity, spin, force and torque at the same steps.
 //!   With `output.average_after = STEP`, profiles_mean.csv: u_x(y) and u_y(y)
 //!   averaged over x and over the forces rows after STEP (written at each
-//!   save; the count of rows averaged in its header comment).
+//!   save; the count of rows averaged in its header comment). Of spheres (the
+//!   3D lattice), the duct's cross-section: u_x, u_y and u_z averaged over x
+//!   and over the same rows for each (y, z) cell, a row each, y fastest (the
+//!   lattice's order of its cells); the header comment adds ny and nz.
 //! - across.csv (`output.budget_every`, with particles): the particles across
 //!   the channel in bands one largest diameter wide: count of centres, their
 //!   area fraction (sum of pi r^2 of the centres in the band over the band's
@@ -393,17 +396,27 @@ pub struct Forces {
     forces: CsvLog,
     history: Option<CsvLog>,
     average_after: Option<u64>,
-    /// Sums over the averaged rows of u_x and u_y per row y, and their count.
-    sum: Vec<[f64; 2]>,
+    /// Components of u: 2, or 3 of spheres.
+    dims: usize,
+    /// Sums over the averaged rows of u per cell of the cross-section (y; of
+    /// spheres (y, z), y fastest), `dims` components each, and their count.
+    sum: Vec<f64>,
     rows: u64,
     /// The last step averaged.
     through: u64,
     mean_path: PathBuf,
 }
 
-/// (rows, per-y means of u_x and u_y in lattice units, last step, cells along x)
-/// of a profiles_mean.csv written by `Forces::save`.
-fn parse_mean(text: &str) -> Option<(u64, Vec<[f64; 2]>, u64, u64)> {
+/// The columns of profiles_mean.csv.
+const MEAN_HEADER: &str = "y_m,ux_m_per_s,uy_m_per_s";
+/// Of spheres: a row per (y, z) of the duct's cross-section, y fastest.
+const MEAN3_HEADER: &str = "y_m,z_m,ux_m_per_s,uy_m_per_s,uz_m_per_s";
+
+/// (rows, means of u per cell of the cross-section in lattice units, `dims`
+/// components each, last step, cells along x) of a profiles_mean.csv written
+/// by `Forces::save` on a lattice of `dims` components (a 2D file does not
+/// continue a 3D run, nor the reverse).
+fn parse_mean(text: &str, dims: usize) -> Option<(u64, Vec<f64>, u64, u64)> {
     let mut lines = text.lines();
     let head = lines.next()?.strip_prefix("# ")?;
     let num = |key: &str| -> Option<u64> {
@@ -429,13 +442,21 @@ fn parse_mean(text: &str) -> Option<(u64, Vec<[f64; 2]>, u64, u64)> {
             .ok()
     };
     let unit = lattice("velocity unit ")?;
+    let columns = if dims == 3 { MEAN3_HEADER } else { MEAN_HEADER };
+    if lines.next()? != columns {
+        return None;
+    }
+    // each row: the position (y, or y and z), then u
     let means = lines
-        .skip(1)
         .map(|l| {
             let v: Vec<f64> = l.split(',').filter_map(|x| x.parse().ok()).collect();
-            (v.len() == 3).then(|| [v[1] / unit, v[2] / unit])
+            (v.len() == 2 * dims - 1).then(|| v[dims - 1..].iter().map(|c| c / unit).collect())
         })
-        .collect::<Option<Vec<_>>>()?;
+        .collect::<Option<Vec<Vec<f64>>>>()?
+        .concat();
+    if dims == 3 && means.len() as u64 != 3 * num(", ny ")? * num(", nz ")? {
+        return None;
+    }
     Some((rows, means, through, nx))
 }
 
@@ -453,9 +474,11 @@ omega_x_rad_per_s,omega_y_rad_per_s,omega_z_rad_per_s,fx_n,fy_n,fz_n,tx_n_m,ty_n
 
 impl Forces {
     /// On a restart the average of an earlier run is taken up again when it
-    /// ends at or before `start_step` (its header says through which step), else
+    /// is of this lattice's form (2D or spheres') and ends at or before
+    /// `start_step` (its header says through which step), else
     /// it starts afresh from the restart (said in the log).
-    /// `spheres`: the 3D lattice's logs (FORCES3_HEADER, HISTORY3_HEADER).
+    /// `spheres`: the 3D lattice's logs (FORCES3_HEADER, HISTORY3_HEADER,
+    /// MEAN3_HEADER).
     pub fn open(
         dir: &Path,
         start_step: u64,
@@ -464,22 +487,24 @@ impl Forces {
         spheres: bool,
     ) -> Self {
         let mean_path = dir.join("profiles_mean.csv");
+        let dims = if spheres { 3 } else { 2 };
         let (mut sum, mut rows, mut through) = (Vec::new(), 0, 0);
         if let (Some(_), Ok(old), true) = (
             average_after,
             std::fs::read_to_string(&mean_path),
             start_step > 0,
         ) {
-            match parse_mean(&old) {
-                Some((r, s, t, cells)) if t <= start_step => {
-                    // sums from the means: mean * rows * nx per row y
+            match parse_mean(&old, dims) {
+                Some((r, m, t, cells)) if t <= start_step => {
+                    // sums from the means: mean * rows * nx per cell of the
+                    // cross-section
                     let n = (r * cells) as f64;
-                    sum = s.iter().map(|m| [m[0] * n, m[1] * n]).collect();
+                    sum = m.iter().map(|m| m * n).collect();
                     rows = r;
                     through = t;
                 }
                 _ => tracing::warn!(
-                    "{}: not continued (it does not end at or before the restart step {start_step}); the average starts again",
+                    "{}: not continued (not this lattice's profile, or it does not end at or before the restart step {start_step}); the average starts again",
                     mean_path.display()
                 ),
             }
@@ -505,6 +530,7 @@ impl Forces {
                 CsvLog::open(dir, "particles.csv", header, &[], start_step)
             }),
             average_after,
+            dims,
             sum,
             rows,
             through,
@@ -521,11 +547,41 @@ impl Forces {
         u: &Units,
         fields: Option<&(Vec<f64>, Vec<f64>)>,
     ) -> Result<()> {
-        if let Some(s) = engine.spheres()? {
-            return self.record_spheres(step, &s, u);
+        match engine.spheres()? {
+            Some(s) => self.record_spheres(step, &s, u)?,
+            None => self.record_disks(step, engine, u)?,
         }
+        if let (Some(after), Some((_, vel))) = (self.average_after, fields) {
+            if step > after {
+                self.through = step;
+                self.add_to_mean(vel, u.nx);
+                self.rows += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds u of `vel` (lattice units, interleaved), summed along x, to the
+    /// sums: the cell r nx + x lies in the cross-section's cell r (y, or
+    /// z ny + y on the 3D lattice).
+    fn add_to_mean(&mut self, vel: &[f64], nx: usize) {
+        let d = self.dims;
+        self.sum.resize(vel.len() / nx, 0.0);
+        for (r, s) in self.sum.chunks_mut(d).enumerate() {
+            for x in 0..nx {
+                let c = r * nx + x;
+                for (a, s) in s.iter_mut().enumerate() {
+                    *s += vel[d * c + a];
+                }
+            }
+        }
+    }
+
+    /// The rows of disks (the 2D lattice): the walls' forces, the particles'
+    /// summed force, torque and kinetic energy, and with the history each
+    /// particle's state.
+    fn record_disks(&mut self, step: u64, engine: &mut dyn Engine, u: &Units) -> Result<()> {
         let prm = *engine.params();
-        let (nx, ny) = (prm.nx as usize, prm.ny as usize);
         let f = engine.f()?;
         let walls = crate::cpu::fluid::wall_force(&prm, &f);
         let t = step as f64 * u.dt;
@@ -564,20 +620,6 @@ impl Forces {
             u.torque(torque),
             energy(kinetic)
         ));
-        if let (Some(after), Some((_, vel))) = (self.average_after, fields) {
-            if step > after {
-                self.through = step;
-                self.sum.resize(ny, [0.0; 2]);
-                for (y, s) in self.sum.iter_mut().enumerate() {
-                    for x in 0..nx {
-                        let c = y * nx + x;
-                        s[0] += vel[2 * c];
-                        s[1] += vel[2 * c + 1];
-                    }
-                }
-                self.rows += 1;
-            }
-        }
         Ok(())
     }
 
@@ -634,21 +676,33 @@ impl Forces {
         }
         if self.rows > 0 {
             let n = (self.rows * u.nx as u64) as f64;
+            let spheres = self.dims == 3;
+            let (lattice, columns, order) = if spheres {
+                (
+                    format!("nx {}, ny {}, nz {}", u.nx, u.ny, u.nz),
+                    MEAN3_HEADER,
+                    "; a row per (y, z), y fastest",
+                )
+            } else {
+                (format!("nx {}", u.nx), MEAN_HEADER, "")
+            };
             let mut text = format!(
-                "# averaged over x and over {} rows of forces.csv after step {}, through step {}; lattice nx {}, velocity unit {:e} m/s\ny_m,ux_m_per_s,uy_m_per_s\n",
+                "# averaged over x and over {} rows of forces.csv after step {}, through step {}; lattice {lattice}, velocity unit {:e} m/s{order}\n{columns}\n",
                 self.rows,
                 self.average_after.unwrap_or(0),
                 self.through,
-                u.nx,
                 u.velocity(1.0)
             );
-            for (y, s) in self.sum.iter().enumerate() {
-                text.push_str(&format!(
-                    "{:e},{:e},{:e}\n",
-                    u.length(y as f64 + 0.5),
-                    u.velocity(s[0] / n),
-                    u.velocity(s[1] / n)
-                ));
+            for (r, s) in self.sum.chunks(self.dims).enumerate() {
+                let (y, z) = (r % u.ny, r / u.ny);
+                text.push_str(&format!("{:e}", u.length(y as f64 + 0.5)));
+                if spheres {
+                    text.push_str(&format!(",{:e}", u.length(z as f64 + 0.5)));
+                }
+                for v in s {
+                    text.push_str(&format!(",{:e}", u.velocity(v / n)));
+                }
+                text.push('\n');
             }
             output::write_atomic(&self.mean_path, text.as_bytes())?;
         }

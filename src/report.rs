@@ -438,7 +438,7 @@ pub fn written_files(dir: &Path, frames: &[PathBuf], since: std::time::SystemTim
         ("particles.csv", "each particle at the forces steps"),
         (
             "profiles_mean.csv",
-            "u(y) averaged after output.average_after",
+            "u(y), of spheres u(y, z), averaged after output.average_after",
         ),
         ("checkpoint.h5", "restart with --restart"),
     ] {

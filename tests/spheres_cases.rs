@@ -1,7 +1,9 @@
 //! Spheres through cases and the time loop (the 3D lattice with
 //! `[particles]`): the example case runs and restarts bit for bit from its
-//! checkpoint, placed spheres land where the case puts them, and what the
-//! sphere side does not run yet is refused by its key.
+//! checkpoint, placed spheres land where the case puts them, the averaged
+//! profile of the duct's cross-section (profiles_mean.csv) is the fields' mean
+//! and is taken up again on a restart, and what the sphere side does not run
+//! yet is refused by its key.
 
 use psc_lbm::case::Case;
 use psc_lbm::engine::Engine;
@@ -214,8 +216,9 @@ fn drawn_spheres_take_the_initial_velocity() {
     );
 }
 
-/// What spheres do not run yet, and a placed particle of the wrong
-/// dimension, are refused naming the key and what is allowed.
+/// What spheres do not run yet, a placed particle of the wrong dimension and
+/// `output.average_after` without the forces rows it averages are refused
+/// naming the key and what is allowed.
 #[test]
 fn sphere_cases_refuse_what_they_lack() {
     let placed = "\n[[particles.placed]]\nx = [0.5e-3, 0.5e-3, 0.25e-3]\n";
@@ -225,6 +228,11 @@ fn sphere_cases_refuse_what_they_lack() {
     let e = refused(&format!("{replaced}{placed}"));
     assert!(
         e.contains("particles.recycle") && e.contains("not yet for spheres"),
+        "{e}"
+    );
+    let e = refused(&format!("{BOX}{placed}[output]\naverage_after = 4\n"));
+    assert!(
+        e.contains("output.average_after = 4") && e.contains("needs output.forces_every"),
         "{e}"
     );
     let e = refused(&format!(
@@ -732,4 +740,202 @@ fn sphere_wall_contacts_can_be_off() {
         "density = 2000.0\ncount = 2\nwall_contacts = false",
     ));
     assert!(!off.dem.walls);
+}
+
+/// `BOX` with `spheres` (its `[particles]` lines), `steps`, frames every
+/// `every` steps (0: at the end only) and profiles_mean.csv from the
+/// forces rows every `forces` steps after step `after`.
+fn averaged(spheres: &str, steps: u64, every: u64, forces: u64, after: u64) -> String {
+    format!(
+        "{}{spheres}\n[output]\nevery = {every}\nforces_every = {forces}\naverage_after = {after}\n",
+        BOX.replace("steps = 10", &format!("steps = {steps}"))
+    )
+}
+
+/// profiles_mean.csv of spheres: u_x, u_y, u_z averaged over x and over the
+/// forces rows after `output.average_after`, a row per (y, z) of the duct's
+/// cross-section, y fastest. Three drawn two-way spheres in `BOX` (20 x 20 x
+/// 10), rows at steps 6, 8 and 10 after step 4: each row equals the mean over
+/// x of the frames of those steps (their u in m/s) to 1e-12 of the largest
+/// |u| (round-off: the file converts the lattice mean to m/s once, the test
+/// every frame's value, and they sum in another order; measured 5.7e-16),
+/// each position is its
+/// cell's centre, and the header comment counts the rows, the steps and the
+/// lattice.
+#[test]
+fn sphere_mean_profile_is_the_average_of_the_fields() {
+    let text = averaged("count = 3\n", 10, 2, 2, 4);
+    let dir = tmp("sph-mean");
+    let prep = prepare(&text, &dir);
+    let (_, s, end) = run(&prep, None, None);
+    assert_eq!(end, Ending::Done);
+    assert_eq!(s.len(), 3);
+    let u = &prep.units;
+    let (nx, ny, nz) = (u.nx, u.ny, u.nz);
+    assert_eq!((nx, ny, nz), (20, 20, 10));
+    let frames: Vec<_> = [6, 8, 10]
+        .iter()
+        .map(|k| {
+            psc_lbm::output::read_fields3(&dir.join(format!("fields_{k:09}.h5")))
+                .unwrap()
+                .u
+        })
+        .collect();
+    let text = std::fs::read_to_string(dir.join("profiles_mean.csv")).unwrap();
+    let head = text.lines().next().unwrap();
+    assert!(
+        head.contains("over 3 rows of forces.csv after step 4, through step 10")
+            && head.contains("lattice nx 20, ny 20, nz 10,")
+            && head.ends_with("a row per (y, z), y fastest"),
+        "{head}"
+    );
+    let m = columns(&dir.join("profiles_mean.csv"));
+    assert_eq!(m.len(), 5);
+    assert_eq!(m["y_m"].len(), ny * nz);
+    let umax = frames.iter().flatten().fold(0.0_f64, |a, v| a.max(v.abs()));
+    let mut worst: f64 = 0.0;
+    for z in 0..nz {
+        for y in 0..ny {
+            let r = z * ny + y;
+            assert_eq!(m["y_m"][r], u.length(y as f64 + 0.5));
+            assert_eq!(m["z_m"][r], u.length(z as f64 + 0.5));
+            for (a, name) in ["ux_m_per_s", "uy_m_per_s", "uz_m_per_s"]
+                .iter()
+                .enumerate()
+            {
+                let sum: f64 = frames
+                    .iter()
+                    .flat_map(|f| (0..nx).map(move |x| f[3 * (r * nx + x) + a]))
+                    .sum();
+                let mean = sum / (3 * nx) as f64;
+                worst = worst.max((m[*name][r] - mean).abs() / umax);
+            }
+        }
+    }
+    eprintln!("spheres' mean profile against the frames' mean: {worst:.1e} of the largest |u| ({umax:.3e} m/s)");
+    assert!(umax > 0.0);
+    assert!(worst < 1e-12, "mean profile off by {worst:e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A run of three drawn four-way spheres stopped at step 11 and restarted from
+/// its checkpoint gives the uninterrupted run's profiles_mean.csv (rows after
+/// step 6 to step 20): the same header, the values to 1e-12 of the largest
+/// |u_x| (the sums are rebuilt from the written means, as in 2D:
+/// tests/forces.rs; measured 3.6e-16). A profile of the 2D form left in the folder is not
+/// continued: the average starts again at the restart (its 5 rows).
+#[test]
+fn a_restarted_sphere_run_continues_the_mean_profile() {
+    let text = averaged("count = 3\n", 20, 0, 2, 6)
+        .replace("coupling = \"two-way\"", "coupling = \"four-way\"");
+    let (whole, parts, flat) = (tmp("sph-mean-a"), tmp("sph-mean-b"), tmp("sph-mean-c"));
+    run(&prepare(&text, &whole), None, None);
+    let stopped = |dir: &Path| {
+        let prep = prepare(&text, dir);
+        let (_, _, stop) = run(&prep, Some(11), None);
+        let Ending::StepLimit(ck) = stop else {
+            panic!("expected a step-limit stop, got {stop:?}")
+        };
+        (prep, ck)
+    };
+    let (prep, ck) = stopped(&parts);
+    run(&prep, None, Some(&ck));
+    let (a, b) = (
+        columns(&whole.join("profiles_mean.csv")),
+        columns(&parts.join("profiles_mean.csv")),
+    );
+    let umax = a["ux_m_per_s"].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    assert!(umax > 0.0);
+    let mut worst: f64 = 0.0;
+    for k in ["y_m", "z_m", "ux_m_per_s", "uy_m_per_s", "uz_m_per_s"] {
+        assert_eq!(a[k].len(), b[k].len());
+        for (x, y) in a[k].iter().zip(&b[k]) {
+            worst = worst.max((x - y).abs() / umax);
+        }
+    }
+    eprintln!(
+        "restarted spheres' mean profile against the uninterrupted one: {worst:.1e} of u_max"
+    );
+    assert!(
+        worst < 1e-12,
+        "restart changed the mean profile by {worst:e}"
+    );
+    let head = |d: &Path| {
+        let text = std::fs::read_to_string(d.join("profiles_mean.csv")).unwrap();
+        text.lines().next().unwrap().to_string()
+    };
+    assert_eq!(head(&whole), head(&parts));
+    assert!(head(&whole).contains("over 7 rows"), "{}", head(&whole));
+    // the stopped run's profile rewritten in the 2D form (y, u_x, u_y)
+    let (prep, ck) = stopped(&flat);
+    let path = flat.join("profiles_mean.csv");
+    let old = std::fs::read_to_string(&path).unwrap();
+    let mut lines = old.lines();
+    let mut text2 = format!("{}\ny_m,ux_m_per_s,uy_m_per_s\n", lines.next().unwrap());
+    for l in lines.skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        text2.push_str(&format!("{},{},{}\n", v[0], v[2], v[3]));
+    }
+    std::fs::write(&path, text2).unwrap();
+    run(&prep, None, Some(&ck));
+    let h = head(&flat);
+    assert!(
+        h.contains("over 5 rows of forces.csv after step 6, through step 20"),
+        "{h}"
+    );
+    for d in [whole, parts, flat] {
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
+
+/// A fixed sphere on the axis of the duct of `BOX` (20 x 20 x 10, the centre
+/// of the box): the averaged profile over the rows at steps 5 to 20 has the
+/// mirror symmetries of the duct and the sphere, u_x(y, z) = u_x(ny-1-y, z) =
+/// u_x(y, nz-1-z), u_y odd in y and even in z, u_z even in y and odd in z, to
+/// 1e-12 of u_x's largest (the lattice and the sphere's cells are mirror
+/// images; only the order of the sums is not: measured 8.7e-16). The sphere
+/// holds back the fluid of its row: u_x at a cell next to the axis is 0.71
+/// of the profile's largest (measured), which without it would lie there;
+/// bound 0.9.
+#[test]
+fn a_centred_sphere_leaves_the_mean_profile_symmetric() {
+    let text = averaged(
+        "\n[[particles.placed]]\nx = [0.5e-3, 0.5e-3, 0.25e-3]\nmotion = \"fixed\"\n",
+        20,
+        0,
+        5,
+        0,
+    );
+    let dir = tmp("sph-mean-sym");
+    let prep = prepare(&text, &dir);
+    let (_, _, end) = run(&prep, None, None);
+    assert_eq!(end, Ending::Done);
+    let (ny, nz) = (prep.units.ny, prep.units.nz);
+    let m = columns(&dir.join("profiles_mean.csv"));
+    let at = |k: &str, y: usize, z: usize| m[k][z * ny + y];
+    let umax = m["ux_m_per_s"].iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    let mut worst: f64 = 0.0;
+    for z in 0..nz {
+        for y in 0..ny {
+            let (my, mz) = (ny - 1 - y, nz - 1 - z);
+            for (k, sy, sz) in [
+                ("ux_m_per_s", 1.0, 1.0),
+                ("uy_m_per_s", -1.0, 1.0),
+                ("uz_m_per_s", 1.0, -1.0),
+            ] {
+                let v = at(k, y, z);
+                worst = worst
+                    .max((v - sy * at(k, my, z)).abs() / umax)
+                    .max((v - sz * at(k, y, mz)).abs() / umax);
+            }
+        }
+    }
+    let centre = at("ux_m_per_s", ny / 2, nz / 2);
+    eprintln!(
+        "centred sphere: mean profile off its mirror images by {worst:.1e} of u_max ({umax:.3e} m/s); u_x on the axis {:.3} of u_max",
+        centre / umax
+    );
+    assert!(worst < 1e-12, "asymmetric by {worst:e}");
+    assert!(centre < 0.9 * umax, "the sphere does not slow the axis");
+    let _ = std::fs::remove_dir_all(&dir);
 }
