@@ -763,7 +763,8 @@ pub struct OutputSpec {
     /// particles: what the inlet, the outlet, the walls, the absorbing layer and
     /// the body force put in, what the particles take) and across.csv (the
     /// particles across the channel: count, area fraction, u_x against the
-    /// fluid's); src/probes.rs names the columns. Each row copies f to the host:
+    /// fluid's); of spheres in N over the duct's cross-section, with their
+    /// volume fraction; src/probes.rs names the columns. Each row copies f to the host:
     /// every few hundred steps or more on the paper lattice. 0 (default): none.
     #[serde(default)]
     pub budget_every: u64,
@@ -958,13 +959,6 @@ impl Case {
                 "particles.recycle",
                 "false".into(),
                 "moving spheres with an inlet and outlet that are not recycled; keep particles.recycle = true, hold every sphere (placed, motion = \"fixed\") or use numerical.boundary_x = \"periodic\"",
-            );
-        }
-        if self.output.budget_every > 0 {
-            return not_yet(
-                "output.budget_every",
-                self.output.budget_every.to_string(),
-                "the momentum budget",
             );
         }
         Ok(())

@@ -7,7 +7,7 @@
 //!   inlet and outlet only), the centre-line velocity at each
 //!   `output.profiles_at`.
 //! - budget.csv (`output.budget_every`): the x-momentum budget of fluid plus
-//!   particles over the whole lattice. Every term is an x force on the
+//!   particles over the whole lattice. In 2D every term is an x force on the
 //!   channel's cross-section (force per unit depth over the height H, so Pa,
 //!   comparable with `dp_pa`), every momentum one per unit depth over H (Pa s):
 //!   - `fluid_momentum_pa_s`: sum over the cells of j_x (post-collision);
@@ -38,6 +38,25 @@
 //!   and particle, less what the layer gives, less the gain of momentum flux
 //!   along the channel. With one-way coupling the fluid does not feel the drag
 //!   (`hydrodynamic_pa`), so the sum does not close.
+//!
+//!   On the 3D lattice (spheres, or its fluid alone) the same terms are
+//!   totals over the duct's whole cross-section (ny nz cells), not per unit
+//!   depth: forces in N (`Units::force3`, as forces.csv of spheres) and
+//!   momenta in N s, the columns `fluid_momentum_n_s`,
+//!   `particle_momentum_n_s` (free spheres' m v_x), `inlet_n`, `outlet_n`
+//!   (cpu::fluid3::boundary_momentum3, relative to the reference pressure
+//!   on each end's ny nz cells), `walls_n` (the y and z walls, moving or
+//!   not: cpu::fluid3::wall_force3), `body_n`, `hydrodynamic_n`, `held_n`,
+//!   `contacts_n`, `hydro_inlet_n`, `hydro_outlet_n`, then `dp_pa`,
+//!   `flux_inlet_pa` and `flux_outlet_pa`, cross-section means as in 2D
+//!   (times the section's area ny nz dx^2 they compare with the forces).
+//!   There is no layer column (the 3D lattice has no absorbing layer), and
+//!   the budget closes without it: d(P_f + P_p)/dt = inlet + outlet - walls
+//!   (this row) + body - held + contacts (the next row). On the rim of
+//!   each end (its cells next to a wall) a population Zou-He replaces counts
+//!   at that end, not as a bounce on the wall (`wall_force3`), so that each
+//!   end reads as the momentum flux through its section (docs/VALIDATION.md,
+//!   5.1a).
 //! - forces.csv (`output.forces_every`): the x force each wall exerts on the
 //!   fluid (N per metre of depth, summed along the wall; `cpu::fluid::wall_force`
 //!   with the sign turned), the fluid's total force (N/m) and torque (N m/m) on
@@ -54,11 +73,18 @@
 //!   the channel in bands one largest diameter wide: count of centres, their
 //!   area fraction (sum of pi r^2 of the centres in the band over the band's
 //!   area), mean particle u_x, and the fluid's u_x over the band weighted by the
-//!   fluid fraction 1 - B; their difference is the slip.
+//!   fluid fraction 1 - B; their difference is the slip. Of spheres the bands
+//!   run across y through the duct's whole depth, and `volume_fraction`
+//!   takes the place of `area_fraction` (sum of 4/3 pi r^3 of the centres in
+//!   the band over the band's volume); B is the spheres' solid fraction
+//!   (`Engine::solid_fraction`, both engines).
 use crate::engine::Engine;
 use crate::lattice::{CX, Q};
+use crate::lattice3::{CX3, Q3};
 use crate::output;
+use crate::params::BOUNDARY_X_INLET_OUTLET;
 use crate::particles::dem::Motion;
+use crate::particles::dem3::Motion3;
 use crate::units::Units;
 use anyhow::Result;
 use std::path::{Path, PathBuf};
@@ -208,6 +234,10 @@ pub struct Budget {
     body: ParticleBody,
     /// x velocity of each particle before this step's DEM step.
     before: Option<Vec<f64>>,
+    /// Of the 3D lattice with an inlet: its u_x per row (y, z)
+    /// (`developed::inlet_profile`, what the engines' pull reads), taken at
+    /// the first row; empty otherwise.
+    inlet3: Vec<f64>,
 }
 
 const BUDGET_HEADER: &str =
@@ -216,140 +246,249 @@ walls_pa,layer_pa,body_pa,hydrodynamic_pa,held_pa,contacts_pa,hydro_inlet_pa,hyd
 flux_inlet_pa,flux_outlet_pa";
 const ACROSS_HEADER: &str =
     "step,time_s,y_m,particles,area_fraction,particle_ux_m_per_s,fluid_ux_m_per_s";
+/// The same logs of the 3D lattice: forces in N and momenta in N s over the
+/// duct's whole cross-section, no layer (it has none), and the spheres'
+/// volume fraction.
+const BUDGET3_HEADER: &str =
+    "step,time_s,fluid_momentum_n_s,particle_momentum_n_s,inlet_n,outlet_n,\
+walls_n,body_n,hydrodynamic_n,held_n,contacts_n,hydro_inlet_n,hydro_outlet_n,dp_pa,\
+flux_inlet_pa,flux_outlet_pa";
+const ACROSS3_HEADER: &str =
+    "step,time_s,y_m,particles,volume_fraction,particle_ux_m_per_s,fluid_ux_m_per_s";
+
+/// What a budget row reads of one particle, disk or sphere (lattice units).
+struct Share {
+    /// The centre's x and y.
+    x: f64,
+    y: f64,
+    radius: f64,
+    /// pi r^2 of a disk, 4/3 pi r^3 of a sphere: what across.csv sums.
+    size: f64,
+    vx: f64,
+    /// The hydrodynamic force's x component.
+    fx: f64,
+    /// Of a free one, its mass and what gravity pulls on (the mass, or the
+    /// mass less the displaced fluid's); None: held.
+    free: Option<(f64, f64)>,
+}
 
 impl Budget {
-    pub fn open(dir: &Path, start_step: u64, body: ParticleBody) -> Self {
+    /// `spheres`: the 3D lattice's logs (BUDGET3_HEADER, ACROSS3_HEADER), with
+    /// spheres or of its fluid alone.
+    pub fn open(dir: &Path, start_step: u64, body: ParticleBody, spheres: bool) -> Self {
+        let (budget, across) = if spheres {
+            (BUDGET3_HEADER, ACROSS3_HEADER)
+        } else {
+            (BUDGET_HEADER, ACROSS_HEADER)
+        };
         Self {
-            budget: CsvLog::open(dir, "budget.csv", BUDGET_HEADER, &[], start_step),
-            across: CsvLog::open(dir, "across.csv", ACROSS_HEADER, &[], start_step),
+            budget: CsvLog::open(dir, "budget.csv", budget, &[], start_step),
+            across: CsvLog::open(dir, "across.csv", across, &[], start_step),
             body,
             before: None,
+            inlet3: Vec::new(),
         }
     }
 
     /// Call before the DEM step of a step that ends in a row.
     pub fn before_dem(&mut self, engine: &mut dyn Engine) -> Result<()> {
-        self.before = engine
-            .particles()?
-            .map(|p| p.v.iter().map(|v| v[0]).collect());
+        self.before = match engine.spheres()? {
+            Some(s) => Some(s.v.iter().map(|v| v[0]).collect()),
+            None => engine
+                .particles()?
+                .map(|p| p.v.iter().map(|v| v[0]).collect()),
+        };
         Ok(())
     }
 
-    /// The rows of the step just done (after `before_dem` when the particles moved).
+    /// What the rows read of the disks or the spheres as they are now.
+    fn shares(&self, engine: &mut dyn Engine) -> Result<Option<Vec<Share>>> {
+        use std::f64::consts::PI;
+        let buoyancy = self.body.buoyancy;
+        if let Some(s) = engine.spheres()? {
+            return Ok(Some(
+                (0..s.len())
+                    .map(|k| {
+                        let r = s.radius[k];
+                        let size = 4.0 / 3.0 * PI * r.powi(3);
+                        let m = s.mass(k);
+                        let weight = if buoyancy {
+                            (s.density[k] - 1.0) * size
+                        } else {
+                            m
+                        };
+                        Share {
+                            x: s.x[k][0],
+                            y: s.x[k][1],
+                            radius: r,
+                            size,
+                            vx: s.v[k][0],
+                            fx: s.force[k][0],
+                            free: (s.motion[k] == Motion3::Free).then_some((m, weight)),
+                        }
+                    })
+                    .collect(),
+            ));
+        }
+        Ok(engine.particles()?.map(|p| {
+            (0..p.len())
+                .map(|k| {
+                    let r = p.radius[k];
+                    let m = p.mass(k);
+                    let weight = if buoyancy {
+                        (p.density[k] - 1.0) * PI * r * r
+                    } else {
+                        m
+                    };
+                    Share {
+                        x: p.x[k][0],
+                        y: p.x[k][1],
+                        radius: r,
+                        size: PI * r * r,
+                        vx: p.v[k][0],
+                        fx: p.force[k][0],
+                        free: matches!(p.motion[k], Motion::Free).then_some((m, weight)),
+                    }
+                })
+                .collect()
+        }))
+    }
+
+    /// The rows of the step just done (after `before_dem` when the particles
+    /// moved). On the 3D lattice (`spheres` below) the cross-section is the
+    /// duct's ny nz cells and the terms are totals over it.
     pub fn record(&mut self, step: u64, engine: &mut dyn Engine, u: &Units) -> Result<()> {
         use crate::cpu::fluid::{boundary_momentum, layer_momentum, wall_force};
+        use crate::cpu::fluid3::{boundary_momentum3, nz, wall_force3};
         let prm = *engine.params();
-        let (nx, ny) = (prm.nx as usize, prm.ny as usize);
-        let n = nx * ny;
+        let spheres = crate::engine::is_3d(&prm);
+        let (nx, ny, nz) = (prm.nx as usize, prm.ny as usize, nz(&prm));
+        // the rows along x, (y, z), and the cells, r nx + x
+        let rows = ny * nz;
+        let n = nx * rows;
+        let (q, cx): (usize, &[i32]) = if spheres { (Q3, &CX3) } else { (Q, &CX) };
         let f = engine.f()?;
         // (rho, j_x) of every cell, once
         let cells: Vec<(f64, f64)> = (0..n)
             .map(|c| {
-                let rho: f64 = (0..Q).map(|i| f[i * n + c]).sum();
-                let jx: f64 = (0..Q).map(|i| CX[i] as f64 * f[i * n + c]).sum();
+                let rho: f64 = (0..q).map(|i| f[i * n + c]).sum();
+                let jx: f64 = (0..q).map(|i| cx[i] as f64 * f[i * n + c]).sum();
                 (rho, jx)
             })
             .collect();
         let moments = |c: usize| cells[c];
         let fluid: f64 = cells.iter().map(|m| m.1).sum();
+        let ([inlet, outlet], walls, layer) = if spheres {
+            if prm.boundary_x == BOUNDARY_X_INLET_OUTLET && self.inlet3.is_empty() {
+                self.inlet3 = crate::developed::inlet_profile(&prm);
+            }
+            let walls: f64 = wall_force3(&prm, &f).iter().sum();
+            (boundary_momentum3(&prm, &f, &self.inlet3), walls, 0.0)
+        } else {
+            let walls: f64 = wall_force(&prm, &f).iter().sum();
+            (boundary_momentum(&prm, &f), walls, layer_momentum(&prm, &f))
+        };
         // relative to the reference pressure (rho = 1) on the two ends, which
         // cancels between them
-        let [inlet, outlet] = boundary_momentum(&prm, &f);
-        let (inlet, outlet) = (inlet - ny as f64 / 3.0, outlet + ny as f64 / 3.0);
-        let walls: f64 = wall_force(&prm, &f).iter().sum();
-        let layer = layer_momentum(&prm, &f);
+        let reference = rows as f64 / 3.0;
+        let (inlet, outlet) = (inlet - reference, outlet + reference);
         let mut body = prm.force_x * n as f64;
         // the sections next to the ends: pressure and momentum flux
         let section = |x: usize| {
             let (mut p, mut flux) = (0.0, 0.0);
-            for y in 0..ny {
-                let (rho, jx) = moments(y * nx + x);
+            for r in 0..rows {
+                let (rho, jx) = moments(r * nx + x);
                 p += u.pressure(rho);
                 flux += jx * jx / rho;
             }
-            (p / ny as f64, flux / ny as f64)
+            (p / rows as f64, flux / rows as f64)
         };
         let (p_in, flux_in) = section(1.min(nx - 1));
         let (p_out, flux_out) = section(nx.saturating_sub(2));
         let (mut particle, mut hydro, mut held, mut contacts) = (0.0, 0.0, 0.0, 0.0);
         let (mut hydro_in, mut hydro_out) = (0.0, 0.0);
         let moved = self.before.take();
-        let particles = match moved {
-            Some(_) => engine.particles()?,
+        let shares = match moved {
+            Some(_) => self.shares(engine)?,
             None => None,
         };
-        if let (Some(p), Some(v0)) = (&particles, &moved) {
+        if let (Some(p), Some(v0)) = (&shares, &moved) {
             let g = self.body.gravity[0];
-            for (k, &v0) in v0.iter().enumerate() {
-                let fx = p.force[k][0];
+            for (s, &v0) in p.iter().zip(v0) {
+                let fx = s.fx;
                 hydro += fx;
-                let (x, r) = (p.x[k][0], p.radius[k]);
-                if x - r < 1.0 {
+                if s.x - s.radius < 1.0 {
                     hydro_in += fx;
                 }
-                if x + r > nx as f64 - 1.0 {
+                if s.x + s.radius > nx as f64 - 1.0 {
                     hydro_out += fx;
                 }
-                if matches!(p.motion[k], Motion::Free) {
-                    let m = p.mass(k);
-                    let weight = if self.body.buoyancy {
-                        (p.density[k] - 1.0) * std::f64::consts::PI * r * r
-                    } else {
-                        m
-                    };
-                    particle += m * p.v[k][0];
+                if let Some((m, weight)) = s.free {
+                    particle += m * s.vx;
                     body += weight * g;
-                    contacts += m * (p.v[k][0] - v0) - fx - weight * g;
+                    contacts += m * (s.vx - v0) - fx - weight * g;
                 } else {
                     held += fx;
                 }
             }
         }
-        // lattice force (momentum) per unit depth -> over the height H: Pa (Pa s)
-        let pa = |f_lb: f64| u.force(f_lb) / (ny as f64 * u.dx);
-        let pa_s = |p_lb: f64| pa(p_lb) * u.dt;
+        // lattice force (momentum) -> N (N s) on the 3D lattice; per unit
+        // depth over the height H in 2D: Pa (Pa s)
+        let force = |f_lb: f64| {
+            if spheres {
+                u.force3(f_lb)
+            } else {
+                u.force(f_lb) / (ny as f64 * u.dx)
+            }
+        };
+        let momentum = |p_lb: f64| force(p_lb) * u.dt;
         let stress = u.rho * u.dx * u.dx / (u.dt * u.dt);
         let t = step as f64 * u.dt;
-        let row = [
-            pa_s(fluid),
-            pa_s(particle),
-            pa(inlet),
-            pa(outlet),
-            pa(walls),
-            pa(layer),
-            pa(body),
-            pa(hydro),
-            pa(held),
-            pa(contacts),
-            pa(hydro_in),
-            pa(hydro_out),
+        let mut row = vec![
+            momentum(fluid),
+            momentum(particle),
+            force(inlet),
+            force(outlet),
+            force(walls),
+        ];
+        if !spheres {
+            row.push(force(layer));
+        }
+        row.extend([
+            force(body),
+            force(hydro),
+            force(held),
+            force(contacts),
+            force(hydro_in),
+            force(hydro_out),
             p_in - p_out,
             flux_in * stress,
             flux_out * stress,
-        ]
-        .iter()
-        .fold(format!("{step},{t:e}"), |s, v| s + &format!(",{v:e}"));
+        ]);
+        let row = row
+            .iter()
+            .fold(format!("{step},{t:e}"), |s, v| s + &format!(",{v:e}"));
         self.budget.push(&row);
-        if let Some(p) = particles.filter(|p| !p.is_empty()) {
+        if let Some(p) = shares.filter(|p| !p.is_empty()) {
             let b = engine.solid_fraction()?;
-            let d = 2.0 * p.radius.iter().cloned().fold(0.0, f64::max);
+            let d = 2.0 * p.iter().map(|s| s.radius).fold(0.0, f64::max);
             let bands = ((ny as f64 / d.max(1.0)).floor() as usize).clamp(1, ny);
             let band_of =
                 |y: f64| ((y / ny as f64 * bands as f64).floor().max(0.0) as usize).min(bands - 1);
             let mut count = vec![0usize; bands];
-            let mut area = vec![0.0; bands];
+            let mut size = vec![0.0; bands];
             let mut vx = vec![0.0; bands];
-            for k in 0..p.len() {
-                let j = band_of(p.x[k][1]);
+            for s in &p {
+                let j = band_of(s.y);
                 count[j] += 1;
-                area[j] += std::f64::consts::PI * p.radius[k] * p.radius[k];
-                vx[j] += p.v[k][0];
+                size[j] += s.size;
+                vx[j] += s.vx;
             }
             let (mut wu, mut w) = (vec![0.0; bands], vec![0.0; bands]);
-            for y in 0..ny {
-                let j = band_of(y as f64 + 0.5);
+            for r in 0..rows {
+                let j = band_of((r % ny) as f64 + 0.5);
                 for x in 0..nx {
-                    let c = y * nx + x;
+                    let c = r * nx + x;
                     let (rho, jx) = moments(c);
                     let fluid_fraction = 1.0 - b[c].min(1.0);
                     wu[j] += fluid_fraction * jx / rho;
@@ -361,7 +500,8 @@ impl Budget {
                     (j * ny) as f64 / bands as f64,
                     ((j + 1) * ny) as f64 / bands as f64,
                 );
-                let band_area = (hi - lo) * nx as f64;
+                // the band's area (2D) or volume (nz cells deep)
+                let band_size = (hi - lo) * nx as f64 * nz as f64;
                 let pu = if count[j] > 0 {
                     vx[j] / count[j] as f64
                 } else {
@@ -372,7 +512,7 @@ impl Budget {
                     "{step},{t:e},{:e},{},{:e},{:e},{:e}",
                     u.length(0.5 * (lo + hi)),
                     count[j],
-                    area[j] / band_area,
+                    size[j] / band_size,
                     u.velocity(pu),
                     u.velocity(fu)
                 ));

@@ -367,7 +367,7 @@ pub fn run(
             gravity: case.physical.gravity2().map(|g| u.acceleration_lb(g)),
             buoyancy: s.buoyancy,
         });
-        Budget::open(&prep.out_dir, start_step, body)
+        Budget::open(&prep.out_dir, start_step, body, case.is_3d())
     });
     let mut frames = Vec::new();
     let bar = opts.progress.then(|| {

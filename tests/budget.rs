@@ -22,6 +22,25 @@
 //!    flux between them, to 4 %: the sections span 61 of the 64 cells the
 //!    walls line, 4.7 % less wall, less the end columns' own pressure
 //!    corrections (measured 2.9 %).
+//! 3. Of spheres (the 3D lattice; N and N s over the duct's cross-section,
+//!    no layer) it closes as in 1: in a 30 x 20 x 10 duct with walls in y
+//!    and z, x periodic with the body force and the top wall moving, or a
+//!    duct-profile inlet and a pressure outlet (recycled spheres, the
+//!    moving wall at the ends' rims), gravity in x, y and z on four-way
+//!    spheres heavier than the fluid: six at random, or a fixed one and a
+//!    free one thrown at the bottom wall (without buoyancy). Tolerance 1e-9
+//!    of the largest term as in 1 (sums over 6000 cells of 19 populations;
+//!    measured 6e-12). Two spheres that touch nothing have contacts of zero
+//!    to 1e-12 of the largest term (the DEM's m dv against the force and the
+//!    weight, round-off; measured 3e-15).
+//! 4. It reads right in the settled duct (48 x 12 x 12, inlet and outlet,
+//!    fluid only): every row closes; averaged over the last two rows (the
+//!    outlet's period-two mode swings the ends and the walls by 0.4 %) the
+//!    ends put in what the walls take (to 1e-6; measured 1e-9), and each end
+//!    is the momentum flux A (p + rho u_x^2) of the section next to it, to
+//!    4 % of the inlet's term: the sections lie 1.5 cells inside the faces
+//!    the populations cross, 1.5 / 45 = 3.3 % of the pressure drop
+//!    (measured 1.9 % and 1.8 %).
 
 mod run_common;
 use run_common::{columns, out_dir, run};
@@ -67,35 +86,79 @@ fn closes(name: &str, particles: &str, terms: &[&str]) -> HashMap<String, Vec<f6
     let out = out_dir(name);
     run(&channel(particles), &out, None, None);
     let c = columns(&out.join("budget.csv"));
-    let col = |n: &str| &c[n];
-    let (pf, pp) = (col("fluid_momentum_pa_s"), col("particle_momentum_pa_s"));
-    let t = col("time_s");
-    let rows = t.len();
-    assert_eq!(rows, 400);
+    closure(name, &c, &PLANE, 400, terms);
+    columns(&out.join("across.csv"))
+}
+
+/// The columns of a budget.csv: the units their names end in, and whether
+/// the lattice has an absorbing layer (2D).
+struct Lattice {
+    force: &'static str,
+    momentum: &'static str,
+    layer: bool,
+    /// The terms whose largest size scales the closure's residual.
+    scale: &'static [&'static str],
+}
+
+/// Of the plane channel: Pa over its height.
+const PLANE: Lattice = Lattice {
+    force: "_pa",
+    momentum: "_pa_s",
+    layer: true,
+    scale: &["walls", "hydrodynamic", "layer", "contacts"],
+};
+
+/// Of the 3D duct: N over its cross-section, no layer; the body force drives
+/// its periodic runs.
+const DUCT: Lattice = Lattice {
+    force: "_n",
+    momentum: "_n_s",
+    layer: false,
+    scale: &["walls", "hydrodynamic", "body", "contacts"],
+};
+
+/// The closure of the budget columns `c` (module doc, 1): `rows` rows, the
+/// row after the particles' insertion (step 21) left out; the worst residual
+/// per step against 1e-9 of the largest term, and each of `terms` acted.
+/// Returns the worst residual.
+fn closure(
+    name: &str,
+    c: &HashMap<String, Vec<f64>>,
+    l: &Lattice,
+    rows: usize,
+    terms: &[&str],
+) -> f64 {
+    let col = |n: &str| &c[&format!("{n}{}", l.force)];
+    let (pf, pp) = (
+        &c[&format!("fluid_momentum{}", l.momentum)],
+        &c[&format!("particle_momentum{}", l.momentum)],
+    );
+    let t = &c["time_s"];
+    assert_eq!(t.len(), rows);
     let dt = t[1] - t[0];
     let (mut worst, mut scale_max): (f64, f64) = (0.0, 0.0);
     let mut used: HashMap<&str, f64> = HashMap::new();
     for r in 0..rows - 1 {
         let s = r + 1;
-        if col("step")[s] == 21.0 {
+        if c["step"][s] == 21.0 {
             continue; // the insertion brings the particles' momentum in
         }
         let lhs = (pf[s] + pp[s] - pf[r] - pp[r]) / dt;
-        let early = col("inlet_pa")[r] + col("outlet_pa")[r] - col("walls_pa")[r];
-        let late =
-            col("layer_pa")[s] + col("body_pa")[s] - col("held_pa")[s] + col("contacts_pa")[s];
-        let scale = ["walls_pa", "hydrodynamic_pa", "layer_pa", "contacts_pa"]
-            .iter()
-            .map(|n| col(n)[r].abs())
-            .fold(0.0, f64::max);
+        let early = col("inlet")[r] + col("outlet")[r] - col("walls")[r];
+        let layer = if l.layer { col("layer")[s] } else { 0.0 };
+        let late = layer + col("body")[s] - col("held")[s] + col("contacts")[s];
+        let scale = l.scale.iter().map(|n| col(n)[r].abs()).fold(0.0, f64::max);
         worst = worst.max((lhs - early - late).abs() / scale);
         scale_max = scale_max.max(scale);
         for n in terms {
             *used.entry(n).or_default() += col(n)[s].abs() / rows as f64;
         }
     }
-    eprintln!("{name}: worst closure error {worst:.2e} of the largest term (up to {scale_max:.3e} Pa); mean |term|: {used:?}");
-    let walls = col("walls_pa").iter().map(|w| w.abs()).sum::<f64>() / rows as f64;
+    eprintln!(
+        "{name}: worst closure error {worst:.2e} of the largest term (up to {scale_max:.3e} {}); mean |term|: {used:?}",
+        &l.force[1..]
+    );
+    let walls = col("walls").iter().map(|w| w.abs()).sum::<f64>() / rows as f64;
     for (n, v) in &used {
         assert!(
             *v > 1e-3 * walls,
@@ -103,7 +166,7 @@ fn closes(name: &str, particles: &str, terms: &[&str]) -> HashMap<String, Vec<f6
         );
     }
     assert!(worst < 1e-9, "{name}: the budget does not close: {worst:e}");
-    columns(&out.join("across.csv"))
+    worst
 }
 
 /// Twelve particles at random, recycled from the outlet to the inlet: the
@@ -113,7 +176,7 @@ fn the_budget_closes_with_recycled_particles() {
     let a = closes(
         "recycled",
         "count = 12\nseed = 7\nrandomness = 0.8\nvelocity_fraction = 0.5",
-        &["layer_pa", "body_pa", "hydrodynamic_pa", "hydro_inlet_pa"],
+        &["layer", "body", "hydrodynamic", "hydro_inlet"],
     );
     let counted: f64 = a["particles"].iter().sum();
     assert_eq!(
@@ -131,7 +194,7 @@ fn the_budget_closes_with_a_held_particle() {
         "held",
         "[[particles.placed]]\nx = [1.0e-3, 0.5e-3]\nmotion = \"fixed\"\n\
          [[particles.placed]]\nx = [0.6e-3, 0.11e-3]\nv = [0.5, -0.5]",
-        &["held_pa", "contacts_pa", "body_pa"],
+        &["held", "contacts", "body"],
     );
 }
 
@@ -175,5 +238,216 @@ budget_every = 5000
     assert!(
         (ends / (dp + fluxes) - 1.0).abs() < 0.04,
         "ends {ends} vs dp {dp} + {fluxes}"
+    );
+}
+
+/// A duct on the 3D lattice, 30 x 20 x 10 cells with walls in y and z, x
+/// periodic with the body force (`inlet = false`; the top wall moving in x)
+/// or a duct profile inlet and a pressure outlet, gravity in x, y and z on
+/// four-way spheres of 4 cells heavier than the fluid, inserted after step
+/// 20, a budget row every step.
+fn duct(inlet: bool, physical: &str, particles: &str) -> String {
+    let x = if inlet {
+        "boundary_x = \"inlet-outlet\"\ninitial = \"poiseuille\""
+    } else {
+        "boundary_x = \"periodic\""
+    };
+    format!(
+        r#"
+[physical]
+width = 1.0e-3
+depth = 0.5e-3
+length = 1.5e-3
+velocity = 1.0
+velocity_kind = "mean"
+reynolds = 20.0
+{physical}
+[numerical]
+cells_across = 20
+lattice_velocity = 0.05
+collision = "bgk"
+{x}
+boundary_y = "walls"
+boundary_z = "walls"
+steps = 200
+[particles]
+coupling = "four-way"
+diameter = 0.2e-3
+density = 4.0
+substeps = 4
+stiffness_lattice = 200.0
+tangential_ratio = 0.5
+insert_after = 20
+{particles}
+[output]
+budget_every = 1
+"#
+    )
+}
+
+/// Gravity on the spheres, down in y and z and along x.
+const FALLING: &str = "gravity = [2000.0, -20000.0, -5000.0]";
+
+/// Runs a `duct` case and checks its closure (module doc, 3); returns the
+/// budget's columns and across.csv's.
+fn duct_closes(
+    name: &str,
+    text: &str,
+    terms: &[&str],
+) -> (HashMap<String, Vec<f64>>, HashMap<String, Vec<f64>>) {
+    let out = out_dir(name);
+    let t0 = std::time::Instant::now();
+    run(text, &out, None, None);
+    eprintln!("{name}: 200 steps in {:.2} s", t0.elapsed().as_secs_f64());
+    let c = columns(&out.join("budget.csv"));
+    closure(name, &c, &DUCT, 200, terms);
+    let a = columns(&out.join("across.csv"));
+    let _ = std::fs::remove_dir_all(&out);
+    (c, a)
+}
+
+/// Six spheres at random in the periodic duct driven by the body force, the
+/// top wall moving: they fall onto the walls (contacts) through the moving
+/// wall's shear; across.csv counts each sphere once a row, in bands of a
+/// diameter (20 cells: five bands).
+#[test]
+fn the_duct_budget_closes_with_falling_spheres() {
+    let text = duct(
+        false,
+        &format!("{FALLING}\nwall_velocity = [0.0, 0.5]"),
+        "count = 6\nseed = 7",
+    );
+    let (_, a) = duct_closes(
+        "duct-periodic",
+        &text,
+        &["body", "hydrodynamic", "contacts"],
+    );
+    let counted: f64 = a["particles"].iter().sum();
+    assert_eq!(counted as usize, 6 * (200 - 20));
+    assert_eq!(a["step"].iter().filter(|&&s| s == 200.0).count(), 5);
+    let volume: f64 = a["volume_fraction"][a["step"].len() - 5..].iter().sum();
+    // six spheres of 4/3 pi 2^3 cells over the 6000 cells, five bands
+    let expected = 6.0 * 4.0 / 3.0 * std::f64::consts::PI * 8.0 / 6000.0 * 5.0;
+    assert!(
+        (volume / expected - 1.0).abs() < 1e-12,
+        "{volume} vs {expected}"
+    );
+}
+
+/// The same spheres between the duct's inlet and outlet, recycled from the
+/// outlet to the inlet: what crosses the two ends (at the rims of the ends
+/// too, where the moving wall meets them), and the spheres covering their
+/// cells.
+#[test]
+fn the_duct_budget_closes_between_an_inlet_and_an_outlet() {
+    let text = duct(
+        true,
+        &format!("{FALLING}\nwall_velocity = [0.0, 0.5]"),
+        "count = 6\nseed = 7",
+    );
+    duct_closes(
+        "duct-inlet",
+        &text,
+        &["inlet", "outlet", "hydrodynamic", "contacts", "hydro_inlet"],
+    );
+}
+
+/// A fixed sphere in the stream (its support takes the force) and a free one
+/// thrown at the bottom wall, without buoyancy.
+#[test]
+fn the_duct_budget_closes_with_a_held_sphere() {
+    let text = duct(
+        false,
+        FALLING,
+        "buoyancy = false\n\
+         [[particles.placed]]\nx = [1.0e-3, 0.5e-3, 0.25e-3]\nmotion = \"fixed\"\n\
+         [[particles.placed]]\nx = [0.4e-3, 0.12e-3, 0.25e-3]\nv = [0.5, -0.5, 0.0]",
+    );
+    duct_closes("duct-held", &text, &["held", "contacts", "body"]);
+}
+
+/// Two spheres on the duct's mid-plane, far from the walls and from each
+/// other, pulled along x: nothing touches them, so the contacts are zero to
+/// round-off (1e-12 of the largest term: the DEM's sums of m dv against the
+/// force and the weight), while the budget closes.
+#[test]
+fn untouched_spheres_have_no_contacts() {
+    let text = duct(
+        false,
+        "gravity = [2000.0, 0.0, 0.0]",
+        "[[particles.placed]]\nx = [0.4e-3, 0.5e-3, 0.25e-3]\n\
+         [[particles.placed]]\nx = [1.1e-3, 0.5e-3, 0.25e-3]",
+    );
+    let (c, _) = duct_closes("duct-untouched", &text, &["body", "hydrodynamic"]);
+    let largest = DUCT
+        .scale
+        .iter()
+        .flat_map(|n| c[&format!("{n}_n")].iter())
+        .fold(0.0, |m: f64, v| m.max(v.abs()));
+    let contacts = c["contacts_n"].iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+    eprintln!(
+        "contacts up to {:.2e} of the largest term",
+        contacts / largest
+    );
+    assert!(contacts < 1e-12 * largest, "{contacts} of {largest}");
+}
+
+/// The settled duct between an inlet and an outlet, fluid only (module doc,
+/// 4).
+#[test]
+fn the_settled_duct_balances_its_ends_and_wall_friction() {
+    let text = r#"
+[physical]
+width = 1.0e-3
+depth = 1.0e-3
+length = 4.0e-3
+velocity = 1.0
+velocity_kind = "mean"
+reynolds = 10.0
+[numerical]
+cells_across = 12
+lattice_velocity = 0.05
+collision = "bgk"
+boundary_x = "inlet-outlet"
+boundary_y = "walls"
+boundary_z = "walls"
+initial = "poiseuille"
+steps = 3000
+[output]
+budget_every = 1
+probes_every = 1
+"#;
+    let out = out_dir("settled-duct");
+    let t0 = std::time::Instant::now();
+    run(text, &out, None, None);
+    eprintln!(
+        "settled duct: 3000 steps in {:.2} s",
+        t0.elapsed().as_secs_f64()
+    );
+    let c = columns(&out.join("budget.csv"));
+    let p = columns(&out.join("probes.csv"));
+    let _ = std::fs::remove_dir_all(&out);
+    closure("settled duct", &c, &DUCT, 3000, &["inlet", "outlet"]);
+    // the last two rows (the outlet's period-two mode), the cross-section
+    // 1 mm x 1 mm
+    let mean = |col: &HashMap<String, Vec<f64>>, n: &str| col[n][2998..].iter().sum::<f64>() / 2.0;
+    let at = |n: &str| mean(&c, n);
+    let (inlet, outlet, walls) = (at("inlet_n"), at("outlet_n"), at("walls_n"));
+    let area = 1.0e-6;
+    let section_in = area * (mean(&p, "p_inlet_pa") + at("flux_inlet_pa"));
+    let section_out = -area * (mean(&p, "p_outlet_pa") + at("flux_outlet_pa"));
+    let steady = (inlet + outlet - walls) / walls;
+    let (off_in, off_out) = ((inlet - section_in) / inlet, (outlet - section_out) / inlet);
+    eprintln!(
+        "inlet {inlet:.5e} N (its section {section_in:.5e}), outlet {outlet:.5e} N ({section_out:.5e}), walls {walls:.5e} N: \
+         (ends - walls) / walls = {steady:.1e}; off their sections by {off_in:.2e}, {off_out:.2e} of the inlet's"
+    );
+    assert!(
+        steady.abs() < 1e-6,
+        "not steady: {inlet} + {outlet} vs {walls}"
+    );
+    assert!(
+        off_in.abs() < 0.04 && off_out.abs() < 0.04,
+        "the ends {inlet}, {outlet} vs their sections {section_in}, {section_out}"
     );
 }

@@ -151,25 +151,142 @@ pub fn pull_node3(
     z: usize,
     inlet: &[f64],
 ) -> [f64; Q3] {
-    let (nx, n) = (p.nx as usize, cells3(p));
     let src = row_sources(p, y, z);
-    let mut fi: [f64; Q3] = std::array::from_fn(|i| {
+    let (mut fi, _) = pull_wrapped3(p, f, &src, x);
+    zou_he3(p, &mut fi, x, y, z, inlet);
+    fi
+}
+
+/// The pull of cell x of the row whose sources are `src`, before the Zou-He
+/// step: the y and z boundaries applied and x wrapped, and the bit mask of
+/// the populations that came across x (from the other end's cell, not
+/// bounced back).
+fn pull_wrapped3(p: &LbmParams, f: &[f64], src: &[Source; Q3], x: usize) -> ([f64; Q3], u32) {
+    let (nx, n) = (p.nx as usize, cells3(p));
+    let mut crossed = 0u32;
+    let fi = std::array::from_fn(|i| {
         let s = &src[i];
         let xs = if s.bounce {
             x
         } else {
-            (x as isize - CX3[i] as isize).rem_euclid(nx as isize) as usize
+            let xs = x as isize - CX3[i] as isize;
+            if xs < 0 || xs >= nx as isize {
+                crossed |= 1 << i;
+            }
+            xs.rem_euclid(nx as isize) as usize
         };
         f[s.plane * n + s.row + xs] + s.add
     });
+    (fi, crossed)
+}
+
+/// The Zou-He step of an end cell of row (y, z) (nothing elsewhere, or with x
+/// periodic); `inlet` as for [`stream_collide3`].
+fn zou_he3(p: &LbmParams, fi: &mut [f64; Q3], x: usize, y: usize, z: usize, inlet: &[f64]) {
     if p.boundary_x == BOUNDARY_X_INLET_OUTLET {
         if x == 0 {
-            zou_he_inlet3(&mut fi, inlet[z * p.ny as usize + y]);
-        } else if x == nx - 1 {
-            zou_he_outlet3(&mut fi, p.rho_outlet);
+            zou_he_inlet3(fi, inlet[z * p.ny as usize + y]);
+        } else if x == p.nx as usize - 1 {
+            zou_he_outlet3(fi, p.rho_outlet);
         }
     }
-    fi
+}
+
+/// The x momentum the inlet (`[0]`) and the outlet (`[1]`) put into the fluid
+/// in the next pull of the post-collision populations `f` (zero with x
+/// periodic), the 3D twin of `cpu::fluid::boundary_momentum`: what crosses
+/// each end's face, the populations Zou-He sets coming in, less the
+/// populations leaving. The pull wraps x before Zou-He (as
+/// `stream_collide3` does); so per end cell, what Zou-He changes,
+/// c_i,x (f_i - f_i pulled), and for each population it replaces (the ones
+/// from beyond x) the momentum of the one the pull had taken there: one
+/// that came across x is the other end's population leaving through its
+/// face, c_i,x f_i gained here and lost there; one a wall bounced back (on
+/// the end's rim, next to a wall) comes from this cell's own population
+/// leaving through the face, and the end takes what the bounce gave,
+/// 2 c_i,x f*_opp(i) + c_i,x 6 w_i c_i.u_w, which `wall_force3` leaves out.
+/// With `wall_force3`, the exact momentum change of the pull: every other
+/// population is streamed, which moves momentum without changing its sum,
+/// or bounced back by a wall, which `wall_force3` counts. `inlet` as for
+/// [`stream_collide3`]. A diagnostic on the host (`budget.csv`).
+pub fn boundary_momentum3(p: &LbmParams, f: &[f64], inlet: &[f64]) -> [f64; 2] {
+    let (nx, ny, n) = (p.nx as usize, p.ny as usize, cells3(p));
+    assert_eq!(f.len(), Q3 * n);
+    let mut gain = [0.0; 2];
+    if p.boundary_x != BOUNDARY_X_INLET_OUTLET {
+        return gain;
+    }
+    for z in 0..nz(p) {
+        for y in 0..ny {
+            let src = row_sources(p, y, z);
+            for (end, x) in [(0, 0), (1, nx - 1)] {
+                let (pulled, crossed) = pull_wrapped3(p, f, &src, x);
+                let mut fi = pulled;
+                zou_he3(p, &mut fi, x, y, z, inlet);
+                for (i, s) in src.iter().enumerate() {
+                    let cx = CX3[i] as f64;
+                    gain[end] += cx * (fi[i] - pulled[i]);
+                    if crossed & (1 << i) != 0 {
+                        gain[end] += cx * pulled[i];
+                        gain[1 - end] -= cx * pulled[i];
+                    } else if s.bounce && replaced(p, x, i) {
+                        gain[end] += cx * (f[s.plane * n + s.row + x] + pulled[i]);
+                    }
+                }
+            }
+        }
+    }
+    gain
+}
+
+/// Whether Zou-He replaces population i of an end cell x (with an inlet and
+/// outlet: the populations from beyond x).
+fn replaced(p: &LbmParams, x: usize, i: usize) -> bool {
+    p.boundary_x == BOUNDARY_X_INLET_OUTLET
+        && ((x == 0 && CX3[i] > 0) || (x == p.nx as usize - 1 && CX3[i] < 0))
+}
+
+/// The x force on the walls `[y = 0, y = ny, z = 0, z = nz]` (zero where the
+/// axis is periodic) in the next pull of the post-collision populations `f`:
+/// the x momentum the fluid loses through each wall in one step, summed over
+/// the wall (lattice units), the 3D twin of `cpu::fluid::wall_force`. A
+/// population from beyond a wall is the node's own opposite one plus
+/// 6 w_i c_i.u_w (half-way bounce-back; Ladd 1994, Krueger et al. 2017,
+/// sec. 5.4.3), so the fluid gains 2 c_i,x f*_opp(i) + c_i,x 6 w_i c_i.u_w
+/// per link and the wall takes the opposite. A link across a y and a z wall
+/// (an edge of the duct) has c_x = 0 in D3Q19 and carries no x momentum; it
+/// is counted on the y wall. With an inlet and outlet, the links of the end
+/// cells whose bounce Zou-He replaces are the ends' (`boundary_momentum3`):
+/// unlike the plane channel's two corner nodes (which `wall_force` counts as
+/// bounce-back) they line the whole rim of each end (44 of the 144 cells of
+/// a 12 x 12 section), and counted as bounce-back they would take more than
+/// half of the inlet's term from it and turn the outlet's into a push along
+/// x (the settled duct of tests/budget.rs). A diagnostic on the host: the
+/// CUDA engine's f (`Engine::f`) gives the same numbers.
+pub fn wall_force3(p: &LbmParams, f: &[f64]) -> [f64; 4] {
+    let (nx, ny) = (p.nx as usize, p.ny as usize);
+    let n = cells3(p);
+    assert_eq!(f.len(), Q3 * n);
+    let walls_y = p.boundary_y == BOUNDARY_Y_WALLS;
+    let mut gain = [0.0; 4];
+    for z in 0..nz(p) {
+        for y in 0..ny {
+            let src = row_sources(p, y, z);
+            for (i, s) in src.iter().enumerate().filter(|(_, s)| s.bounce) {
+                let ys = y as i64 - CY3[i] as i64;
+                let wall = if walls_y && (ys < 0 || ys >= ny as i64) {
+                    usize::from(ys >= 0)
+                } else {
+                    2 + usize::from(z as i64 - CZ3[i] as i64 >= 0)
+                };
+                let dc = (CX3[i] - CX3[s.plane]) as f64;
+                for x in (0..nx).filter(|&x| !replaced(p, x, i)) {
+                    gain[wall] += dc * f[s.plane * n + s.row + x] + CX3[i] as f64 * s.add;
+                }
+            }
+        }
+    }
+    gain.map(|g| -g)
 }
 
 /// One step of the 3D lattice: f (post-collision) -> f_next, and the macroscopic
