@@ -61,6 +61,20 @@ __device__ __forceinline__ T seq(int i, T drho, T rho, T ux, T uy) {
   return W<T>(i) * rho * (T(1) + T(3) * cu + T(4.5) * cu * cu - T(1.5) * (ux * ux + uy * uy));
 }
 
+/* Programmatic dependent launch (sm_90 and later; CudaOptions::pdl): the
+ * next kernel of the stream, launched with programmatic stream serialization,
+ * may be scheduled once every block of this one has started, onto the
+ * multiprocessors this one's tail leaves free; each kernel waits here, before
+ * its first load, until the previous one has completed and its stores are
+ * visible. Launched without the attribute, the wait returns at once. No-op
+ * below sm_90 and on the host. */
+__device__ __forceinline__ void grid_dependency() {
+#if defined(__CUDA_ARCH__) && __CUDA_ARCH__ >= 900
+  asm volatile("griddepcontrol.launch_dependents;" ::: "memory");
+  asm volatile("griddepcontrol.wait;" ::: "memory");
+#endif
+}
+
 /* The lattice parameters converted once to the working precision. */
 template <typename T>
 struct Lp {

@@ -850,6 +850,7 @@ extern "C" __global__ void __launch_bounds__(DEM_THREADS, 1) dem_step(const DemA
   __shared__ unsigned shu[DEM_THREADS];
   __shared__ double shd[DEM_THREADS];
   DEM_DYNAMIC_SHARED(dyn);
+  grid_dependency();
   const long long n = a.n;
   if (stage && n <= DEM_STAGE_MAX) {
     DemArgs b = a;

@@ -214,6 +214,7 @@ __device__ __forceinline__ void stream_collide_row(const Lp<T> &p, const T *__re
 template <typename T, typename I, bool CS>
 __device__ __forceinline__ void stream_collide_impl(const LbmParams &prm, const T *__restrict__ f, T *__restrict__ g,
                                                     T *__restrict__ rho_out, T *__restrict__ u_out) {
+  grid_dependency();
   const Lp<T> p(prm);
   const int x = blockIdx.x * blockDim.x + threadIdx.x;
   if (x >= p.nx) return;
@@ -296,9 +297,11 @@ __device__ __forceinline__ void absorb_impl(const LbmParams &p, T *__restrict__ 
   }
 }
 extern "C" __global__ void __launch_bounds__(256) absorb_f32(const LbmParams p, float *f) {
+  grid_dependency();
   absorb_impl<float, uint64_t>(p, f);
 }
 extern "C" __global__ void __launch_bounds__(256) absorb_f64(const LbmParams p, double *f) {
+  grid_dependency();
   absorb_impl<double, uint64_t>(p, f);
 }
 

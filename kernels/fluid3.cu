@@ -214,6 +214,7 @@ template <typename T>
 __device__ __forceinline__ void stream_collide3_impl(const LbmParams &p, const T *__restrict__ f, T *__restrict__ g,
                                                      T *__restrict__ rho_out, T *__restrict__ u_out,
                                                      const T *__restrict__ inlet) {
+  grid_dependency();
   const int nz = p.nz > 1 ? p.nz : 1;
   const int x = blockIdx.x * blockDim.x + threadIdx.x;
   const int y = blockIdx.y, z = blockIdx.z;

@@ -318,8 +318,9 @@ typedef struct PscArgs {
   uint32_t ovf_cap;
   int32_t list_covered; /* 2: psc_finalize_cells finalizes the lattice and lists the covered
                            cells in `covered` in lattice order (psc_collide_cells, psc_collide3);
-                           else psc_finalize a box per particle, which with 1 (spheres) lists
-                           them box by box */
+                           3: it finalizes the lattice without the list (the fused passes read
+                           every cell's count); else psc_finalize a box per particle, which
+                           with 1 (spheres) lists them box by box */
 } PscArgs;
 
 /* The one-way drag (kernels/drag.cu drag_force for disks, drag_force3 for

@@ -378,6 +378,7 @@ struct PscReal {
 };
 
 extern "C" __global__ void psc_clear(const PscArgs a) {
+  grid_dependency();
   const int p = blockIdx.x;
   if (p >= a.np) return;
   if (p == 0 && threadIdx.x == 0) *a.ovf_n = 0;
@@ -418,7 +419,7 @@ __device__ void map_solid_fraction_impl(const PscArgs &a) {
   if (p == 0 && threadIdx.x == 0) a.ovf_n[2] = 0;
   /* the final counts of the previous box (psc_finalize, next, writes only the
    * covered cells'; psc_finalize_cells writes every cell's) */
-  if (a.list_covered != 2) {
+  if (a.list_covered < 2) {
     const PscBox ob = load_box(a, p);
     for (int k = threadIdx.x; k < box_cells(ob); k += blockDim.x) a.count[box_cell(ob, a, k)] = 0;
     __syncthreads();
@@ -639,32 +640,34 @@ __device__ __forceinline__ T psc_weight(int weight, T tau, T e) {
 
 template <typename T, bool FORCE>
 __device__ void psc_node(const Lp<T> &p, T tau, int weight, int op, const T fi[Q], int x, int y, int k,
-                         const unsigned *sp, const T *se, const ParticleState *__restrict__ st, int periodic,
-                         T out[Q], T forces[PSC_SLOTS][3]) {
+                         const unsigned *__restrict__ sp, const T *__restrict__ se,
+                         const ParticleState *__restrict__ st, int periodic, T out[Q], T *__restrict__ sf) {
   T drho, rho, ux, uy;
   macroscopic(p, fi, drho, rho, ux, uy);
-  T delta[Q];
-  collision_delta<T, FORCE>(p, fi, drho, rho, ux, uy, delta);
-  T bs[PSC_SLOTS];
+  /* few values live across the slots (registers decide the fused pass's
+   * occupancy): a slot's weight is recomputed from its fraction, the fluid's
+   * non-equilibrium kept instead of its equilibrium, each slot's force stored
+   * as it is found; the same operations, in the same order, as before */
   T btot = T(0);
-  for (int s = 0; s < k; s++) {
-    bs[s] = psc_weight<T>(weight, tau, se[s]);
-    btot += bs[s];
-  }
+  for (int s = 0; s < k; s++) btot += psc_weight<T>(weight, tau, __ldg(&se[s]));
   const T scale = btot > T(1) ? T(1) / btot : T(1);
   const T bb = btot * scale;
   /* the fluid collision's weight: 1 - B, or 1 in the paper's printed form */
   const T wf = op == PSC_OPERATOR_PRINTED ? T(1) : T(1) - bb;
-  T equ[Q];
+  T neq[Q];
+  {
+    T delta[Q];
+    collision_delta<T, FORCE>(p, fi, drho, rho, ux, uy, delta);
 #pragma unroll
-  for (int i = 0; i < Q; i++) {
-    out[i] = fi[i] + wf * delta[i];
-    equ[i] = seq<T>(i, drho, rho, ux, uy);
+    for (int i = 0; i < Q; i++) {
+      out[i] = fi[i] + wf * delta[i];
+      neq[i] = fi[i] - seq<T>(i, drho, rho, ux, uy);
+    }
   }
   const double xc = double(x) + 0.5, yc = double(y) + 0.5;
   for (int s = 0; s < k; s++) {
-    const T b = bs[s] * scale;
-    const ParticleState q = st[sp[s]];
+    const T b = psc_weight<T>(weight, tau, __ldg(&se[s])) * scale;
+    const ParticleState q = st[__ldg(&sp[s])];
     double rxd = xc - q.x;
     if (periodic) rxd -= double(p.nx) * round(rxd / double(p.nx));
     const double ryd = yc - q.y;
@@ -674,7 +677,7 @@ __device__ void psc_node(const Lp<T> &p, T tau, int weight, int op, const T fi[Q
 #pragma unroll
     for (int i = 0; i < Q; i++) {
       const int j = OPP(i);
-      const T om = (fi[j] - equ[j]) - (fi[i] - seq<T>(i, drho, rho, vx, vy)); /* centred: the w_i cancel */
+      const T om = neq[j] - (fi[i] - seq<T>(i, drho, rho, vx, vy)); /* centred: the w_i cancel */
       const T d = b * om;
       out[i] += d;
       fx -= d * T(CX(i));
@@ -684,14 +687,14 @@ __device__ void psc_node(const Lp<T> &p, T tau, int weight, int op, const T fi[Q
       fx += b * p.fx;
       fy += b * p.fy;
     }
-    forces[s][0] = fx;
-    forces[s][1] = fy;
-    forces[s][2] = rx * fy - ry * fx;
+    sf[3 * s] = fx;
+    sf[3 * s + 1] = fy;
+    sf[3 * s + 2] = rx * fy - ry * fx;
   }
 }
 
 /* One covered cell c = (x, y) with kc slots: pulled from f into fi, collided by
- * psc_node, written to g with its slot forces (psc_collide and
+ * psc_node (its slot forces written as found), written to g (psc_collide and
  * stream_collide_psc). */
 template <typename T, typename I>
 __device__ __forceinline__ void psc_cell(const Lp<T> &p, const LbmParams &prm, const T *__restrict__ f,
@@ -699,23 +702,18 @@ __device__ __forceinline__ void psc_cell(const Lp<T> &p, const LbmParams &prm, c
   const PscReal<T> r(a);
   const I n = I(p.nx) * I(p.ny);
   pull_node<T, I>(p, f, x, y, fi);
-  unsigned sp[PSC_SLOTS];
-  T se[PSC_SLOTS];
-  for (int s = 0; s < PSC_SLOTS; s++) {
-    sp[s] = a.pid[PSC_SLOTS * c + s];
-    se[s] = r.eps[PSC_SLOTS * c + s];
-  }
-  T out[Q], forces[PSC_SLOTS][3];
+  const unsigned *sp = a.pid + PSC_SLOTS * c;
+  const T *se = r.eps + PSC_SLOTS * c;
+  T *sf = r.slot_force + PSC_SLOTS * c * 3;
+  T out[Q];
   if (p.force)
     psc_node<T, true>(p, T(prm.tau), prm.psc_weight, prm.psc_operator, fi, x, y, kc, sp, se, a.state, a.periodic,
-                      out, forces);
+                      out, sf);
   else
     psc_node<T, false>(p, T(prm.tau), prm.psc_weight, prm.psc_operator, fi, x, y, kc, sp, se, a.state, a.periodic,
-                       out, forces);
+                       out, sf);
 #pragma unroll
   for (int i = 0; i < Q; i++) g[I(i) * n + c] = out[i];
-  for (int s = 0; s < kc; s++)
-    for (int d = 0; d < 3; d++) r.slot_force[(PSC_SLOTS * c + I(s)) * 3 + d] = forces[s][d];
 }
 
 /* The block of a cell's slot-0 particle redoes the cell from f with the PSC
@@ -811,6 +809,32 @@ __device__ void stream_collide_psc_impl(const LbmParams &prm, const T *__restric
  * ballots (the order of the chunks decides nothing: every covered cell is
  * listed once), for a thread per covered cell (psc_collide_cells,
  * psc_collide3). */
+/* PscArgs::list_covered = 3 (the fused pass, which reads every cell's count
+ * and needs no list): psc_finalize_cells's slots and counts in its chunks,
+ * without the ballots, the barriers and the list. (Four consecutive cells a
+ * thread with 16-byte words was tried: see docs/PERFORMANCE.md.) */
+template <typename T>
+__device__ void finalize_unlisted(const PscArgs &a, const PscReal<T> &r, uint64_t n, unsigned no) {
+  const uint64_t chunk = uint64_t(blockDim.x) * LIST_ROUNDS;
+  for (uint64_t c0 = uint64_t(blockIdx.x) * chunk; c0 < n; c0 += uint64_t(gridDim.x) * chunk) {
+    unsigned rc[LIST_ROUNDS];
+#pragma unroll
+    for (int q = 0; q < LIST_ROUNDS; q++) {
+      const uint64_t c = c0 + uint64_t(q) * blockDim.x + threadIdx.x;
+      rc[q] = c < n ? a.raw_count[c] : 0u;
+    }
+    for (int q = 0; q < LIST_ROUNDS; q++) {
+      const uint64_t c = c0 + uint64_t(q) * blockDim.x + threadIdx.x;
+      if (rc[q] != 0) {
+        a.raw_count[c] = 0;
+        a.count[c] = (unsigned char)finalize_slots<T>(a, r, c, rc[q], no, -1);
+      } else if (c < n) {
+        a.count[c] = 0;
+      }
+    }
+  }
+}
+
 template <typename T>
 __device__ void psc_finalize_cells_impl(const PscArgs &a) {
   __shared__ unsigned before[LIST_ROUNDS][LIST_THREADS / 32], base;
@@ -820,6 +844,10 @@ __device__ void psc_finalize_cells_impl(const PscArgs &a) {
   /* the entry count of this mapping, for the host's overflow check (ovf_n[0] is
    * zeroed by the reduction or psc_clear before the next mapping) */
   if (blockIdx.x == 0 && threadIdx.x == 0) a.ovf_n[1] = a.ovf_n[0];
+  if (a.list_covered == 3) {
+    finalize_unlisted<T>(a, r, n, no);
+    return;
+  }
   const unsigned lane = threadIdx.x % 32, warp = threadIdx.x / 32, warps = (blockDim.x + 31) / 32;
   const uint64_t chunk = uint64_t(blockDim.x) * LIST_ROUNDS;
   for (uint64_t c0 = uint64_t(blockIdx.x) * chunk; c0 < n; c0 += uint64_t(gridDim.x) * chunk) {
@@ -882,7 +910,7 @@ __device__ void reduce_particle_forces_impl(const PscArgs &a) {
   for (int d = 0; d < K; d++) v[d] = 0.0;
   for (int k = threadIdx.x; k < cells; k += blockDim.x) {
     const size_t c = box_cell(b, a, k);
-    if (a.list_covered != 2) a.raw_count[c] = 0;
+    if (a.list_covered < 2) a.raw_count[c] = 0;
     const int kc = a.count[c];
     for (int s = 0; s < kc; s++) {
       if (a.pid[PSC_SLOTS * c + s] == unsigned(q)) {
@@ -919,23 +947,32 @@ __device__ void reduce_particle_forces_impl(const PscArgs &a) {
    * bound, 30 % occupancy; 11 % faster with it on the H100 */                 \
   extern "C" __global__ void __launch_bounds__(PART_THREADS, 4)                                                   \
       map_solid_fraction_##SUF(const PscArgs a) {                                                                   \
+    grid_dependency();                                                                                              \
     map_solid_fraction_impl<T>(a);                                                                                  \
   }                                                                                                                 \
-  extern "C" __global__ void psc_finalize_##SUF(const PscArgs a) { psc_finalize_impl<T>(a); }                       \
+  extern "C" __global__ void psc_finalize_##SUF(const PscArgs a) {                                                 \
+    grid_dependency();                                                                                              \
+    psc_finalize_impl<T>(a);                                                                                        \
+  }                                                                                                                 \
   extern "C" __global__ void __launch_bounds__(LIST_THREADS) psc_finalize_cells_##SUF(const PscArgs a) {            \
+    grid_dependency();                                                                                              \
     psc_finalize_cells_impl<T>(a);                                                                                  \
   }                                                                                                                 \
   extern "C" __global__ void psc_collide_##SUF(const LbmParams p, const T *f, T *g, const PscArgs a) {              \
+    grid_dependency();                                                                                              \
     psc_collide_impl<T>(p, f, g, a);                                                                                \
   }                                                                                                                 \
   extern "C" __global__ void psc_collide_cells_##SUF(const LbmParams p, const T *f, T *g, const PscArgs a) {        \
+    grid_dependency();                                                                                              \
     psc_collide_cells_impl<T>(p, f, g, a);                                                                          \
   }                                                                                                                 \
   extern "C" __global__ void __launch_bounds__(256, 3)                                                              \
       stream_collide_psc_##SUF(const LbmParams p, const T *f, T *g, T *rho_out, T *u_out, const PscArgs a) {        \
+    grid_dependency();                                                                                              \
     stream_collide_psc_impl<T, uint32_t>(p, f, g, rho_out, u_out, a);                                               \
   }                                                                                                                 \
   extern "C" __global__ void __launch_bounds__(PART_THREADS) reduce_particle_forces_##SUF(const PscArgs a) {      \
+    grid_dependency();                                                                                              \
     reduce_particle_forces_impl<T, 3>(a);                                                                              \
   }
 PSC_KERNELS(f32, float)

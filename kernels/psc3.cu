@@ -138,7 +138,7 @@ __device__ void map_solid_fraction3_impl(const PscArgs &a) {
   if (p == 0 && threadIdx.x == 0) a.ovf_n[2] = 0;
   /* the final counts of the previous box (psc_finalize, next, writes only the
    * covered cells'; psc_finalize_cells writes every cell's) */
-  if (a.list_covered != 2) {
+  if (a.list_covered < 2) {
     const PscBox ob = load_box(a, p);
     for (int k = threadIdx.x; k < box_cells(ob); k += blockDim.x) a.count[box_cell(ob, a, k)] = 0;
     __syncthreads();

@@ -293,7 +293,20 @@ fn fluid_part(
             let plain = fluid_mlups(&mut e, steps, reps)?;
             let graph = fluid_mlups_graph(&mut e, steps, 20, reps)?;
             let rows_label = if grid_rows == 0 { ny as u32 } else { grid_rows };
-            for (kind, m) in [("launches", plain), ("graph of 20", graph)] {
+            let mut kinds = vec![("launches", plain), ("graph of 20", graph)];
+            if grid_rows == 0 {
+                // each step scheduled while the one before drains (sm_90 on)
+                e.set_programmatic(true);
+                // (a card or driver that refuses it ends these two rows only)
+                match fluid_mlups(&mut e, steps, reps)
+                    .and_then(|a| Ok((a, fluid_mlups_graph(&mut e, steps, 20, reps)?)))
+                {
+                    Ok((a, b)) => kinds.extend([("pdl", a), ("pdl graph", b)]),
+                    Err(err) => println!("stream_collide with pdl: not run: {err:#}"),
+                }
+                e.set_programmatic(false);
+            }
+            for (kind, m) in kinds {
                 let gbs = m * 72.0 / 1e3;
                 println!(
                     "stream_collide f32 BGK {nx}x{ny} block {block:>3} {rows_label:>4} block rows, {kind:<11}: {m:8.0} MLUPS  {gbs:6.0} GB/s effective  {:5.1} % of copy",

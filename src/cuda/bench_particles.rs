@@ -131,6 +131,25 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
         one_stream,
         "",
     ));
+    // each kernel scheduled while the one before it drains (CudaOptions::pdl),
+    // on two streams and on one
+    let pdl = CudaOptions { pdl: true, ..def };
+    for (o, how) in [
+        (pdl, "pdl"),
+        (
+            CudaOptions {
+                pdl: true,
+                ..one_stream
+            },
+            "pdl, one stream",
+        ),
+    ] {
+        cases.push((format!("paper four-way ({how})"), 64, o, ""));
+        for phi in [0.05, 0.10, 0.20] {
+            let label = format!("dense four-way {:.0} % ({how})", 100.0 * phi);
+            cases.push((label, count_for(phi, nx, ny, d), o, ""));
+        }
+    }
     // the mapping in blocks of the box's power of two (64 threads) at every count
     let box_blocks = CudaOptions {
         map_warps: Some(false),
@@ -216,29 +235,50 @@ pub fn run(steps: u64, ordinal: usize) -> Result<()> {
         "",
     ));
     for (label, count, opts, extra) in cases {
-        let init = paper_init_with(count, extra)?;
-        let mut e = CudaEngine::<f32>::new_with(init, ordinal, opts)?;
-        let fluid = ms_per_step(&mut e, steps, |e| e.stream_collide(false))?;
-        let four = ms_per_step(&mut e, steps, |e| {
-            e.map_solid_fraction()?;
-            e.stream_collide(false)?;
-            e.reduce_particle_forces()?;
-            e.dem_step(true)
-        })?;
-        let phi: f64 = e.solid_fraction()?.iter().sum::<f64>() / (nx * ny) as f64;
-        println!(
-            "{label} {nx}x{ny} f32: {count} particles of d = {d} (solid fraction {:.4}): {four:.3} ms/step vs fluid-only {fluid:.3} ms/step = {:.2}x",
-            phi,
-            four / fluid
-        );
-        if !opts.host_dem {
-            let fused = e.psc_fused();
-            let b = breakdown(&mut e, steps.min(20), fused)?;
-            println!(
-                "  each phase alone (events): map {:.1} us, stream_collide {:.1} us, psc_collide {:.1} us, reduce {:.1} us, dem_step {:.1} us (sum {:.1} us; the particle stream's map, reduce and DEM overlap the next stream_collide)",
-                b[0], b[1], b[2], b[3], b[4], b.iter().sum::<f64>()
-            );
+        // an option this card or driver refuses (CudaOptions::pdl) ends its row only
+        if let Err(err) = particle_case(&label, count, opts, extra, steps, ordinal) {
+            if !opts.pdl {
+                return Err(err);
+            }
+            println!("{label}: not run: {err:#}");
         }
+    }
+    Ok(())
+}
+
+/// One row of [`run`]: the four-way step of `count` disks against the
+/// fluid-only step, and each phase alone.
+fn particle_case(
+    label: &str,
+    count: usize,
+    opts: CudaOptions,
+    extra: &str,
+    steps: u64,
+    ordinal: usize,
+) -> Result<()> {
+    let (nx, ny, d) = (4000usize, 1000usize, 5.0);
+    let init = paper_init_with(count, extra)?;
+    let mut e = CudaEngine::<f32>::new_with(init, ordinal, opts)?;
+    let fluid = ms_per_step(&mut e, steps, |e| e.stream_collide(false))?;
+    let four = ms_per_step(&mut e, steps, |e| {
+        e.map_solid_fraction()?;
+        e.stream_collide(false)?;
+        e.reduce_particle_forces()?;
+        e.dem_step(true)
+    })?;
+    let phi: f64 = e.solid_fraction()?.iter().sum::<f64>() / (nx * ny) as f64;
+    println!(
+        "{label} {nx}x{ny} f32: {count} particles of d = {d} (solid fraction {:.4}): {four:.3} ms/step vs fluid-only {fluid:.3} ms/step = {:.2}x",
+        phi,
+        four / fluid
+    );
+    if !opts.host_dem {
+        let fused = e.psc_fused();
+        let b = breakdown(&mut e, steps.min(20), fused)?;
+        println!(
+            "  each phase alone (events): map {:.1} us, stream_collide {:.1} us, psc_collide {:.1} us, reduce {:.1} us, dem_step {:.1} us (sum {:.1} us; the particle stream's map, reduce and DEM overlap the next stream_collide)",
+            b[0], b[1], b[2], b[3], b[4], b.iter().sum::<f64>()
+        );
     }
     Ok(())
 }

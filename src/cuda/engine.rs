@@ -109,6 +109,12 @@ pub struct CudaOptions {
     pub streaming: bool,
     /// Wait after every launch and name the kernel that failed (PSC_LBM_CUDA_SYNC=1).
     pub sync_each: bool,
+    /// Programmatic dependent launch (sm_90 and later) of the kernels that
+    /// wait for the one before them on the card (`Kernel::programmatic`: the
+    /// fluid steps, the disks' PSC kernels, the one-block DEM): each is
+    /// scheduled while the one before it on its stream drains
+    /// (PSC_LBM_CUDA_PDL=1).
+    pub pdl: bool,
 }
 
 impl Default for CudaOptions {
@@ -125,6 +131,7 @@ impl Default for CudaOptions {
             block: DEFAULT_BLOCK,
             streaming: DEFAULT_STREAMING,
             sync_each: false,
+            pdl: false,
         }
     }
 }
@@ -165,6 +172,7 @@ impl CudaOptions {
                 .unwrap_or(d.block),
             streaming: var("PSC_LBM_CUDA_STREAMING").map_or(d.streaming, |v| v == "1"),
             sync_each: var("PSC_LBM_CUDA_SYNC").map_or(d.sync_each, |v| v == "1"),
+            pdl: var("PSC_LBM_CUDA_PDL").map_or(d.pdl, |v| v == "1"),
         }
     }
 }
@@ -231,6 +239,11 @@ impl<T: Real, L: Launcher> CudaEngine<T, L> {
 }
 
 impl<T: Real> CudaEngine<T, Gpu> {
+    /// CudaOptions::pdl from now on (the benchmark).
+    pub fn set_programmatic(&mut self, on: bool) {
+        self.l.pdl = on;
+    }
+
     /// The device (name and compute capability).
     pub fn device(&self) -> &str {
         self.l.name()
@@ -645,10 +658,11 @@ mod tests {
                 block: 128,
                 streaming: false,
                 sync_each: false,
+                pdl: false,
             }
         );
         type Set = fn(&mut CudaOptions);
-        let cases: [(&str, &str, Set); 19] = [
+        let cases: [(&str, &str, Set); 20] = [
             ("PSC_LBM_HOST_DEM", "1", |o| o.host_dem = true),
             ("PSC_LBM_HOST_DEM", "0", |_| {}),
             ("PSC_LBM_CUDA_ONE_STREAM", "1", |o| o.one_stream = true),
@@ -668,6 +682,7 @@ mod tests {
             ("PSC_LBM_CUDA_BLOCK", "512", |_| {}),
             ("PSC_LBM_CUDA_STREAMING", "1", |o| o.streaming = true),
             ("PSC_LBM_CUDA_SYNC", "1", |o| o.sync_each = true),
+            ("PSC_LBM_CUDA_PDL", "1", |o| o.pdl = true),
         ];
         for (k, _, _) in cases {
             std::env::remove_var(k);

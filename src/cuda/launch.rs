@@ -99,6 +99,32 @@ impl Kernel {
         Self { id, f64: true }
     }
 
+    /// Whether it waits in `grid_dependency` (kernels/common.cuh) before its
+    /// first load, so that `CudaOptions::pdl` may launch it programmatically:
+    /// the fluid steps, the absorbing layer, the disks' PSC kernels and the
+    /// one-block DEM (not the cooperative grid DEM).
+    pub fn programmatic(self) -> bool {
+        use crate::params::*;
+        [
+            KERNEL_STREAM_COLLIDE,
+            KERNEL_STREAM_COLLIDE_WIDE,
+            KERNEL_STREAM_COLLIDE_CS,
+            KERNEL_STREAM_COLLIDE_WIDE_CS,
+            KERNEL_STREAM_COLLIDE3,
+            KERNEL_ABSORB,
+            KERNEL_PSC_CLEAR,
+            KERNEL_MAP_SOLID_FRACTION,
+            KERNEL_PSC_FINALIZE,
+            KERNEL_PSC_FINALIZE_CELLS,
+            KERNEL_PSC_COLLIDE,
+            KERNEL_PSC_COLLIDE_CELLS,
+            KERNEL_STREAM_COLLIDE_PSC,
+            KERNEL_REDUCE_PARTICLE_FORCES,
+            KERNEL_DEM_STEP,
+        ]
+        .contains(&self.id)
+    }
+
     /// Its symbol in the fatbin.
     pub fn symbol(self) -> String {
         let Some(&(name, typed)) = usize::try_from(self.id)
@@ -258,12 +284,51 @@ pub struct Gpu {
     /// Synchronise after every launch and name the kernel that failed
     /// (`CudaOptions::sync_each`).
     sync_each: bool,
+    /// The fluid kernels launched with programmatic stream serialization
+    /// (`CudaOptions::pdl`).
+    pub(crate) pdl: bool,
+}
+
+/// cuLaunchKernelEx with programmatic stream serialization: the kernel may
+/// be scheduled while the stream's previous kernel drains, and waits in
+/// `grid_dependency` (kernels/common.cuh) for it to complete.
+///
+/// # Safety
+/// As cudarc's `launch_kernel`; the kernel calls `grid_dependency` before
+/// it reads anything the previous kernel writes.
+unsafe fn launch_programmatic(
+    f: cudarc::driver::sys::CUfunction,
+    grid: (u32, u32, u32),
+    block: (u32, u32, u32),
+    shared: u32,
+    stream: cudarc::driver::sys::CUstream,
+    params: &mut [*mut c_void],
+) -> std::result::Result<(), cudarc::driver::DriverError> {
+    use cudarc::driver::sys;
+    // SAFETY: a plain C struct; zero is a valid value of its union
+    let mut attr: sys::CUlaunchAttribute = unsafe { std::mem::zeroed() };
+    attr.id = sys::CUlaunchAttributeID::CU_LAUNCH_ATTRIBUTE_PROGRAMMATIC_STREAM_SERIALIZATION;
+    attr.value.programmaticStreamSerializationAllowed = 1;
+    let cfg = sys::CUlaunchConfig {
+        gridDimX: grid.0,
+        gridDimY: grid.1,
+        gridDimZ: grid.2,
+        blockDimX: block.0,
+        blockDimY: block.1,
+        blockDimZ: block.2,
+        sharedMemBytes: shared,
+        hStream: stream,
+        attrs: &mut attr,
+        numAttrs: 1,
+    };
+    // SAFETY: the caller's
+    unsafe { sys::cuLaunchKernelEx(&cfg, f, params.as_mut_ptr(), std::ptr::null_mut()) }.result()
 }
 
 impl Gpu {
     /// Device `ordinal` with its kernels loaded; `one_stream`: the particle work
     /// on the fluid stream; `sync_each`: wait after every launch.
-    pub fn device(ordinal: usize, one_stream: bool, sync_each: bool) -> Result<Self> {
+    pub fn device(ordinal: usize, one_stream: bool, sync_each: bool, pdl: bool) -> Result<Self> {
         let ctx = super::context(ordinal)?;
         let stream = ctx.new_stream().cx("creating the fluid stream")?;
         // one stream: no overlap; the events then order nothing the stream
@@ -321,6 +386,8 @@ impl Gpu {
             funcs,
             _module: module,
             sync_each,
+            // (griddepcontrol is sm_90's)
+            pdl: pdl && ma >= 9,
         })
     }
 
@@ -388,7 +455,7 @@ impl Launcher for Gpu {
     type Buf<E: Elem> = CudaSlice<E>;
 
     fn open(ordinal: usize, opts: &CudaOptions) -> Result<Self> {
-        Gpu::device(ordinal, opts.one_stream, opts.sync_each)
+        Gpu::device(ordinal, opts.one_stream, opts.sync_each, opts.pdl)
     }
 
     fn describe(&self) -> String {
@@ -453,8 +520,13 @@ impl Launcher for Gpu {
         cfg: LaunchConfig,
         params: &mut [*mut c_void],
     ) -> Result<()> {
+        let launch: DriverLaunch = if self.pdl && k.programmatic() {
+            launch_programmatic
+        } else {
+            cudarc::driver::result::launch_kernel
+        };
         // SAFETY: the caller's
-        unsafe { self.driver_launch(cudarc::driver::result::launch_kernel, lane, k, cfg, params) }
+        unsafe { self.driver_launch(launch, lane, k, cfg, params) }
     }
 
     unsafe fn launch_cooperative(

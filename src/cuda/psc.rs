@@ -362,7 +362,8 @@ impl<T: Real, L: Launcher> GpuParticles<T, L> {
             .psc_cells
             .unwrap_or(solid_area(&pi.particles) >= PSC_CELLS_FROM * (p.nx as f64 * p.ny as f64));
         if cells {
-            args.list_covered = 2;
+            // the fused pass reads every cell's count: no list of the covered
+            args.list_covered = if fused { 3 } else { 2 };
         }
         Ok(Self {
             states,

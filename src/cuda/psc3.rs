@@ -97,6 +97,13 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         self.args.list_covered = if on { 2 } else { 1 };
     }
 
+    /// Finalized over the lattice without the list (`psc_finalize_cells` with
+    /// PscArgs::list_covered = 3), for the fused pass, which reads every
+    /// cell's count; `psc_collide3` then has no cells to take.
+    pub fn set_unlisted(&mut self) {
+        self.args.list_covered = 3;
+    }
+
     /// The mapping and the collision read the sphere states at this address of
     /// the launcher (`GpuDem3::state`, which each DEM step writes) instead of
     /// the buffer [`GpuSpheres::upload`] fills.
@@ -168,7 +175,7 @@ impl<T: Real, L: Launcher> GpuSpheres<T, L> {
         }
         self.raw_clean = false;
         run(KERNEL_MAP_SOLID_FRACTION3)?;
-        if a.list_covered != 2 {
+        if a.list_covered < 2 {
             return run(KERNEL_PSC_FINALIZE);
         }
         finalize_cells::<T, L>(l, &a, self.cells)
@@ -350,6 +357,10 @@ impl<T: Real, L: Launcher> EngineSpheres<T, L> {
             )),
             _ => None,
         };
+        let fused = opts.fused_psc.unwrap_or(false);
+        if fused {
+            psc.set_unlisted();
+        }
         Ok(Self {
             psc,
             dem,
@@ -358,7 +369,7 @@ impl<T: Real, L: Launcher> EngineSpheres<T, L> {
             drag: (d.law, d.cd, d.nu),
             frozen,
             // (the fused pass wins at 10 % on the H100, loses on the H200)
-            fused: opts.fused_psc.unwrap_or(false),
+            fused,
         })
     }
 }

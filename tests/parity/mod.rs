@@ -451,22 +451,32 @@ pub fn thousand_steps_of_the_channel_match_cpu() {
     }
 }
 
+/// Two runs give the same bits, and so does a third whose fluid steps are
+/// launched programmatically (CudaOptions::pdl: each scheduled while the one
+/// before drains, waiting for it on the card).
 pub fn two_gpu_runs_are_bit_identical() {
     let _g = gpu();
     let prep = prepared(&case_text("", 1000, "f32"), "determinism");
     let (ini, _) = sim::start(&prep, None).unwrap();
-    let runs: Vec<Vec<f64>> = (0..2)
-        .map(|_| {
-            let mut g = CudaEngine::<f32, L>::new(ini.clone(), 0).unwrap();
+    let runs: Vec<Vec<f64>> = [false, false, true]
+        .into_iter()
+        .map(|pdl| {
+            let opts = CudaOptions {
+                pdl,
+                ..CudaOptions::from_env()
+            };
+            let mut g = CudaEngine::<f32, L>::new_with(ini.clone(), 0, opts).unwrap();
             run_steps(&mut g, 1000);
             g.f().unwrap()
         })
         .collect();
-    assert!(runs[0]
-        .iter()
-        .zip(&runs[1])
-        .all(|(a, b)| a.to_bits() == b.to_bits()));
-    eprintln!("determinism: two f32 runs of 1000 steps bit-identical");
+    for r in &runs[1..] {
+        assert!(runs[0]
+            .iter()
+            .zip(r)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+    eprintln!("determinism: three f32 runs of 1000 steps (the third launched programmatically) bit-identical");
 }
 
 /// Body-force Poiseuille flow between walls from rest, TRT (Lambda = 3/16 puts
@@ -643,10 +653,12 @@ pub fn map_solid_fraction_matches_cpu() {
 /// method, with a disk across the periodic seam and cells that three disks
 /// reach (the overflow rule), mapped twice (the second clears the first), the
 /// second time after the disks moved; finalized box by box (psc_finalize) and
-/// over the lattice (psc_finalize_cells).
+/// over the lattice (psc_finalize_cells), with the list of the covered cells
+/// and without it, for the fused pass (a lattice of 90 x 41 cells: its last
+/// chunk is partial).
 pub fn mapping_slots_match_cpu() {
     let _g = gpu();
-    let (nx, ny) = (90, 40);
+    let (nx, ny) = (90, 41);
     let p = params(
         nx,
         ny,
@@ -662,13 +674,19 @@ pub fn mapping_slots_match_cpu() {
         placed.push((x, [0.37, -0.21], 0.0, 3.0));
     }
     for method in methods() {
-        for (mirror, cells) in [(false, false), (true, false), (false, true)] {
+        for (mirror, cells, fused) in [
+            (false, false, false),
+            (true, false, false),
+            (false, true, false),
+            (false, true, true),
+        ] {
             let mut pi = particle_init(p, method, Coupling::TwoWay, &placed);
             pi.dem.gravity = [0.0, 0.0];
             let opts = CudaOptions {
                 polygon_mirror: mirror,
                 host_dem: true,
                 psc_cells: Some(cells),
+                fused_psc: Some(fused),
                 ..CudaOptions::from_env()
             };
             let f = random_f(n, 3);
@@ -713,7 +731,7 @@ pub fn mapping_slots_match_cpu() {
                     "the test set must reach the overflow rule"
                 );
                 eprintln!(
-                    "{method:?} mirror {mirror} cells {cells} pass {pass}: slots equal, eps to {worst:.1e}; {} overflow entries, CPU {}",
+                    "{method:?} mirror {mirror} cells {cells} fused {fused} pass {pass}: slots equal, eps to {worst:.1e}; {} overflow entries, CPU {}",
                     slots.overflow_entries, cpu_map.overflows
                 );
             }
@@ -1007,6 +1025,23 @@ pub fn coupled_runs_follow_the_cpu() {
             ("f32 host-dem", mk("f32", host_dem()), 1e-3),
             ("f32 gpu-dem fused-psc psc-cells", mk("f32", fused), 1e-3),
             ("f32 gpu-dem map-warps psc-cells", mk("f32", warp), 1e-3),
+            // each kernel scheduled while the one before it drains: the same bits
+            (
+                "f32 gpu-dem pdl",
+                mk(
+                    "f32",
+                    CudaOptions {
+                        pdl: true,
+                        ..gpu_dem()
+                    },
+                ),
+                1e-3,
+            ),
+            (
+                "f32 gpu-dem fused-psc psc-cells pdl",
+                mk("f32", CudaOptions { pdl: true, ..fused }),
+                1e-3,
+            ),
         ];
         let steps = 300;
         for s in 0..steps {
@@ -1029,6 +1064,22 @@ pub fn coupled_runs_follow_the_cpu() {
             };
             eprintln!("{coupling:?} {steps} steps {name}: max position difference {d:.2e} cells, velocity {dv:.2e}{extra}");
             assert!(d < *tol, "{name}: {d}");
+        }
+        // the programmatic launches change no bit
+        for (plain, pdl) in [
+            ("f32 gpu-dem", "f32 gpu-dem pdl"),
+            (
+                "f32 gpu-dem fused-psc psc-cells",
+                "f32 gpu-dem fused-psc psc-cells pdl",
+            ),
+        ] {
+            let mut state = |name: &str| {
+                let e = &mut engines.iter_mut().find(|e| e.0 == name).expect("engine").1;
+                let p = e.particles().unwrap().unwrap();
+                (e.f().unwrap(), p.x, p.v)
+            };
+            let (a, b) = (state(plain), state(pdl));
+            assert!(a == b, "{pdl}: differs from {plain}");
         }
         if coupling == Coupling::FourWay {
             // the run did have contacts
