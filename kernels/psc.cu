@@ -809,29 +809,40 @@ __device__ void stream_collide_psc_impl(const LbmParams &prm, const T *__restric
  * ballots (the order of the chunks decides nothing: every covered cell is
  * listed once), for a thread per covered cell (psc_collide_cells,
  * psc_collide3). */
+/* The raw counts of a chunk's LIST_ROUNDS rounds from c0 (0 beyond n), all
+ * loaded before any is finalized. */
+__device__ __forceinline__ void load_raw_counts(const PscArgs &a, uint64_t c0, uint64_t n, unsigned rc[LIST_ROUNDS]) {
+#pragma unroll
+  for (int q = 0; q < LIST_ROUNDS; q++) {
+    const uint64_t c = c0 + uint64_t(q) * blockDim.x + threadIdx.x;
+    rc[q] = c < n ? a.raw_count[c] : 0u;
+  }
+}
+
+/* Cell c (< n unless rc = 0) of rc raw candidates: its final slots and count,
+ * its raw count cleared; a cell without candidates gets the count 0. */
+template <typename T>
+__device__ __forceinline__ void finalize_cell(const PscArgs &a, const PscReal<T> &r, uint64_t c, uint64_t n, unsigned rc,
+                                              unsigned no) {
+  if (rc != 0) {
+    a.raw_count[c] = 0;
+    a.count[c] = (unsigned char)finalize_slots<T>(a, r, c, rc, no, -1);
+  } else if (c < n) {
+    a.count[c] = 0;
+  }
+}
+
 /* PscArgs::list_covered = 3 (the fused pass, which reads every cell's count
  * and needs no list): psc_finalize_cells's slots and counts in its chunks,
- * without the ballots, the barriers and the list. (Four consecutive cells a
- * thread with 16-byte words was tried: see docs/PERFORMANCE.md.) */
+ * without the ballots, the barriers and the list. */
 template <typename T>
 __device__ void finalize_unlisted(const PscArgs &a, const PscReal<T> &r, uint64_t n, unsigned no) {
   const uint64_t chunk = uint64_t(blockDim.x) * LIST_ROUNDS;
   for (uint64_t c0 = uint64_t(blockIdx.x) * chunk; c0 < n; c0 += uint64_t(gridDim.x) * chunk) {
     unsigned rc[LIST_ROUNDS];
-#pragma unroll
-    for (int q = 0; q < LIST_ROUNDS; q++) {
-      const uint64_t c = c0 + uint64_t(q) * blockDim.x + threadIdx.x;
-      rc[q] = c < n ? a.raw_count[c] : 0u;
-    }
-    for (int q = 0; q < LIST_ROUNDS; q++) {
-      const uint64_t c = c0 + uint64_t(q) * blockDim.x + threadIdx.x;
-      if (rc[q] != 0) {
-        a.raw_count[c] = 0;
-        a.count[c] = (unsigned char)finalize_slots<T>(a, r, c, rc[q], no, -1);
-      } else if (c < n) {
-        a.count[c] = 0;
-      }
-    }
+    load_raw_counts(a, c0, n, rc);
+    for (int q = 0; q < LIST_ROUNDS; q++)
+      finalize_cell<T>(a, r, c0 + uint64_t(q) * blockDim.x + threadIdx.x, n, rc[q], no);
   }
 }
 
@@ -852,19 +863,9 @@ __device__ void psc_finalize_cells_impl(const PscArgs &a) {
   const uint64_t chunk = uint64_t(blockDim.x) * LIST_ROUNDS;
   for (uint64_t c0 = uint64_t(blockIdx.x) * chunk; c0 < n; c0 += uint64_t(gridDim.x) * chunk) {
     unsigned rc[LIST_ROUNDS], vote[LIST_ROUNDS];
-#pragma unroll
+    load_raw_counts(a, c0, n, rc);
     for (int q = 0; q < LIST_ROUNDS; q++) {
-      const uint64_t c = c0 + uint64_t(q) * blockDim.x + threadIdx.x;
-      rc[q] = c < n ? a.raw_count[c] : 0u;
-    }
-    for (int q = 0; q < LIST_ROUNDS; q++) {
-      const uint64_t c = c0 + uint64_t(q) * blockDim.x + threadIdx.x;
-      if (rc[q] != 0) {
-        a.raw_count[c] = 0;
-        a.count[c] = (unsigned char)finalize_slots<T>(a, r, c, rc[q], no, -1);
-      } else if (c < n) {
-        a.count[c] = 0;
-      }
+      finalize_cell<T>(a, r, c0 + uint64_t(q) * blockDim.x + threadIdx.x, n, rc[q], no);
       vote[q] = __ballot_sync(0xffffffffu, rc[q] != 0);
       if (lane == 0) before[q][warp] = __popc(vote[q]);
     }
