@@ -46,6 +46,18 @@ mod run_common;
 use run_common::{columns, out_dir, run};
 use std::collections::HashMap;
 
+/// The particles of both lattices' cases: four-way, 0.2 mm, four times the
+/// fluid's density, inserted after step 20 (the case's own keys follow).
+const HEAVY_FOUR_WAY: &str = r#"[particles]
+coupling = "four-way"
+diameter = 0.2e-3
+density = 4.0
+substeps = 4
+stiffness_lattice = 200.0
+tangential_ratio = 0.5
+insert_after = 20
+"#;
+
 /// A channel with a parabolic inlet, a pressure outlet, no-slip walls, an
 /// absorbing layer and gravity (x and y) on heavy four-way particles.
 fn channel(particles: &str) -> String {
@@ -64,15 +76,7 @@ lattice_velocity = 0.05
 collision = "bgk"
 absorbing_layer = 16
 steps = 400
-[particles]
-coupling = "four-way"
-diameter = 0.2e-3
-density = 4.0
-substeps = 4
-stiffness_lattice = 200.0
-tangential_ratio = 0.5
-insert_after = 20
-{particles}
+{HEAVY_FOUR_WAY}{particles}
 [output]
 budget_every = 1
 "#
@@ -270,15 +274,7 @@ collision = "bgk"
 boundary_y = "walls"
 boundary_z = "walls"
 steps = 200
-[particles]
-coupling = "four-way"
-diameter = 0.2e-3
-density = 4.0
-substeps = 4
-stiffness_lattice = 200.0
-tangential_ratio = 0.5
-insert_after = 20
-{particles}
+{HEAVY_FOUR_WAY}{particles}
 [output]
 budget_every = 1
 "#
